@@ -1,0 +1,8 @@
+add_library(cavsim_designer commands.cpp)
+add_library(cavsim::designer ALIAS cavsim_designer)
+target_include_directories(cavsim_designer PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(cavsim_designer PUBLIC cavsim::reports)
+
+add_executable(cavsim main.cpp)
+target_link_libraries(cavsim PRIVATE cavsim::designer CLI11::CLI11)
+set_target_properties(cavsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

@@ -1,0 +1,123 @@
+#include "designer/commands.hpp"
+
+#include <chrono>
+#include <cmath>
+
+#include "layouts/layouts.hpp"
+#include "mesher/mesher.hpp"
+#include "reports/output_files.hpp"
+#include "sim/cavity_volume.hpp"
+#include "sim/linear_static.hpp"
+
+namespace cavsim {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double seconds_since(Clock::time_point start) { return std::chrono::duration<double>(Clock::now() - start).count(); }
+
+nlohmann::json per_cavity(const Layout& layout, const std::vector<double>& values) {
+  nlohmann::json out = nlohmann::json::object();
+  for (size_t c = 0; c < layout.cavities.size(); ++c) out[layout.cavities[c].name] = values[c];
+  return out;
+}
+
+nlohmann::json mesh_summary(const MeshResult& meshed) {
+  const TetMesh& m = meshed.mesh;
+  return {{"nodes", m.node_count()},
+          {"elements", m.tet_count()},
+          {"order", m.order},
+          {"quality", {{"min_shape", m.quality.min_shape}, {"mean_shape", m.quality.mean_shape}, {"min_jacobian_ratio", m.quality.min_jacobian_ratio}}},
+          {"cache", {{"hit", meshed.from_cache}, {"key", meshed.cache_key}}}};
+}
+
+}  // namespace
+
+Layout load_layout_with(const std::string& path, const MeshOverrides& overrides) {
+  Layout layout = load_layout(path);
+  if (overrides.size_mm) {
+    const double size = *overrides.size_mm;
+    if (!(size > 0) || !std::isfinite(size)) throw InputError("--size: must be a positive number of mm");
+    const double scale = size / layout.mesh.size_mm;
+    layout.mesh.size_mm = size;
+    layout.mesh.cavity_size_mm *= scale;
+    layout.mesh.surface_size_mm *= scale;
+  }
+  if (overrides.order) {
+    if (*overrides.order != 1 && *overrides.order != 2) throw InputError("--order: must be 1 or 2");
+    layout.mesh.order = *overrides.order;
+  }
+  return layout;
+}
+
+nlohmann::json run_mesh(const MeshCommand& command) {
+  const auto start = Clock::now();
+  MeshRequest request{load_layout_with(command.layout_path, command.mesh), {}};
+  const MeshResult meshed = mesh_layout(request, command.mesh.use_cache);
+  const Layout& layout = request.layout;
+  nlohmann::json out = mesh_summary(meshed);
+  out["layout"] = layout.name;
+  out["cavities"] = nlohmann::json::object();
+  for (size_t c = 0; c < layout.cavities.size(); ++c) out["cavities"][layout.cavities[c].name] = {{"volume_uL", cavity_volume_mm3(meshed.mesh, meshed.mesh.cavities[c])}};
+  const Eigen::Vector3d lo = meshed.mesh.nodes_mm.rowwise().minCoeff(), hi = meshed.mesh.nodes_mm.rowwise().maxCoeff();
+  out["bounds_mm"] = {{lo[0], lo[1], lo[2]}, {hi[0], hi[1], hi[2]}};
+  out["sampling"] = {{"origin_mm", layout.sampling.origin_mm}, {"size_mm", layout.sampling.size_mm}};
+  if (!command.msh_out.empty()) {
+    copy_file_atomically(meshed.msh_path, command.msh_out);
+    out["msh"] = command.msh_out;
+  }
+  out["seconds"] = {{"mesh", meshed.seconds}, {"total", seconds_since(start)}};
+  return out;
+}
+
+nlohmann::json run_pressurize(const PressurizeCommand& command) {
+  const auto start = Clock::now();
+  MeshRequest request{load_layout_with(command.layout_path, command.mesh), {}};
+  const Layout& layout = request.layout;
+  int cavity = -1;
+  for (size_t c = 0; c < layout.cavities.size(); ++c)
+    if (layout.cavities[c].name == command.cavity) cavity = static_cast<int>(c);
+  if (cavity < 0) throw InputError("--cavity: " + command.layout_path + " has no cavity named \"" + command.cavity + "\"");
+  if (!std::isfinite(command.pressure_kPa)) throw InputError("--pressure: must be a finite number of kPa");
+  const MeshResult meshed = mesh_layout(request, command.mesh.use_cache);
+  const auto solve_start = Clock::now();
+  const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
+  const PressurizeResult result = pressurize(body, cavity, command.pressure_kPa * 1e-3);
+  nlohmann::json out = mesh_summary(meshed);
+  out["layout"] = layout.name;
+  out["model"] = "linear";
+  out["cavity"] = command.cavity;
+  out["pressure_kPa"] = command.pressure_kPa;
+  out["volume_change_uL"] = per_cavity(layout, result.volume_change_uL);
+  out["seconds"] = {{"mesh", meshed.seconds}, {"solve", seconds_since(solve_start)}, {"total", seconds_since(start)}};
+  return out;
+}
+
+nlohmann::json run_indent(const IndentCommand& command) {
+  const auto start = Clock::now();
+  Layout layout = load_layout_with(command.layout_path, command.mesh);
+  check_indent_point(layout, command.at_mm, "--at");
+  if (command.depth_mm.has_value() == command.force_N.has_value()) throw InputError("indent: give exactly one of --depth and --force");
+  const double value = command.depth_mm ? *command.depth_mm : *command.force_N;
+  if (!(value >= 0) || !std::isfinite(value)) throw InputError(std::string(command.depth_mm ? "--depth" : "--force") + ": must be a finite number >= 0");
+  const double radius = layout.indenter.diameter_mm / 2;
+  MeshRequest request{layout, {Footprint{command.at_mm, radius, 0}}};
+  const MeshResult meshed = mesh_layout(request, command.mesh.use_cache);
+  const auto solve_start = Clock::now();
+  const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
+  const IndentControl control{command.depth_mm ? IndentControl::Kind::depth : IndentControl::Kind::force, value};
+  const IndentResult result = indent_flat_punch(body, command.at_mm, radius, control);
+  nlohmann::json out = mesh_summary(meshed);
+  out["layout"] = layout.name;
+  out["model"] = "linear";
+  out["x_mm"] = command.at_mm[0];
+  out["y_mm"] = command.at_mm[1];
+  out["depth_mm"] = result.depth_mm;
+  out["force_N"] = result.force_N;
+  out["volume_change_uL"] = per_cavity(layout, result.volume_change_uL);
+  out["contact_area_mm2"] = result.contact_area_mm2;
+  out["seconds"] = {{"mesh", meshed.seconds}, {"solve", seconds_since(solve_start)}, {"total", seconds_since(start)}};
+  return out;
+}
+
+}  // namespace cavsim

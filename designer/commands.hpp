@@ -1,0 +1,48 @@
+#pragma once
+// The `cavsim` subcommands as functions: typed options in, a JSON result out. Parsing of
+// the command line stays in designer/main.cpp.
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+
+#include "layouts/layout.hpp"
+
+namespace cavsim {
+
+// Options shared by every command that meshes a layout.
+struct MeshOverrides {
+  std::optional<double> size_mm;  // far-field size; cavity and surface sizes scale with it
+  std::optional<int> order;       // 1 or 2
+  bool use_cache = true;
+};
+
+// Loads a layout file and applies the command-line mesh overrides (InputError on bad values).
+Layout load_layout_with(const std::string& path, const MeshOverrides& overrides);
+
+struct MeshCommand {
+  std::string layout_path;
+  MeshOverrides mesh;
+  std::string msh_out;  // write the gmsh .msh here when not empty
+};
+// JSON: nodes, elements, order, cavities {name: {volume_uL}}, bounds_mm, sampling, quality, cache, seconds.
+nlohmann::json run_mesh(const MeshCommand& command);
+
+struct PressurizeCommand {
+  std::string layout_path;
+  MeshOverrides mesh;
+  std::string cavity;
+  double pressure_kPa = 0;
+};
+// JSON: cavity, pressure_kPa, volume_change_uL {name: value}, nodes, elements, seconds.
+nlohmann::json run_pressurize(const PressurizeCommand& command);
+
+struct IndentCommand {
+  std::string layout_path;
+  MeshOverrides mesh;
+  Vec2 at_mm{0, 0};
+  std::optional<double> depth_mm, force_N;  // exactly one
+};
+// JSON: x_mm, y_mm, depth_mm, force_N, volume_change_uL {name: value}, contact_area_mm2, ...
+nlohmann::json run_indent(const IndentCommand& command);
+
+}  // namespace cavsim

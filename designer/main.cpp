@@ -1,0 +1,117 @@
+// The `cavsim` command: parses the command line, runs one subcommand, prints its result.
+// Exit status: 0 success, 2 bad input, 1 numerical failure.
+#include <CLI/CLI.hpp>
+#include <iostream>
+#include <sstream>
+
+#include "designer/commands.hpp"
+#include "layouts/errors.hpp"
+#include "reports/output_files.hpp"
+
+namespace {
+
+using cavsim::InputError;
+
+// "X,Y" -> {X, Y} in mm.
+cavsim::Vec2 parse_point(const std::string& text, const std::string& option) {
+  std::istringstream in(text);
+  double x = 0, y = 0;
+  char comma = 0;
+  if (!(in >> x >> comma >> y) || comma != ',' || !(in >> std::ws).eof())
+    throw InputError(option + ": expected X,Y in mm, got \"" + text + "\"");
+  return {x, y};
+}
+
+void print_human(const nlohmann::json& value, int indent = 0) {
+  for (const auto& [key, item] : value.items()) {
+    std::cout << std::string(indent, ' ') << key << ':';
+    if (item.is_object()) {
+      std::cout << '\n';
+      print_human(item, indent + 2);
+    } else {
+      std::cout << ' ' << item.dump() << '\n';
+    }
+  }
+}
+
+void add_mesh_options(CLI::App* command, cavsim::MeshOverrides& mesh) {
+  command->add_option("--size", mesh.size_mm, "far-field element size (mm); cavity and surface sizes scale with it");
+  command->add_option("--order", mesh.order, "element order: 1 (4-node) or 2 (10-node tets)");
+  command->add_flag("!--no-cache", mesh.use_cache, "remesh even when a cached mesh exists");
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"cavsim: design and simulation of pneumatic soft mechanosensors (units: mm, N, MPa, kPa for --pressure, uL)"};
+  app.require_subcommand(1);
+  bool json = false;
+  std::string result_path;
+  app.add_flag("--json", json, "print one JSON object on stdout and nothing else");
+  app.add_option("--result", result_path, "also write the JSON result to this file (atomically)");
+
+  cavsim::MeshCommand mesh;
+  CLI::App* mesh_cmd = app.add_subcommand("mesh", "mesh a layout with gmsh and report sizes, cavity volumes and quality");
+  mesh_cmd->add_option("layout", mesh.layout_path, "layout TOML file")->required();
+  mesh_cmd->add_option("-o", mesh.msh_out, "write the mesh as a gmsh .msh file");
+  add_mesh_options(mesh_cmd, mesh.mesh);
+
+  cavsim::PressurizeCommand pressurize;
+  CLI::App* pressurize_cmd = app.add_subcommand("pressurize", "pressure inside one cavity -> volume change of every cavity (linear)");
+  pressurize_cmd->add_option("layout", pressurize.layout_path, "layout TOML file")->required();
+  pressurize_cmd->add_option("--cavity", pressurize.cavity, "cavity name")->required();
+  pressurize_cmd->add_option("--pressure", pressurize.pressure_kPa, "gauge pressure in kPa (positive inflates)")->required();
+  add_mesh_options(pressurize_cmd, pressurize.mesh);
+
+  cavsim::IndentCommand indent;
+  std::string at_text;
+  CLI::App* indent_cmd = app.add_subcommand("indent", "press the flat load button at X,Y -> force and cavity volume changes (linear)");
+  indent_cmd->add_option("layout", indent.layout_path, "layout TOML file")->required();
+  indent_cmd->add_option("--at", at_text, "indentation point X,Y in the layout frame (mm)")->required();
+  auto* depth = indent_cmd->add_option("--depth", indent.depth_mm, "indentation depth (mm), depth-controlled");
+  auto* force = indent_cmd->add_option("--force", indent.force_N, "indentation force (N), force-controlled");
+  depth->excludes(force);
+  add_mesh_options(indent_cmd, indent.mesh);
+
+  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd}) {
+    sub->add_flag("--json", json, "print one JSON object on stdout and nothing else");
+    sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
+  }
+
+  try {
+    app.parse(argc, argv);
+  } catch (const CLI::ParseError& e) {
+    if (e.get_exit_code() == 0) return app.exit(e);
+    std::cerr << "cavsim: error: " << e.what() << "\n";
+    return 2;
+  }
+
+  try {
+    nlohmann::json result;
+    if (*mesh_cmd) result = cavsim::run_mesh(mesh);
+    if (*pressurize_cmd) result = cavsim::run_pressurize(pressurize);
+    if (*indent_cmd) {
+      indent.at_mm = parse_point(at_text, "--at");
+      if (!*depth && !*force) throw InputError("indent: give one of --depth MM or --force N");
+      result = cavsim::run_indent(indent);
+    }
+    const std::string text = cavsim::json_text(result);
+    if (!result_path.empty()) cavsim::write_file_atomically(result_path, text);
+    if (json) {
+      std::cout << text;
+    } else {
+      print_human(result);
+      if (!result_path.empty()) std::cout << "result written to " << result_path << "\n";
+    }
+    return 0;
+  } catch (const cavsim::InputError& e) {
+    std::cerr << "cavsim: error: " << e.what() << "\n";
+    return 2;
+  } catch (const cavsim::NumericalError& e) {
+    std::cerr << "cavsim: numerical failure: " << e.what() << "\n";
+    return 1;
+  } catch (const std::exception& e) {
+    std::cerr << "cavsim: internal error: " << e.what() << "\n";
+    return 1;
+  }
+}

@@ -1,0 +1,83 @@
+#pragma once
+// The layout vocabulary: a sensor design as plain, validated data. Units: mm, MPa.
+// Frame: the body's bottom face lies on z = 0 (fixed), the touch surface faces +z.
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+namespace cavsim {
+
+using Vec2 = std::array<double, 2>;
+using Vec3 = std::array<double, 3>;
+
+// The solid body. A box spans [0,x]×[0,y]×[0,z]; an outline is a closed curve in the
+// xy-plane (points in order, not repeated at the end) extruded from z = 0 to thickness_mm.
+struct Body {
+  enum class Shape { box, outline };
+  enum class Curve { polygon, spline };
+  Shape shape = Shape::box;
+  Vec3 size_mm{0, 0, 0};           // box only
+  std::vector<Vec2> points_mm;     // outline only, counter-clockwise after parsing
+  Curve curve = Curve::polygon;    // outline only: straight edges or a closed spline
+  double thickness_mm = 0;         // outline only
+  double top_z_mm() const { return shape == Shape::box ? size_mm[2] : thickness_mm; }
+};
+
+// Linear-elastic isotropic material (small-strain constants; nonlinear models use them too).
+struct Material {
+  double youngs_modulus_MPa = 0;
+  double poisson_ratio = 0;
+};
+
+// An air cavity. A sphere has from_mm == to_mm == center; a cylinder runs along the
+// segment from_mm -> to_mm with hemispherical (round) or flat ends.
+struct Cavity {
+  enum class Shape { sphere, cylinder };
+  std::string name;
+  Shape shape = Shape::sphere;
+  Vec3 from_mm{0, 0, 0};
+  Vec3 to_mm{0, 0, 0};
+  double radius_mm = 0;
+  bool round_ends = true;  // cylinder only: capsule (true) or flat-ended cylinder
+};
+
+// The rigid load button. A flat cylinder of diameter_mm (the paper's is 12.5 mm).
+struct Indenter {
+  enum class Shape { flat };
+  Shape shape = Shape::flat;
+  double diameter_mm = 12.5;
+};
+
+// Mesh settings; every size is an element edge length target in mm.
+struct MeshSettings {
+  double size_mm = 0;          // far from cavities and the touch surface
+  double cavity_size_mm = 0;   // on cavity walls
+  double surface_size_mm = 0;  // on the touch surface
+  int order = 2;               // 1: 4-node tets, 2: 10-node tets
+  // Volumetric treatment: "mean" (element mean dilatation, locking-free enough for
+  // ν → 0.5, the default for order 2) or "full" (standard displacement element).
+  std::string volumetric = "mean";
+};
+
+// The rectangle of the touch surface that sweeps cover (layout frame, mm). Normalised
+// coordinates (0..1, 0..1) refer to it.
+struct Sampling {
+  Vec2 origin_mm{0, 0};
+  Vec2 size_mm{0, 0};
+};
+
+// One complete, validated design.
+struct Layout {
+  std::string name;
+  std::string source;          // file it came from (for messages), "" if built in code
+  Body body;
+  Material material;
+  std::vector<Cavity> cavities;
+  Indenter indenter;
+  MeshSettings mesh;
+  Sampling sampling;
+  double min_wall_mm = 1.0;    // thinnest wall accepted between cavities and body faces
+};
+
+}  // namespace cavsim

@@ -1,0 +1,4 @@
+add_library(cavsim_mesher mesh_layout.cpp mesh_size.cpp tet_mesh.cpp tet_shape.cpp)
+add_library(cavsim::mesher ALIAS cavsim_mesher)
+target_include_directories(cavsim_mesher PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(cavsim_mesher PUBLIC cavsim::layouts Eigen3::Eigen PRIVATE Gmsh::Gmsh)

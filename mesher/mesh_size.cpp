@@ -1,0 +1,112 @@
+// The graded size field and the cache key: pure functions of a MeshRequest.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <sstream>
+
+#include "mesher/mesher.hpp"
+#include "mesher/mesher_internal.hpp"
+
+namespace cavsim {
+
+double distance_to_segment_mm(const Vec3& p, const Vec3& a, const Vec3& b) {
+  double ab[3], ap[3], len2 = 0, t = 0;
+  for (int k = 0; k < 3; ++k) {
+    ab[k] = b[k] - a[k];
+    ap[k] = p[k] - a[k];
+    len2 += ab[k] * ab[k];
+    t += ab[k] * ap[k];
+  }
+  t = len2 > 0 ? std::clamp(t / len2, 0.0, 1.0) : 0.0;
+  double d2 = 0;
+  for (int k = 0; k < 3; ++k) d2 += (ap[k] - t * ab[k]) * (ap[k] - t * ab[k]);
+  return std::sqrt(d2);
+}
+
+double distance_to_cavity_wall_mm(const Cavity& cavity, const Vec3& p) {
+  const double axial = distance_to_segment_mm(p, cavity.from_mm, cavity.to_mm);
+  if (cavity.shape == Cavity::Shape::sphere || cavity.round_ends) return std::abs(axial - cavity.radius_mm);
+  // Flat-ended cylinder: split p into axial coordinate s along the axis and radial distance.
+  double axis[3], len = 0;
+  for (int k = 0; k < 3; ++k) {
+    axis[k] = cavity.to_mm[k] - cavity.from_mm[k];
+    len += axis[k] * axis[k];
+  }
+  len = std::sqrt(len);
+  double s = 0;
+  for (int k = 0; k < 3; ++k) s += (p[k] - cavity.from_mm[k]) * axis[k] / len;
+  double radial2 = 0;
+  for (int k = 0; k < 3; ++k) {
+    const double r = p[k] - cavity.from_mm[k] - s * axis[k] / len;
+    radial2 += r * r;
+  }
+  const double radial = std::sqrt(radial2);
+  const double ds = s < 0 ? -s : (s > len ? s - len : 0.0);  // beyond an end face
+  const double dr = radial - cavity.radius_mm;
+  if (ds > 0) return dr > 0 ? std::hypot(ds, dr) : ds;
+  if (dr > 0) return dr;
+  return std::min(-dr, std::min(s, len - s));  // inside: nearest of mantle and end faces
+}
+
+double mesh_size_at(const MeshRequest& request, const Vec3& p) {
+  const Layout& layout = request.layout;
+  const MeshSettings& settings = layout.mesh;
+  const double g = request.growth;
+  const double top = layout.body.top_z_mm();
+  double size = settings.size_mm;
+  for (const Cavity& cavity : layout.cavities)
+    size = std::min(size, settings.cavity_size_mm + g * distance_to_cavity_wall_mm(cavity, p));
+  size = std::min(size, settings.surface_size_mm + g * std::max(0.0, top - p[2]));
+  for (const Footprint& footprint : request.footprints) {
+    const double rho = std::hypot(p[0] - footprint.center_mm[0], p[1] - footprint.center_mm[1]);
+    const double rim = std::hypot(rho - footprint.radius_mm, p[2] - top);
+    size = std::min(size, footprint_edge_size_mm(request, footprint) + g * rim);
+  }
+  return size;
+}
+
+double footprint_edge_size_mm(const MeshRequest& request, const Footprint& footprint) {
+  return footprint.edge_size_mm > 0 ? footprint.edge_size_mm : request.layout.mesh.surface_size_mm / 3;
+}
+
+std::string mesh_request_text(const MeshRequest& request) {
+  const Layout& l = request.layout;
+  std::ostringstream out;
+  out.precision(17);
+  auto vec = [&](const auto& v) {
+    for (double x : v) out << ' ' << x;
+  };
+  out << "cavsim-mesh-v1 gmsh-4.8\nbody " << static_cast<int>(l.body.shape);
+  vec(l.body.size_mm);
+  out << " curve " << static_cast<int>(l.body.curve) << " thickness " << l.body.thickness_mm << " points";
+  for (const Vec2& p : l.body.points_mm) vec(p);
+  for (const Cavity& c : l.cavities) {
+    out << "\ncavity " << c.name << ' ' << static_cast<int>(c.shape) << ' ' << c.round_ends << ' ' << c.radius_mm;
+    vec(c.from_mm);
+    vec(c.to_mm);
+  }
+  const MeshSettings& m = l.mesh;
+  out << "\nmesh " << m.size_mm << ' ' << m.cavity_size_mm << ' ' << m.surface_size_mm << ' ' << m.order
+      << " growth " << request.growth;
+  for (const Footprint& f : request.footprints) {
+    out << "\nfootprint " << f.radius_mm << ' ' << footprint_edge_size_mm(request, f);
+    vec(f.center_mm);
+  }
+  out << '\n';
+  return out.str();
+}
+
+std::string mesh_cache_key(const MeshRequest& request) {
+  // FNV-1a over the canonical text; the text itself is stored in the cache file and
+  // compared on load, so a hash collision cannot return a wrong mesh.
+  std::uint64_t hash = 1469598103934665603ull;
+  for (unsigned char c : mesh_request_text(request)) {
+    hash ^= c;
+    hash *= 1099511628211ull;
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(hash));
+  return hex;
+}
+
+}  // namespace cavsim

@@ -1,0 +1,51 @@
+#pragma once
+// Layout -> TetMesh with gmsh (OCC kernel). The only place in cavsim that calls gmsh.
+#include <string>
+#include <vector>
+
+#include "layouts/layout.hpp"
+#include "mesher/tet_mesh.hpp"
+
+namespace cavsim {
+
+// A circle on the touch surface that the mesh must follow: the rim of a flat indenter.
+// Its edge is imprinted into the surface mesh and refined to edge_size_mm, so that the
+// contact area of a depth-controlled punch is exactly the circle.
+struct Footprint {
+  Vec2 center_mm{0, 0};
+  double radius_mm = 0;
+  double edge_size_mm = 0;  // element size on the rim; 0: a third of the surface size
+};
+
+// Everything that determines a mesh (and hence its cache key).
+struct MeshRequest {
+  Layout layout;                    // geometry and layout.mesh settings are used
+  std::vector<Footprint> footprints;
+  double growth = 0.35;             // size increase per mm of distance from a refined feature
+};
+
+// Result of meshing: the mesh, where it came from, and timing.
+struct MeshResult {
+  TetMesh mesh;
+  bool from_cache = false;
+  std::string cache_key;            // hex digest of the request
+  std::string msh_path;             // the gmsh .msh file of this mesh (in the cache dir)
+  double seconds = 0;               // wall time of meshing or loading
+};
+
+// Meshes body minus cavities: graded sizes (fine on cavity walls, the touch surface and
+// footprint rims), order 1 or 2 (with high-order optimisation), tagged cavity walls, a
+// Jacobian check. Uses the cache in cache_dir() unless use_cache is false. Throws
+// NumericalError when gmsh fails or an element is inverted.
+MeshResult mesh_layout(const MeshRequest& request, bool use_cache = true);
+
+// Cache directory: $CAVSIM_CACHE_DIR, else $XDG_CACHE_HOME/cavsim, else ~/.cache/cavsim.
+std::string cache_dir();
+
+// Hex digest of everything in the request that affects the mesh.
+std::string mesh_cache_key(const MeshRequest& request);
+
+// Target element size (mm) at point p: the graded size field used by mesh_layout.
+double mesh_size_at(const MeshRequest& request, const Vec3& p_mm);
+
+}  // namespace cavsim

@@ -1,0 +1,25 @@
+#pragma once
+// Helpers shared by the mesher's translation units (not part of the public interface).
+#include <string>
+
+#include "mesher/mesher.hpp"
+
+namespace cavsim {
+
+// Euclidean distance (mm) from p to the segment a-b.
+double distance_to_segment_mm(const Vec3& p, const Vec3& a, const Vec3& b);
+
+// Unsigned distance (mm) from p to the wall of a cavity (sphere, capsule or flat cylinder).
+double distance_to_cavity_wall_mm(const Cavity& cavity, const Vec3& p);
+
+// Rim element size (mm) of a footprint, its default resolved.
+double footprint_edge_size_mm(const MeshRequest& request, const Footprint& footprint);
+
+// Canonical text of everything that determines the mesh (input of the cache key).
+std::string mesh_request_text(const MeshRequest& request);
+
+// Reads / writes the binary cache file, which stores the request text as a guard.
+bool read_cached_mesh(const std::string& path, const std::string& request_text, TetMesh& mesh);
+void write_cached_mesh(const std::string& path, const std::string& request_text, const TetMesh& mesh);
+
+}  // namespace cavsim

@@ -1,0 +1,56 @@
+#include "reports/output_files.hpp"
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <unistd.h>
+
+#include "layouts/errors.hpp"
+
+namespace cavsim {
+
+void write_file_atomically(const std::string& path, const std::string& text) {
+  namespace fs = std::filesystem;
+  const fs::path target(path);
+  std::error_code ec;
+  if (target.has_parent_path()) fs::create_directories(target.parent_path(), ec);
+  const std::string tmp = path + ".tmp" + std::to_string(::getpid());
+  {
+    std::ofstream out(tmp, std::ios::binary);
+    out << text;
+    if (!out) {
+      fs::remove(tmp, ec);
+      throw InputError(path + ": cannot write file");
+    }
+  }
+  fs::rename(tmp, target, ec);
+  if (ec) {
+    fs::remove(tmp, ec);
+    throw InputError(path + ": cannot write file");
+  }
+}
+
+void copy_file_atomically(const std::string& from, const std::string& to) {
+  std::ifstream in(from, std::ios::binary);
+  if (!in) throw InputError(from + ": cannot read file");
+  std::ostringstream text;
+  text << in.rdbuf();
+  write_file_atomically(to, text.str());
+}
+
+void require_finite(const nlohmann::json& value, const std::string& where) {
+  if (value.is_number_float() && !std::isfinite(value.get<double>()))
+    throw NumericalError("result " + (where.empty() ? std::string("value") : where) + " is not finite");
+  if (value.is_object())
+    for (const auto& [key, item] : value.items()) require_finite(item, where.empty() ? key : where + "." + key);
+  if (value.is_array())
+    for (size_t i = 0; i < value.size(); ++i) require_finite(value[i], where + "[" + std::to_string(i) + "]");
+}
+
+std::string json_text(const nlohmann::json& value) {
+  require_finite(value);
+  return value.dump(2) + "\n";
+}
+
+}  // namespace cavsim

@@ -1,0 +1,22 @@
+#pragma once
+// Writing result files: atomically (temporary file + rename), never with a NaN inside.
+#include <nlohmann/json.hpp>
+#include <string>
+
+namespace cavsim {
+
+// Writes text to path via a temporary file in the same directory and a rename, so a
+// reader never sees a half-written file. Creates missing parent directories. Throws
+// InputError naming the path when it cannot be written.
+void write_file_atomically(const std::string& path, const std::string& text);
+
+// Throws NumericalError naming the first key whose number is NaN or infinite.
+void require_finite(const nlohmann::json& value, const std::string& where = "");
+
+// Pretty JSON text (2-space indent, trailing newline) after require_finite.
+std::string json_text(const nlohmann::json& value);
+
+// Copies a file atomically (same guarantees as write_file_atomically).
+void copy_file_atomically(const std::string& from, const std::string& to);
+
+}  // namespace cavsim

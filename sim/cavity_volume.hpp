@@ -1,0 +1,19 @@
+#pragma once
+// Cavity volumes by the divergence theorem over the (curved, for order 2) wall triangles.
+// Sign convention: a volume change is positive when the cavity grows.
+#include <Eigen/Core>
+
+#include "mesher/tet_mesh.hpp"
+
+namespace cavsim {
+
+// Enclosed volume (mm³ = µL) of a cavity wall with the nodes at x + u. u is a 3n vector
+// (mm); pass an empty vector for the reference configuration.
+double cavity_volume_mm3(const TetMesh& mesh, const SurfacePatch& wall, const Eigen::VectorXd& u_mm = {});
+
+// The derivative a (3n) of the cavity volume with respect to nodal displacements at the
+// reference configuration: ΔV ≈ a·u (mm³ per mm), a_a = ∫ N_a n dA with n pointing into
+// the solid. It is also the nodal load vector of a unit pressure (1 MPa) in the cavity.
+Eigen::VectorXd cavity_volume_gradient(const TetMesh& mesh, const SurfacePatch& wall);
+
+}  // namespace cavsim

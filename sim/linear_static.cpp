@@ -1,0 +1,146 @@
+#include "sim/linear_static.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "layouts/errors.hpp"
+#include "sim/cavity_volume.hpp"
+
+namespace cavsim {
+
+LinearBody make_linear_body(const TetMesh& mesh, const Material& material, Volumetric volumetric) {
+  LinearBody body;
+  body.mesh = &mesh;
+  body.material = material;
+  body.volumetric = volumetric;
+  body.stiffness = assemble_stiffness(mesh, material, volumetric);
+  for (const SurfacePatch& wall : mesh.cavities) body.cavity_gradients.push_back(cavity_volume_gradient(mesh, wall));
+  return body;
+}
+
+ConstrainedSystem::ConstrainedSystem(const SparseMatrix& k, const std::vector<int>& constrained) : stiffness_(&k) {
+  const int n = static_cast<int>(k.rows());
+  free_index_.assign(n, 0);
+  for (int dof : constrained) free_index_[dof] = -1;
+  for (int dof = 0; dof < n; ++dof)
+    if (free_index_[dof] >= 0) {
+      free_index_[dof] = static_cast<int>(free_dofs_.size());
+      free_dofs_.push_back(dof);
+    }
+  const int n_free = static_cast<int>(free_dofs_.size());
+  std::vector<Eigen::Triplet<double>> kff, kfc;
+  kff.reserve(k.nonZeros());
+  for (int col = 0; col < n; ++col)
+    for (SparseMatrix::InnerIterator it(k, col); it; ++it) {
+      const int r = free_index_[it.row()];
+      if (r < 0) continue;
+      if (free_index_[col] >= 0)
+        kff.emplace_back(r, free_index_[col], it.value());
+      else
+        kfc.emplace_back(r, col, it.value());
+    }
+  SparseMatrix reduced(n_free, n_free);
+  reduced.setFromTriplets(kff.begin(), kff.end());
+  coupling_.resize(n_free, n);
+  coupling_.setFromTriplets(kfc.begin(), kfc.end());
+  const auto start = std::chrono::steady_clock::now();
+  solver_.compute(reduced);
+  factor_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+Eigen::MatrixXd ConstrainedSystem::solve(const Eigen::MatrixXd& f, const Eigen::MatrixXd& u_prescribed) const {
+  const int n = static_cast<int>(stiffness_->rows()), k = static_cast<int>(f.cols());
+  Eigen::MatrixXd prescribed = Eigen::MatrixXd::Zero(n, k);
+  for (int dof = 0; dof < n; ++dof)
+    if (free_index_[dof] < 0) prescribed.row(dof) = u_prescribed.row(dof);
+  Eigen::MatrixXd rhs(free_dofs_.size(), k);
+  for (size_t i = 0; i < free_dofs_.size(); ++i) rhs.row(i) = f.row(free_dofs_[i]);
+  rhs -= coupling_ * prescribed;
+  const Eigen::MatrixXd free_u = solver_.solve(rhs);
+  Eigen::MatrixXd u = prescribed;
+  for (size_t i = 0; i < free_dofs_.size(); ++i) u.row(free_dofs_[i]) = free_u.row(i);
+  return u;
+}
+
+std::vector<int> bottom_dofs(const TetMesh& mesh) {
+  std::vector<int> dofs;
+  for (int node : mesh.bottom_nodes)
+    for (int i = 0; i < 3; ++i) dofs.push_back(3 * node + i);
+  return dofs;
+}
+
+std::vector<int> nodes_under_punch(const TetMesh& mesh, const Vec2& c, double radius) {
+  // Nodes on an imprinted rim sit on the circle up to gmsh's geometric tolerance.
+  const double limit = radius * (1 + 1e-7);
+  std::vector<int> nodes(mesh.touch_surface.triangles.data(), mesh.touch_surface.triangles.data() + mesh.touch_surface.triangles.size());
+  std::sort(nodes.begin(), nodes.end());
+  nodes.erase(std::unique(nodes.begin(), nodes.end()), nodes.end());
+  nodes.erase(std::remove_if(nodes.begin(), nodes.end(),
+                             [&](int v) { return std::hypot(mesh.nodes_mm(0, v) - c[0], mesh.nodes_mm(1, v) - c[1]) > limit; }),
+              nodes.end());
+  return nodes;
+}
+
+std::vector<double> cavity_volume_changes(const LinearBody& body, const Eigen::VectorXd& u) {
+  std::vector<double> dv;
+  for (const Eigen::VectorXd& a : body.cavity_gradients) dv.push_back(a.dot(u));
+  return dv;
+}
+
+PressurizeResult pressurize(const LinearBody& body, int cavity, double pressure_MPa) {
+  const ConstrainedSystem system(body.stiffness, bottom_dofs(*body.mesh));
+  const Eigen::VectorXd f = pressure_MPa * body.cavity_gradients.at(cavity);
+  PressurizeResult result;
+  result.displacement_mm = system.solve(f, Eigen::VectorXd::Zero(f.size()));
+  result.volume_change_uL = cavity_volume_changes(body, result.displacement_mm);
+  return result;
+}
+
+namespace {
+double footprint_area_mm2(const TetMesh& mesh, const std::vector<int>& contact_nodes) {
+  std::vector<bool> in_contact(mesh.node_count(), false);
+  for (int v : contact_nodes) in_contact[v] = true;
+  double area = 0;
+  const auto& tris = mesh.touch_surface.triangles;
+  for (int t = 0; t < tris.cols(); ++t) {
+    if (!in_contact[tris(0, t)] || !in_contact[tris(1, t)] || !in_contact[tris(2, t)]) continue;
+    const Eigen::Vector3d a = mesh.nodes_mm.col(tris(0, t)), b = mesh.nodes_mm.col(tris(1, t)), c = mesh.nodes_mm.col(tris(2, t));
+    area += 0.5 * (b - a).cross(c - a).norm();
+  }
+  return area;
+}
+}  // namespace
+
+IndentResult indent_flat_punch(const LinearBody& body, const Vec2& center, double radius, const IndentControl& control) {
+  const TetMesh& mesh = *body.mesh;
+  const std::vector<int> contact = nodes_under_punch(mesh, center, radius);
+  if (contact.empty()) throw InputError("indent: no touch-surface node lies under the punch");
+  std::vector<int> constrained = bottom_dofs(mesh);
+  std::vector<bool> is_bottom(mesh.node_count(), false);
+  for (int v : mesh.bottom_nodes) is_bottom[v] = true;
+  Eigen::VectorXd unit_depth = Eigen::VectorXd::Zero(3 * mesh.node_count());
+  for (int v : contact) {
+    if (is_bottom[v]) continue;
+    constrained.push_back(3 * v + 2);
+    unit_depth[3 * v + 2] = -1;
+  }
+  const ConstrainedSystem system(body.stiffness, constrained);
+  const Eigen::VectorXd u1 = system.solve(Eigen::VectorXd::Zero(unit_depth.size()), unit_depth);
+  // Reaction of the punch on the body per unit depth: the z-rows of K u at the contact nodes.
+  const Eigen::VectorXd ku = body.stiffness * u1;
+  double force_per_mm = 0;
+  for (int v : contact) force_per_mm -= ku[3 * v + 2];
+  if (!(force_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + std::to_string(force_per_mm) + " N/mm)");
+  const double depth = control.kind == IndentControl::Kind::depth ? control.value : control.value / force_per_mm;
+  IndentResult result;
+  result.depth_mm = depth;
+  result.force_N = depth * force_per_mm;
+  result.displacement_mm = depth * u1;
+  result.volume_change_uL = cavity_volume_changes(body, result.displacement_mm);
+  result.contact_nodes = static_cast<int>(contact.size());
+  result.contact_area_mm2 = footprint_area_mm2(mesh, contact);
+  return result;
+}
+
+}  // namespace cavsim

@@ -1,0 +1,79 @@
+#pragma once
+// Linear static analyses on a meshed layout: cavity pressure and a rigid frictionless flat
+// punch (depth- or force-controlled). Units: mm, N, MPa; volumes in mm³ = µL.
+#include <Eigen/Core>
+#include <vector>
+
+#include "layouts/layout.hpp"
+#include "mesher/tet_mesh.hpp"
+#include "sim/elasticity.hpp"
+#include "sim/sparse_solver.hpp"
+
+namespace cavsim {
+
+// The assembled linear model of one mesh and material.
+struct LinearBody {
+  const TetMesh* mesh = nullptr;
+  Material material;
+  Volumetric volumetric = Volumetric::mean;
+  SparseMatrix stiffness;                          // 3n × 3n, N/mm
+  std::vector<Eigen::VectorXd> cavity_gradients;   // per cavity: a_c (3n), ΔV_c = a_c·u
+};
+LinearBody make_linear_body(const TetMesh& mesh, const Material& material, Volumetric volumetric);
+
+// K restricted to the free DOFs and factorised once; solves any number of load cases with
+// the same constrained DOF set. Keeps the invariant "factor matches the DOF split".
+class ConstrainedSystem {
+ public:
+  // constrained_dofs: DOF indices whose displacement is prescribed (any order, unique).
+  ConstrainedSystem(const SparseMatrix& stiffness, const std::vector<int>& constrained_dofs);
+  // Displacements u (3n × k) for loads f (3n × k, N) and prescribed values taken from the
+  // constrained rows of u_prescribed (3n × k, mm; other rows ignored).
+  Eigen::MatrixXd solve(const Eigen::MatrixXd& f_N, const Eigen::MatrixXd& u_prescribed_mm) const;
+  double factorization_seconds() const { return factor_seconds_; }
+
+ private:
+  const SparseMatrix* stiffness_;
+  std::vector<int> free_index_;  // 3n: index among free DOFs, or -1 when constrained
+  std::vector<int> free_dofs_;
+  SparseMatrix coupling_;        // K_free,constrained (n_free × 3n, constrained columns only nonzero)
+  SparseSpdSolver solver_;
+  double factor_seconds_ = 0;
+};
+
+// DOFs of the fixed bottom face (all three components).
+std::vector<int> bottom_dofs(const TetMesh& mesh);
+
+// Touch-surface nodes within radius_mm (plus a round-off tolerance) of center in the xy-plane.
+std::vector<int> nodes_under_punch(const TetMesh& mesh, const Vec2& center_mm, double radius_mm);
+
+// Volume changes (µL) of every cavity for displacement u (3n).
+std::vector<double> cavity_volume_changes(const LinearBody& body, const Eigen::VectorXd& u_mm);
+
+struct PressurizeResult {
+  std::vector<double> volume_change_uL;  // per cavity
+  Eigen::VectorXd displacement_mm;       // 3n
+};
+// Pressure (MPa; 1 kPa = 1e-3 MPa) inside one cavity, bottom fixed.
+PressurizeResult pressurize(const LinearBody& body, int cavity, double pressure_MPa);
+
+// How an indentation is driven: the punch face moves down by depth_mm, or presses with force_N.
+struct IndentControl {
+  enum class Kind { depth, force };
+  Kind kind = Kind::depth;
+  double value = 0;  // mm or N, >= 0
+};
+struct IndentResult {
+  double depth_mm = 0;
+  double force_N = 0;                    // positive when pressing
+  std::vector<double> volume_change_uL;  // per cavity, negative when a cavity shrinks
+  double contact_area_mm2 = 0;           // punch face area over the body
+  int contact_nodes = 0;
+  Eigen::VectorXd displacement_mm;       // 3n
+};
+// Rigid frictionless flat punch of radius_mm centred at center_mm on the touch surface
+// (linear model: the contact set is the footprint, the surface under it moves down by
+// the depth, tangential motion is free), bottom fixed. Refactorises K: one solve per call.
+IndentResult indent_flat_punch(const LinearBody& body, const Vec2& center_mm, double radius_mm, const IndentControl& control);
+
+}  // namespace cavsim

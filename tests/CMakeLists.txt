@@ -1,0 +1,12 @@
+file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
+add_executable(cavsim_tests ${TEST_SOURCES})
+target_link_libraries(cavsim_tests PRIVATE cavsim::designer Catch2::Catch2WithMain)
+target_compile_definitions(cavsim_tests PRIVATE
+  CAVSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}" CAVSIM_BINARY="$<TARGET_FILE:cavsim>")
+set_target_properties(cavsim_tests PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+add_dependencies(cavsim_tests cavsim)
+
+# Fast tests (everything not tagged [slow]) and the slow reference/convergence tests.
+add_test(NAME fast COMMAND cavsim_tests "~[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+add_test(NAME slow COMMAND cavsim_tests "[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(fast slow PROPERTIES ENVIRONMENT "CAVSIM_CACHE_DIR=${PROJECT_BINARY_DIR}/mesh-cache")
