@@ -26,92 +26,130 @@ ElasticConstants elastic_constants(const Material& m) {
 
 namespace {
 
-// Physical shape-function gradients at every quadrature point of one element, with the
-// integration weights w·det J folded in.
-struct ElementGradients {
-  std::vector<Eigen::MatrixXd> g;  // per point: n_el × 3
-  std::vector<double> weight;      // per point: w · det J (mm³)
-  double volume = 0;
+// Reference gradients of the shape functions at the quadrature points of an N-node tet:
+// the one-point rule for straight P1 elements (constant gradients), the 4-point rule for
+// P2 (the gradients are linear, their products quadratic).
+template <int N>
+struct ReferenceElement {
+  static constexpr int order = N == 4 ? 1 : 2;
+  TetQuadrature quad = tet_quadrature(order);
+  std::vector<Eigen::Matrix<double, N, 3>> dn;
+  ReferenceElement() {
+    for (int p = 0; p < quad.points.cols(); ++p) dn.push_back(tet_shape_gradients(order, quad.points.col(p)));
+  }
+  static const ReferenceElement& get() {
+    static const ReferenceElement element;
+    return element;
+  }
 };
 
-const std::vector<Eigen::MatrixXd>& reference_gradients(int order, const TetQuadrature& quad) {
-  static const std::vector<Eigen::MatrixXd> by_order[2] = {
-      {tet_shape_gradients(1, tet_quadrature(1).points.col(0))},
-      [] {
-        std::vector<Eigen::MatrixXd> g;
-        const TetQuadrature q = tet_quadrature(2);
-        for (int p = 0; p < q.points.cols(); ++p) g.push_back(tet_shape_gradients(2, q.points.col(p)));
-        return g;
-      }()};
-  return by_order[order - 1];
-}
+template <int N>
+using ElementMatrix = Eigen::Matrix<double, 3 * N, 3 * N>;
 
-ElementGradients element_gradients(const TetMesh& mesh, int t) {
-  // Degree 1 suffices for straight P1 elements; P2 needs the 4-point rule (the gradients
-  // are linear, their products quadratic).
-  static const TetQuadrature quad_by_order[2] = {tet_quadrature(1), tet_quadrature(2)};
-  const TetQuadrature& quad = quad_by_order[mesh.order - 1];
-  const std::vector<Eigen::MatrixXd>& dn = reference_gradients(mesh.order, quad);
-  const int n = mesh.nodes_per_tet();
-  Eigen::Matrix3Xd x(3, n);
-  for (int a = 0; a < n; ++a) x.col(a) = mesh.nodes_mm.col(mesh.tets(a, t));
-  ElementGradients out;
-  for (int p = 0; p < quad.points.cols(); ++p) {
-    const Eigen::Matrix3d jac = x * dn[p];  // ∂x/∂ξ
+template <int N>
+void fixed_element_stiffness(const TetMesh& mesh, int t, const ElasticConstants& c, Volumetric volumetric, ElementMatrix<N>& k) {
+  const ReferenceElement<N>& ref = ReferenceElement<N>::get();
+  Eigen::Matrix<double, 3, N> x;
+  for (int a = 0; a < N; ++a) x.col(a) = mesh.nodes_mm.col(mesh.tets(a, t));
+  // K_ab,ij = ∫ μ δ_ij g_a·g_b + μ g_a,j g_b,i + λ' g_a,i g_b,j   (+ κ V b̄_a,i b̄_b,j)
+  // with λ' = λ for the full element and λ' = -2μ/3 when the volumetric part is taken on
+  // the element mean dilatation (P1 has a constant dilatation: the two coincide).
+  const bool mean = volumetric == Volumetric::mean && N == 10;
+  const double lambda_point = mean ? -2.0 * c.mu / 3.0 : c.lambda;
+  k.setZero();
+  Eigen::Matrix<double, N, 3> mean_gradient = Eigen::Matrix<double, N, 3>::Zero();
+  double volume = 0;
+  for (size_t p = 0; p < ref.dn.size(); ++p) {
+    const Eigen::Matrix3d jac = x * ref.dn[p];  // ∂x/∂ξ
     const double det = jac.determinant();
     if (!(det > 0)) throw NumericalError("element " + std::to_string(t) + " is inverted or degenerate (det J = " + std::to_string(det) + ")");
-    out.g.push_back(dn[p] * jac.inverse());
-    out.weight.push_back(quad.weights[p] * det);
-    out.volume += out.weight.back();
+    const Eigen::Matrix<double, N, 3> g = ref.dn[p] * jac.inverse();
+    const double w = ref.quad.weights[p] * det;
+    const Eigen::Matrix<double, N, N> gg = w * c.mu * g * g.transpose();
+    for (int b = 0; b < N; ++b)
+      for (int a = 0; a < N; ++a) {
+        const Eigen::Matrix3d outer = w * (c.mu * g.row(b).transpose() * g.row(a) + lambda_point * g.row(a).transpose() * g.row(b));
+        k.template block<3, 3>(3 * a, 3 * b) += outer + gg(a, b) * Eigen::Matrix3d::Identity();
+      }
+    mean_gradient += w * g;
+    volume += w;
   }
-  return out;
+  if (mean) {
+    Eigen::Matrix<double, 3 * N, 1> bbar;
+    for (int a = 0; a < N; ++a) bbar.template segment<3>(3 * a) = mean_gradient.row(a).transpose() / volume;
+    k += c.kappa * volume * bbar * bbar.transpose();
+  }
+}
+
+// Node adjacency lists (sorted, self included): the block pattern of K.
+std::vector<std::vector<int>> node_neighbours(const TetMesh& mesh) {
+  const int n_el = mesh.nodes_per_tet();
+  std::vector<std::vector<int>> neighbours(mesh.node_count());
+  for (int t = 0; t < mesh.tet_count(); ++t)
+    for (int a = 0; a < n_el; ++a)
+      for (int b = 0; b < n_el; ++b) neighbours[mesh.tets(b, t)].push_back(mesh.tets(a, t));
+  for (auto& list : neighbours) {
+    std::sort(list.begin(), list.end());
+    list.erase(std::unique(list.begin(), list.end()), list.end());
+  }
+  return neighbours;
+}
+
+template <int N>
+void scatter_all(const TetMesh& mesh, const ElasticConstants& c, Volumetric volumetric, const std::vector<std::vector<int>>& neighbours,
+                 const std::vector<int>& col_start, double* values) {
+  std::string failure;
+#pragma omp parallel
+  {
+    ElementMatrix<N> ke;
+#pragma omp for schedule(dynamic, 256)
+    for (int t = 0; t < mesh.tet_count(); ++t) {
+      try {
+        fixed_element_stiffness<N>(mesh, t, c, volumetric, ke);
+      } catch (const NumericalError& e) {
+#pragma omp critical
+        failure = e.what();
+        continue;
+      }
+      for (int b = 0; b < N; ++b) {
+        const int nb = mesh.tets(b, t);
+        const auto& rows = neighbours[nb];
+        for (int a = 0; a < N; ++a) {
+          const int offset = 3 * static_cast<int>(std::lower_bound(rows.begin(), rows.end(), mesh.tets(a, t)) - rows.begin());
+          for (int j = 0; j < 3; ++j) {
+            double* column = values + col_start[3 * nb + j] + offset;
+            for (int i = 0; i < 3; ++i) {
+#pragma omp atomic
+              column[i] += ke(3 * a + i, 3 * b + j);
+            }
+          }
+        }
+      }
+    }
+  }
+  if (!failure.empty()) throw NumericalError("assembly: " + failure);
 }
 
 }  // namespace
 
 Eigen::MatrixXd element_stiffness(const TetMesh& mesh, int t, const ElasticConstants& c, Volumetric volumetric) {
-  const int n = mesh.nodes_per_tet();
-  const ElementGradients eg = element_gradients(mesh, t);
-  // K_ab,ij = ∫ μ δ_ij g_a·g_b + μ g_a,j g_b,i + λ' g_a,i g_b,j   (+ κ V b̄_a,i b̄_b,j)
-  // with λ' = λ for the full element and λ' = -2μ/3 when the volumetric part is taken on
-  // the element mean dilatation.
-  const bool mean = volumetric == Volumetric::mean && mesh.order == 2;
-  const double lambda_point = mean ? -2.0 * c.mu / 3.0 : c.lambda;
-  Eigen::MatrixXd k = Eigen::MatrixXd::Zero(3 * n, 3 * n);
-  Eigen::MatrixXd mean_gradient = Eigen::MatrixXd::Zero(n, 3);
-  for (size_t p = 0; p < eg.g.size(); ++p) {
-    const Eigen::MatrixXd& g = eg.g[p];
-    const double w = eg.weight[p];
-    const Eigen::MatrixXd gg = g * g.transpose();
-    for (int b = 0; b < n; ++b)
-      for (int a = 0; a < n; ++a) {
-        const Eigen::Matrix3d block = c.mu * w * (gg(a, b) * Eigen::Matrix3d::Identity() + g.row(b).transpose() * g.row(a)) +
-                                      lambda_point * w * g.row(a).transpose() * g.row(b);
-        k.block<3, 3>(3 * a, 3 * b) += block;
-      }
-    mean_gradient += w * g;
+  if (mesh.order == 1) {
+    ElementMatrix<4> k;
+    fixed_element_stiffness<4>(mesh, t, c, volumetric, k);
+    return k;
   }
-  if (mean) {
-    const Eigen::VectorXd bbar = Eigen::Map<const Eigen::VectorXd>(Eigen::MatrixXd(mean_gradient.transpose()).data(), 3 * n) / eg.volume;
-    k += c.kappa * eg.volume * bbar * bbar.transpose();
-  }
+  ElementMatrix<10> k;
+  fixed_element_stiffness<10>(mesh, t, c, volumetric, k);
   return k;
 }
 
 SparseMatrix assemble_stiffness(const TetMesh& mesh, const Material& material, Volumetric volumetric) {
-  const int n_nodes = mesh.node_count(), n_el = mesh.nodes_per_tet();
-  // Node adjacency gives the pattern; every 3×3 node block is dense.
-  std::vector<std::vector<int>> neighbours(n_nodes);
-  for (int t = 0; t < mesh.tet_count(); ++t)
-    for (int a = 0; a < n_el; ++a)
-      for (int b = 0; b < n_el; ++b) neighbours[mesh.tets(b, t)].push_back(mesh.tets(a, t));
+  const int n_nodes = mesh.node_count();
+  const std::vector<std::vector<int>> neighbours = node_neighbours(mesh);
+  // Every 3×3 node block is stored dense; rows within a column are sorted by node.
   std::vector<int> col_start(3 * n_nodes + 1, 0);
-  for (int node = 0; node < n_nodes; ++node) {
-    auto& list = neighbours[node];
-    std::sort(list.begin(), list.end());
-    list.erase(std::unique(list.begin(), list.end()), list.end());
-    for (int j = 0; j < 3; ++j) col_start[3 * node + j + 1] = col_start[3 * node + j] + 3 * static_cast<int>(list.size());
-  }
+  for (int node = 0; node < n_nodes; ++node)
+    for (int j = 0; j < 3; ++j) col_start[3 * node + j + 1] = col_start[3 * node + j] + 3 * static_cast<int>(neighbours[node].size());
   SparseMatrix k(3 * n_nodes, 3 * n_nodes);
   k.resizeNonZeros(col_start.back());
   std::copy(col_start.begin(), col_start.end(), k.outerIndexPtr());
@@ -121,35 +159,12 @@ SparseMatrix assemble_stiffness(const TetMesh& mesh, const Material& material, V
       for (int row_node : neighbours[node])
         for (int i = 0; i < 3; ++i) k.innerIndexPtr()[pos++] = 3 * row_node + i;
     }
-  double* values = k.valuePtr();
-  std::fill(values, values + k.nonZeros(), 0.0);
-
+  std::fill(k.valuePtr(), k.valuePtr() + k.nonZeros(), 0.0);
   const ElasticConstants c = elastic_constants(material);
-  std::string failure;
-#pragma omp parallel for schedule(dynamic, 256)
-  for (int t = 0; t < mesh.tet_count(); ++t) {
-    Eigen::MatrixXd ke;
-    try {
-      ke = element_stiffness(mesh, t, c, volumetric);
-    } catch (const NumericalError& e) {
-#pragma omp critical
-      failure = e.what();
-      continue;
-    }
-    for (int b = 0; b < n_el; ++b) {
-      const int nb = mesh.tets(b, t);
-      const auto& rows = neighbours[nb];
-      for (int a = 0; a < n_el; ++a) {
-        const int offset = 3 * static_cast<int>(std::lower_bound(rows.begin(), rows.end(), mesh.tets(a, t)) - rows.begin());
-        for (int j = 0; j < 3; ++j)
-          for (int i = 0; i < 3; ++i) {
-#pragma omp atomic
-            values[col_start[3 * nb + j] + offset + i] += ke(3 * a + i, 3 * b + j);
-          }
-      }
-    }
-  }
-  if (!failure.empty()) throw NumericalError("assembly: " + failure);
+  if (mesh.order == 1)
+    scatter_all<4>(mesh, c, volumetric, neighbours, col_start, k.valuePtr());
+  else
+    scatter_all<10>(mesh, c, volumetric, neighbours, col_start, k.valuePtr());
   return k;
 }
 

@@ -28,37 +28,47 @@ ConstrainedSystem::ConstrainedSystem(const SparseMatrix& k, const std::vector<in
       free_index_[dof] = static_cast<int>(free_dofs_.size());
       free_dofs_.push_back(dof);
     }
+  // Lower triangle of K_ff by filtering K's columns: free_index_ is increasing, so the row
+  // order inside each column survives and no sort is needed.
   const int n_free = static_cast<int>(free_dofs_.size());
-  std::vector<Eigen::Triplet<double>> kff, kfc;
-  kff.reserve(k.nonZeros());
-  for (int col = 0; col < n; ++col)
+  std::vector<int> outer(n_free + 1, 0);
+  std::vector<int> inner;
+  std::vector<double> values;
+  inner.reserve(k.nonZeros() / 2 + n);
+  values.reserve(k.nonZeros() / 2 + n);
+  std::vector<int> node_of_free(n_free);
+  for (int f = 0; f < n_free; ++f) {
+    const int col = free_dofs_[f];
+    node_of_free[f] = col / 3;
     for (SparseMatrix::InnerIterator it(k, col); it; ++it) {
       const int r = free_index_[it.row()];
-      if (r < 0) continue;
-      if (free_index_[col] >= 0)
-        kff.emplace_back(r, free_index_[col], it.value());
-      else
-        kfc.emplace_back(r, col, it.value());
+      if (r < f) continue;  // constrained rows are -1, upper-triangle rows < f
+      inner.push_back(r);
+      values.push_back(it.value());
     }
-  SparseMatrix reduced(n_free, n_free);
-  reduced.setFromTriplets(kff.begin(), kff.end());
-  coupling_.resize(n_free, n);
-  coupling_.setFromTriplets(kfc.begin(), kfc.end());
+    outer[f + 1] = static_cast<int>(inner.size());
+  }
+  const SparseMatrix reduced = Eigen::Map<const SparseMatrix>(n_free, n_free, static_cast<int>(inner.size()), outer.data(), inner.data(), values.data());
   const auto start = std::chrono::steady_clock::now();
-  solver_.compute(reduced);
+  solver_.analyze_pattern(reduced, node_of_free);
+  solver_.factorize(reduced);
   factor_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
 
 Eigen::MatrixXd ConstrainedSystem::solve(const Eigen::MatrixXd& f, const Eigen::MatrixXd& u_prescribed) const {
-  const int n = static_cast<int>(stiffness_->rows()), k = static_cast<int>(f.cols());
-  Eigen::MatrixXd prescribed = Eigen::MatrixXd::Zero(n, k);
-  for (int dof = 0; dof < n; ++dof)
-    if (free_index_[dof] < 0) prescribed.row(dof) = u_prescribed.row(dof);
-  Eigen::MatrixXd rhs(free_dofs_.size(), k);
+  const SparseMatrix& k = *stiffness_;
+  const int n = static_cast<int>(k.rows()), cases = static_cast<int>(f.cols());
+  Eigen::MatrixXd rhs(free_dofs_.size(), cases);
   for (size_t i = 0; i < free_dofs_.size(); ++i) rhs.row(i) = f.row(free_dofs_[i]);
-  rhs -= coupling_ * prescribed;
+  Eigen::MatrixXd u = Eigen::MatrixXd::Zero(n, cases);
+  // Move the prescribed displacements to the right-hand side: rhs -= K_fc u_c.
+  for (int col = 0; col < n; ++col) {
+    if (free_index_[col] >= 0 || u_prescribed.row(col).isZero(0)) continue;
+    u.row(col) = u_prescribed.row(col);
+    for (SparseMatrix::InnerIterator it(k, col); it; ++it)
+      if (free_index_[it.row()] >= 0) rhs.row(free_index_[it.row()]) -= it.value() * u_prescribed.row(col);
+  }
   const Eigen::MatrixXd free_u = solver_.solve(rhs);
-  Eigen::MatrixXd u = prescribed;
   for (size_t i = 0; i < free_dofs_.size(); ++i) u.row(free_dofs_[i]) = free_u.row(i);
   return u;
 }

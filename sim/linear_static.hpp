@@ -36,7 +36,6 @@ class ConstrainedSystem {
   const SparseMatrix* stiffness_;
   std::vector<int> free_index_;  // 3n: index among free DOFs, or -1 when constrained
   std::vector<int> free_dofs_;
-  SparseMatrix coupling_;        // K_free,constrained (n_free × 3n, constrained columns only nonzero)
   SparseSpdSolver solver_;
   double factor_seconds_ = 0;
 };

@@ -1,9 +1,11 @@
 #pragma once
 // The sparse symmetric positive-definite solver interface (factor once, solve many).
-// CHOLMOD (supernodal Cholesky) is the backend; it stays behind this interface.
+// CHOLMOD (supernodal Cholesky, METIS ordering) is the backend; it stays behind this
+// interface, in sim/sparse_solver_cholmod.cpp.
 #include <Eigen/Core>
 #include <Eigen/SparseCore>
 #include <memory>
+#include <vector>
 
 namespace cavsim {
 
@@ -16,17 +18,20 @@ class SparseSpdSolver {
   SparseSpdSolver(SparseSpdSolver&&) noexcept;
   SparseSpdSolver& operator=(SparseSpdSolver&&) noexcept;
 
-  // Fill-reducing ordering and symbolic factorisation of A's pattern (n × n, both
-  // triangles stored; the lower one is used). Reusable for matrices of the same pattern.
-  void analyze_pattern(const SparseMatrix& a);
-  // Numeric factorisation; throws NumericalError when A is not positive definite
-  // (e.g. a body without enough supports).
+  // Fill-reducing ordering and symbolic factorisation of A's pattern (n × n; the lower
+  // triangle is read, the upper ignored). group_of_row (size n, optional) names rows that
+  // share one sparsity pattern, e.g. the DOFs of one mesh node: the ordering is computed on
+  // the compressed graph of groups, which is several times cheaper and as good.
+  void analyze_pattern(const SparseMatrix& a, const std::vector<int>& group_of_row = {});
+  // Numeric factorisation of a matrix with the analysed pattern; throws NumericalError
+  // when A is not positive definite (e.g. a body without enough supports).
   void factorize(const SparseMatrix& a);
-  // analyze_pattern + factorize.
-  void compute(const SparseMatrix& a);
   // Solves A X = B for n × k right-hand sides B.
   Eigen::MatrixXd solve(const Eigen::MatrixXd& b) const;
   int size() const { return size_; }
+  // Floating-point operations of the last factorisation and nonzeros of the factor.
+  double factor_flops() const;
+  double factor_nonzeros() const;
 
  private:
   struct Backend;

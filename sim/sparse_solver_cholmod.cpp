@@ -1,5 +1,7 @@
-// CHOLMOD backend of SparseSpdSolver, through Eigen's CholmodSupport module.
-#include <Eigen/CholmodSupport>
+// CHOLMOD backend of SparseSpdSolver: the only file that includes cholmod.h.
+#include <cholmod.h>
+
+#include <algorithm>
 
 #include "layouts/errors.hpp"
 #include "sim/sparse_solver.hpp"
@@ -7,35 +9,120 @@
 namespace cavsim {
 
 struct SparseSpdSolver::Backend {
-  Eigen::CholmodSupernodalLLT<SparseMatrix, Eigen::Lower> llt;
+  cholmod_common common;
+  cholmod_factor* factor = nullptr;
+  Backend() {
+    cholmod_start(&common);
+    common.supernodal = CHOLMOD_SUPERNODAL;
+    common.print = 0;
+  }
+  ~Backend() {
+    if (factor) cholmod_free_factor(&factor, &common);
+    cholmod_finish(&common);
+  }
 };
+
+namespace {
+
+// A non-owning CHOLMOD view of the lower triangle of an Eigen matrix (stype = -1).
+cholmod_sparse view_lower(const SparseMatrix& a) {
+  cholmod_sparse s{};
+  s.nrow = static_cast<size_t>(a.rows());
+  s.ncol = static_cast<size_t>(a.cols());
+  s.nzmax = static_cast<size_t>(a.nonZeros());
+  s.p = const_cast<int*>(a.outerIndexPtr());
+  s.i = const_cast<int*>(a.innerIndexPtr());
+  s.x = const_cast<double*>(a.valuePtr());
+  s.stype = -1;
+  s.itype = CHOLMOD_INT;
+  s.xtype = CHOLMOD_REAL;
+  s.dtype = CHOLMOD_DOUBLE;
+  s.sorted = 1;
+  s.packed = 1;
+  return s;
+}
+
+// Nested-dissection order of the groups' graph, expanded to rows (group members stay together).
+std::vector<int> grouped_ordering(const SparseMatrix& a, const std::vector<int>& group_of_row, cholmod_common* common) {
+  const int n_groups = *std::max_element(group_of_row.begin(), group_of_row.end()) + 1;
+  std::vector<std::vector<int>> members(n_groups), adjacent(n_groups);
+  for (int row = 0; row < a.rows(); ++row) members[group_of_row[row]].push_back(row);
+  for (int col = 0; col < a.outerSize(); ++col)
+    for (SparseMatrix::InnerIterator it(a, col); it; ++it) {
+      const int gi = group_of_row[it.row()], gj = group_of_row[col];
+      if (gi >= gj) adjacent[gj].push_back(gi);
+    }
+  SparseMatrix graph(n_groups, n_groups);
+  std::vector<Eigen::Triplet<double>> entries;
+  for (int g = 0; g < n_groups; ++g) {
+    auto& list = adjacent[g];
+    std::sort(list.begin(), list.end());
+    list.erase(std::unique(list.begin(), list.end()), list.end());
+    for (int other : list) entries.emplace_back(other, g, 1.0);
+  }
+  graph.setFromTriplets(entries.begin(), entries.end());
+  cholmod_sparse view = view_lower(graph);
+  std::vector<int> group_perm(n_groups);
+  if (!cholmod_metis(&view, nullptr, 0, 1, group_perm.data(), common)) throw NumericalError("solver: METIS ordering failed");
+  std::vector<int> perm;
+  perm.reserve(a.rows());
+  for (int g : group_perm) perm.insert(perm.end(), members[g].begin(), members[g].end());
+  return perm;
+}
+
+}  // namespace
 
 SparseSpdSolver::SparseSpdSolver() : backend_(std::make_unique<Backend>()) {}
 SparseSpdSolver::~SparseSpdSolver() = default;
 SparseSpdSolver::SparseSpdSolver(SparseSpdSolver&&) noexcept = default;
 SparseSpdSolver& SparseSpdSolver::operator=(SparseSpdSolver&&) noexcept = default;
 
-void SparseSpdSolver::analyze_pattern(const SparseMatrix& a) {
+void SparseSpdSolver::analyze_pattern(const SparseMatrix& a, const std::vector<int>& group_of_row) {
+  cholmod_common* common = &backend_->common;
   size_ = static_cast<int>(a.rows());
-  backend_->llt.analyzePattern(a);
-  if (backend_->llt.info() != Eigen::Success) throw NumericalError("solver: CHOLMOD could not analyse the stiffness pattern");
+  if (backend_->factor) cholmod_free_factor(&backend_->factor, common);
+  cholmod_sparse view = view_lower(a);
+  if (!group_of_row.empty() && size_ > 0) {
+    std::vector<int> perm = grouped_ordering(a, group_of_row, common);
+    common->nmethods = 1;
+    common->method[0].ordering = CHOLMOD_GIVEN;
+    backend_->factor = cholmod_analyze_p(&view, perm.data(), nullptr, 0, common);
+  } else {
+    common->nmethods = 1;
+    common->method[0].ordering = CHOLMOD_METIS;
+    backend_->factor = cholmod_analyze(&view, common);
+  }
+  if (!backend_->factor || common->status < CHOLMOD_OK) throw NumericalError("solver: CHOLMOD could not analyse the stiffness pattern");
 }
 
 void SparseSpdSolver::factorize(const SparseMatrix& a) {
-  backend_->llt.factorize(a);
-  if (backend_->llt.info() != Eigen::Success)
+  cholmod_common* common = &backend_->common;
+  cholmod_sparse view = view_lower(a);
+  cholmod_factorize(&view, backend_->factor, common);
+  if (common->status == CHOLMOD_NOT_POSDEF)
     throw NumericalError("solver: the stiffness matrix is not positive definite (singular or unsupported body, or inverted elements)");
-}
-
-void SparseSpdSolver::compute(const SparseMatrix& a) {
-  analyze_pattern(a);
-  factorize(a);
+  if (common->status < CHOLMOD_OK) throw NumericalError("solver: CHOLMOD factorisation failed (status " + std::to_string(common->status) + ")");
 }
 
 Eigen::MatrixXd SparseSpdSolver::solve(const Eigen::MatrixXd& b) const {
-  Eigen::MatrixXd x = backend_->llt.solve(b);
-  if (!x.allFinite()) throw NumericalError("solver: the solution is not finite (ill-conditioned stiffness)");
-  return x;
+  cholmod_common* common = &backend_->common;
+  cholmod_dense rhs{};
+  rhs.nrow = static_cast<size_t>(b.rows());
+  rhs.ncol = static_cast<size_t>(b.cols());
+  rhs.nzmax = rhs.d = rhs.nrow;
+  rhs.nzmax *= rhs.ncol;
+  rhs.x = const_cast<double*>(b.data());
+  rhs.xtype = CHOLMOD_REAL;
+  rhs.dtype = CHOLMOD_DOUBLE;
+  cholmod_dense* x = cholmod_solve(CHOLMOD_A, backend_->factor, &rhs, common);
+  if (!x) throw NumericalError("solver: CHOLMOD solve failed");
+  Eigen::MatrixXd out = Eigen::Map<Eigen::MatrixXd>(static_cast<double*>(x->x), b.rows(), b.cols());
+  cholmod_free_dense(&x, common);
+  if (!out.allFinite()) throw NumericalError("solver: the solution is not finite (ill-conditioned stiffness)");
+  return out;
 }
+
+double SparseSpdSolver::factor_flops() const { return backend_->common.fl; }
+double SparseSpdSolver::factor_nonzeros() const { return backend_->common.lnz; }
 
 }  // namespace cavsim
