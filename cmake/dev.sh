@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# Set-up and entry points for a fresh Debian 12 machine.
+#   cmake/dev.sh run    install what is missing, build (Release), run the main job on the pad
+#   cmake/dev.sh test   install what is missing, build (Release), run the whole test suite
+#   cmake/dev.sh build  install and build only
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PACKAGES=(cmake g++ ninja-build pkg-config
+  libeigen3-dev libsuitesparse-dev libopenblas0-pthread libgmsh-dev
+  libtomlplusplus-dev libcli11-dev nlohmann-json3-dev catch2 calculix-ccx)
+
+install_missing() {
+  local missing=()
+  for p in "${PACKAGES[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+  [ ${#missing[@]} -eq 0 ] && return
+  local sudo=""
+  [ "$(id -u)" -ne 0 ] && sudo="sudo"
+  echo "installing: ${missing[*]}" >&2
+  $sudo apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >&2
+}
+
+build() {
+  cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release >/dev/null
+  cmake --build build -j 2
+}
+
+install_missing
+build
+case "${1:-build}" in
+  run)
+    out=out/pad-indent.json
+    ./build/cavsim indent layouts/pad.toml --at 8,26.5 --depth 1 --result "$out"
+    echo "output: $(pwd)/$out"
+    ;;
+  test)
+    cd build && ctest --output-on-failure
+    ;;
+  build) ;;
+  *) echo "usage: cmake/dev.sh [run|test|build]" >&2; exit 2 ;;
+esac
