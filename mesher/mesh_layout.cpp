@@ -212,18 +212,25 @@ void build_patches(TetMesh& mesh, const std::vector<std::vector<int>>& corner_tr
 TetMesh extract_mesh(const Layout& layout, int order, const SurfaceClasses& classes) {
   TetMesh mesh;
   mesh.order = order;
-  std::vector<std::size_t> node_tags;
-  std::vector<double> coords, param;
-  gmsh::model::mesh::getNodes(node_tags, coords, param, -1, -1, false, false);
-  std::unordered_map<std::size_t, int> index_of;
-  mesh.nodes_mm.resize(3, static_cast<int>(node_tags.size()));
-  for (size_t i = 0; i < node_tags.size(); ++i) {
-    index_of[node_tags[i]] = static_cast<int>(i);
-    mesh.nodes_mm.col(static_cast<int>(i)) << coords[3 * i], coords[3 * i + 1], coords[3 * i + 2];
-  }
   const int per_tet = order == 1 ? 4 : 10, tet_type = order == 1 ? 4 : 11, tri_type = order == 1 ? 2 : 9;
   std::vector<std::size_t> element_tags, element_nodes;
   gmsh::model::mesh::getElementsByType(tet_type, element_tags, element_nodes);
+  // Keep only nodes that belong to a tet: construction points (e.g. the points a spline
+  // passes through) get mesh nodes of their own but no stiffness.
+  std::unordered_map<std::size_t, int> index_of;
+  for (std::size_t tag : element_nodes) index_of.emplace(tag, -1);
+  std::vector<std::size_t> node_tags;
+  std::vector<double> coords, param;
+  gmsh::model::mesh::getNodes(node_tags, coords, param, -1, -1, false, false);
+  mesh.nodes_mm.resize(3, static_cast<int>(index_of.size()));
+  int next = 0;
+  for (size_t i = 0; i < node_tags.size(); ++i) {
+    const auto it = index_of.find(node_tags[i]);
+    if (it == index_of.end() || it->second >= 0) continue;
+    it->second = next;
+    mesh.nodes_mm.col(next++) << coords[3 * i], coords[3 * i + 1], coords[3 * i + 2];
+  }
+  if (next != mesh.nodes_mm.cols()) throw NumericalError("mesher: gmsh returned tets with unknown nodes");
   mesh.tets.resize(per_tet, static_cast<int>(element_tags.size()));
   for (size_t i = 0; i < element_nodes.size(); ++i) mesh.tets(static_cast<int>(i % per_tet), static_cast<int>(i / per_tet)) = index_of.at(element_nodes[i]);
 
@@ -254,11 +261,12 @@ TetMesh extract_mesh(const Layout& layout, int order, const SurfaceClasses& clas
   patches.push_back(&mesh.touch_surface);
   build_patches(mesh, per_patch, into_solid, patches);
 
-  std::vector<bool> is_bottom(node_tags.size(), false);
+  std::vector<bool> is_bottom(mesh.node_count(), false);
   for (int s : classes.bottom) {
     std::vector<std::size_t> tags;
     gmsh::model::mesh::getNodes(tags, coords, param, 2, s, true, false);
-    for (std::size_t tag : tags) is_bottom[index_of.at(tag)] = true;
+    for (std::size_t tag : tags)
+      if (const auto it = index_of.find(tag); it != index_of.end()) is_bottom[it->second] = true;
   }
   for (size_t i = 0; i < is_bottom.size(); ++i)
     if (is_bottom[i]) mesh.bottom_nodes.push_back(static_cast<int>(i));

@@ -76,7 +76,7 @@ std::string mesh_request_text(const MeshRequest& request) {
   auto vec = [&](const auto& v) {
     for (double x : v) out << ' ' << x;
   };
-  out << "cavsim-mesh-v1 gmsh-4.8\nbody " << static_cast<int>(l.body.shape);
+  out << "cavsim-mesh-v2 gmsh-4.8\nbody " << static_cast<int>(l.body.shape);
   vec(l.body.size_mm);
   out << " curve " << static_cast<int>(l.body.curve) << " thickness " << l.body.thickness_mm << " points";
   for (const Vec2& p : l.body.points_mm) vec(p);

@@ -1,0 +1,102 @@
+// The mesher: geometry of the meshed cavities and surfaces against closed forms, the
+// tet10 node convention, and the cache.
+#include <catch2/catch.hpp>
+#include <set>
+
+#include "sim/cavity_volume.hpp"
+#include "test_support.hpp"
+
+using namespace cavsim;
+
+namespace {
+double capsule_volume(const Cavity& c) {
+  const Eigen::Vector3d axis = Eigen::Vector3d(c.to_mm[0], c.to_mm[1], c.to_mm[2]) - Eigen::Vector3d(c.from_mm[0], c.from_mm[1], c.from_mm[2]);
+  return test::kPi * c.radius_mm * c.radius_mm * (axis.norm() + 4.0 / 3.0 * c.radius_mm);
+}
+// Σ n dA over a patch: zero for a closed surface.
+Eigen::Vector3d area_vector(const TetMesh& mesh, const SurfacePatch& patch) {
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  for (int t = 0; t < patch.triangles.cols(); ++t) {
+    const Eigen::Vector3d a = mesh.nodes_mm.col(patch.triangles(0, t)), b = mesh.nodes_mm.col(patch.triangles(1, t)),
+                          c = mesh.nodes_mm.col(patch.triangles(2, t));
+    sum += 0.5 * (b - a).cross(c - a);
+  }
+  return sum;
+}
+}  // namespace
+
+TEST_CASE("meshed pad and kidney: cavity volumes, closed walls, surfaces and supports", "[mesher]") {
+  const std::string name = GENERATE(std::string("pad"), std::string("kidney"));
+  const Layout layout = load_layout(test::source_path("layouts/" + name + ".toml"));
+  const TetMesh mesh = test::mesh_of(layout);
+  INFO(name << ": " << mesh.node_count() << " nodes");
+  REQUIRE(mesh.cavities.size() == layout.cavities.size());
+  for (size_t c = 0; c < layout.cavities.size(); ++c) {
+    CHECK(mesh.cavities[c].name == layout.cavities[c].name);
+    CHECK(cavity_volume_mm3(mesh, mesh.cavities[c]) == Approx(capsule_volume(layout.cavities[c])).epsilon(2e-3));
+    CHECK(area_vector(mesh, mesh.cavities[c]).norm() < 1e-9 * capsule_volume(layout.cavities[c]));
+  }
+  // The touch surface is the whole top face with outward normal +z.
+  const Eigen::Vector3d top = area_vector(mesh, mesh.touch_surface);
+  double outline_area = 0;
+  const std::vector<Vec2> outline = outline_polygon(layout.body);
+  for (size_t i = 0; i < outline.size(); ++i) {
+    const Vec2& p = outline[i];
+    const Vec2& q = outline[(i + 1) % outline.size()];
+    outline_area += 0.5 * (p[0] * q[1] - q[0] * p[1]);
+  }
+  CHECK(top.z() == Approx(outline_area).epsilon(name == "pad" ? 1e-12 : 2e-3));
+  CHECK(std::abs(top.x()) + std::abs(top.y()) < 1e-9 * outline_area);
+
+  std::set<int> used(mesh.tets.data(), mesh.tets.data() + mesh.tets.size());
+  CHECK(static_cast<int>(used.size()) == mesh.node_count());
+  REQUIRE(!mesh.bottom_nodes.empty());
+  for (int v : mesh.bottom_nodes) CHECK(std::abs(mesh.nodes_mm(2, v)) < 1e-9);
+  CHECK(mesh.quality.inverted_elements == 0);
+  CHECK(mesh.quality.min_jacobian_ratio > 0.2);
+}
+
+TEST_CASE("tet10 mid-edge nodes follow the documented edge order", "[mesher]") {
+  Layout layout = test::block_with_sphere(6, 1, 1.0, 0.45);
+  const TetMesh mesh = test::mesh_of(layout);
+  double worst = 0;
+  for (int t = 0; t < mesh.tet_count(); ++t)
+    for (int e = 0; e < 6; ++e) {
+      const Eigen::Vector3d mid = 0.5 * (mesh.nodes_mm.col(mesh.tets(kTet10Edges[e][0], t)) + mesh.nodes_mm.col(mesh.tets(kTet10Edges[e][1], t)));
+      const double edge = (mesh.nodes_mm.col(mesh.tets(kTet10Edges[e][0], t)) - mesh.nodes_mm.col(mesh.tets(kTet10Edges[e][1], t))).norm();
+      worst = std::max(worst, (mesh.nodes_mm.col(mesh.tets(4 + e, t)) - mid).norm() / edge);
+    }
+  // Straight edges have their node at the midpoint; curved cavity edges bow out a little.
+  // A wrong edge table would put nodes half an edge away.
+  CHECK(worst < 0.1);
+}
+
+TEST_CASE("mesh cache: a repeated request loads the identical mesh without remeshing", "[mesher]") {
+  Layout layout = test::block_with_sphere(8, 1, 1.0, 0.45);
+  layout.mesh.size_mm = 2.5;  // a request no other test makes, so the first call meshes
+  const MeshRequest request{layout, {Footprint{{4, 4}, 2, 0}}};
+  const MeshResult fresh = mesh_layout(request, false);
+  const MeshResult cached = mesh_layout(request);
+  CHECK(cached.from_cache);
+  CHECK(cached.cache_key == fresh.cache_key);
+  CHECK(cached.mesh.nodes_mm == fresh.mesh.nodes_mm);
+  CHECK(cached.mesh.tets == fresh.mesh.tets);
+  CHECK(cached.mesh.cavities[0].triangles == fresh.mesh.cavities[0].triangles);
+  // Material is not part of the mesh: same key.
+  MeshRequest softer = request;
+  softer.layout.material.youngs_modulus_MPa *= 0.5;
+  CHECK(mesh_cache_key(softer) == fresh.cache_key);
+  MeshRequest finer = request;
+  finer.layout.mesh.cavity_size_mm *= 0.9;
+  CHECK(mesh_cache_key(finer) != fresh.cache_key);
+}
+
+TEST_CASE("size field: fine at cavity walls, touch surface and punch rim, graded in between", "[mesher]") {
+  Layout layout = test::block_with_sphere(30, 1, 1.0, 0.45);
+  const MeshRequest request{layout, {Footprint{{10, 10}, 3, 0.2}}};
+  CHECK(mesh_size_at(request, {15, 16, 15}) == Approx(layout.mesh.cavity_size_mm));           // on the sphere
+  CHECK(mesh_size_at(request, {13, 10, 30}) == Approx(0.2));                                  // on the rim
+  CHECK(mesh_size_at(request, {25, 25, 30}) == Approx(layout.mesh.surface_size_mm));          // on the top
+  CHECK(mesh_size_at(request, {15, 15, 0}) == Approx(layout.mesh.size_mm));                   // far away
+  CHECK(mesh_size_at(request, {15, 18, 15}) == Approx(layout.mesh.cavity_size_mm + 0.35 * 2));  // 2 mm off the wall
+}
