@@ -10,3 +10,9 @@ add_dependencies(cavsim_tests cavsim)
 add_test(NAME fast COMMAND cavsim_tests "~[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 add_test(NAME slow COMMAND cavsim_tests "[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(fast slow PROPERTIES ENVIRONMENT "CAVSIM_CACHE_DIR=${PROJECT_BINARY_DIR}/mesh-cache")
+
+# Benchmarks for the README (not run by ctest).
+add_executable(cavsim_bench bench_foundation.cpp)
+target_link_libraries(cavsim_bench PRIVATE cavsim::designer)
+target_compile_definitions(cavsim_bench PRIVATE CAVSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+set_target_properties(cavsim_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

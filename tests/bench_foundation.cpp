@@ -1,0 +1,123 @@
+// Benchmarks of the foundation (not a test): prints Markdown tables for the README.
+//   build/cavsim_bench [pad|sphere|indent|all]
+// Times are wall-clock seconds on this machine; errors are against closed forms or the
+// finest mesh of the series.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include "designer/commands.hpp"
+#include "layouts/layouts.hpp"
+#include "mesher/mesher.hpp"
+#include "sim/linear_static.hpp"
+
+using namespace cavsim;
+using Clock = std::chrono::steady_clock;
+
+namespace {
+
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+constexpr double kPi = 3.14159265358979323846;
+
+struct Timed {
+  double mesh_s, assemble_s, solve_s;
+  int nodes;
+  IndentResult result;
+};
+
+Timed timed_indent(const Layout& layout, const Vec2& at) {
+  const double radius = layout.indenter.diameter_mm / 2;
+  auto t = Clock::now();
+  const MeshResult meshed = mesh_layout(MeshRequest{layout, {Footprint{at, radius, 0}}}, false);
+  const double mesh_s = since(t);
+  t = Clock::now();
+  const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
+  const double assemble_s = since(t);
+  t = Clock::now();
+  IndentResult result = indent_flat_punch(body, at, radius, {IndentControl::Kind::depth, 1.0});
+  return {mesh_s, assemble_s, since(t), meshed.mesh.node_count(), result};
+}
+
+void pad_series() {
+  const Layout base = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
+  std::printf("\n### Default pad: mesh and solve time per mesh size (indent 1 mm over the left cavity at (8, 26.5))\n\n");
+  std::printf("| size scale | nodes | mesh s | assemble s | factor+solve s | force N | dV left uL | dV error vs finest |\n|---|---|---|---|---|---|---|---|\n");
+  const double scales[] = {1.5, 1.0, 0.75, 0.5};
+  std::vector<Timed> runs;
+  for (double s : scales) {
+    Layout layout = base;
+    layout.mesh.size_mm *= s;
+    layout.mesh.cavity_size_mm *= s;
+    layout.mesh.surface_size_mm *= s;
+    runs.push_back(timed_indent(layout, {8, 26.5}));
+  }
+  const double reference = runs.back().result.volume_change_uL[0];
+  for (size_t i = 0; i < runs.size(); ++i)
+    std::printf("| %.2f | %d | %.2f | %.2f | %.2f | %.4f | %.3f | %+.2f %% |\n", scales[i], runs[i].nodes, runs[i].mesh_s, runs[i].assemble_s,
+                runs[i].solve_s, runs[i].result.force_N, runs[i].result.volume_change_uL[0], 100 * (runs[i].result.volume_change_uL[0] / reference - 1));
+}
+
+void sphere_series() {
+  std::printf("\n### Pressurised sphere (a = 1 mm, cube 30 mm, nu = 0.45): error vs run time\n\n");
+  std::printf("| order | element | cavity size / a | nodes | assemble+solve s | dV error | observed order |\n|---|---|---|---|---|---|---|\n");
+  const double nu = 0.45, p = 1e-3, mu = 1 / (2 * (1 + nu));
+  const double expected = kPi * p / mu;
+  for (const auto& [order, volumetric] : {std::make_pair(1, Volumetric::full), std::make_pair(2, Volumetric::full), std::make_pair(2, Volumetric::mean)}) {
+    double previous_error = 0, previous_h = 0;
+    for (double h : {0.6, 0.45, 0.3, 0.2, 0.15}) {
+      if (order == 1 && h < 0.2) continue;  // P1 at 0.15 a is beyond this machine's patience
+      Layout layout;
+      layout.name = "sphere";
+      layout.body.size_mm = {30, 30, 30};
+      layout.material = {1.0, nu};
+      Cavity c;
+      c.name = "s";
+      c.from_mm = c.to_mm = {15, 15, 15};
+      c.radius_mm = 1;
+      layout.cavities = {c};
+      layout.mesh = default_mesh_settings(layout);
+      layout.mesh.order = order;
+      layout.mesh.cavity_size_mm = h;
+      layout.mesh.surface_size_mm = layout.mesh.size_mm;
+      const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, true);
+      const auto t = Clock::now();
+      const LinearBody body = make_linear_body(meshed.mesh, layout.material, volumetric);
+      const double dv = pressurize(body, 0, p).volume_change_uL[0];
+      const double seconds = since(t);
+      const double error = dv / expected - 1;
+      std::string rate = "";
+      if (previous_h > 0) rate = std::to_string(std::log(std::abs(previous_error / error)) / std::log(previous_h / h)).substr(0, 4);
+      std::printf("| %d | %s | %.2f | %d | %.2f | %+.3f %% | %s |\n", order, volumetric == Volumetric::mean ? "mean dilatation" : "full", h, meshed.mesh.node_count(),
+                  seconds, 100 * error, rate.c_str());
+      previous_error = error;
+      previous_h = h;
+    }
+  }
+}
+
+void indent_end_to_end() {
+  std::printf("\n### One indentation of the default pad, end to end (`cavsim indent layouts/pad.toml --at 8,26.5 --depth 1`)\n\n");
+  std::printf("| mesh | wall s | of which mesh s |\n|---|---|---|\n");
+  IndentCommand command;
+  command.layout_path = std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml";
+  command.at_mm = {8, 26.5};
+  command.depth_mm = 1.0;
+  command.mesh.use_cache = false;
+  for (const char* label : {"fresh (no cache)", "cached"}) {
+    const auto t = Clock::now();
+    const nlohmann::json out = run_indent(command);
+    std::printf("| %s | %.2f | %.2f |\n", label, since(t), out["seconds"]["mesh"].get<double>());
+    command.mesh.use_cache = true;
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  const std::string which = argc > 1 ? argv[1] : "all";
+  if (which == "pad" || which == "all") pad_series();
+  if (which == "sphere" || which == "all") sphere_series();
+  if (which == "indent" || which == "all") indent_end_to_end();
+  return 0;
+}
