@@ -6,6 +6,7 @@
 
 #include "layouts/errors.hpp"
 #include "mesher/tet_shape.hpp"
+#include "sim/assembly.hpp"
 
 namespace cavsim {
 
@@ -81,55 +82,6 @@ void fixed_element_stiffness(const TetMesh& mesh, int t, const ElasticConstants&
   }
 }
 
-// Node adjacency lists (sorted, self included): the block pattern of K.
-std::vector<std::vector<int>> node_neighbours(const TetMesh& mesh) {
-  const int n_el = mesh.nodes_per_tet();
-  std::vector<std::vector<int>> neighbours(mesh.node_count());
-  for (int t = 0; t < mesh.tet_count(); ++t)
-    for (int a = 0; a < n_el; ++a)
-      for (int b = 0; b < n_el; ++b) neighbours[mesh.tets(b, t)].push_back(mesh.tets(a, t));
-  for (auto& list : neighbours) {
-    std::sort(list.begin(), list.end());
-    list.erase(std::unique(list.begin(), list.end()), list.end());
-  }
-  return neighbours;
-}
-
-template <int N>
-void scatter_all(const TetMesh& mesh, const ElasticConstants& c, Volumetric volumetric, const std::vector<std::vector<int>>& neighbours,
-                 const std::vector<int>& col_start, double* values) {
-  std::string failure;
-#pragma omp parallel
-  {
-    ElementMatrix<N> ke;
-#pragma omp for schedule(dynamic, 256)
-    for (int t = 0; t < mesh.tet_count(); ++t) {
-      try {
-        fixed_element_stiffness<N>(mesh, t, c, volumetric, ke);
-      } catch (const NumericalError& e) {
-#pragma omp critical
-        failure = e.what();
-        continue;
-      }
-      for (int b = 0; b < N; ++b) {
-        const int nb = mesh.tets(b, t);
-        const auto& rows = neighbours[nb];
-        for (int a = 0; a < N; ++a) {
-          const int offset = 3 * static_cast<int>(std::lower_bound(rows.begin(), rows.end(), mesh.tets(a, t)) - rows.begin());
-          for (int j = 0; j < 3; ++j) {
-            double* column = values + col_start[3 * nb + j] + offset;
-            for (int i = 0; i < 3; ++i) {
-#pragma omp atomic
-              column[i] += ke(3 * a + i, 3 * b + j);
-            }
-          }
-        }
-      }
-    }
-  }
-  if (!failure.empty()) throw NumericalError("assembly: " + failure);
-}
-
 }  // namespace
 
 Eigen::MatrixXd element_stiffness(const TetMesh& mesh, int t, const ElasticConstants& c, Volumetric volumetric) {
@@ -144,27 +96,20 @@ Eigen::MatrixXd element_stiffness(const TetMesh& mesh, int t, const ElasticConst
 }
 
 SparseMatrix assemble_stiffness(const TetMesh& mesh, const Material& material, Volumetric volumetric) {
-  const int n_nodes = mesh.node_count();
-  const std::vector<std::vector<int>> neighbours = node_neighbours(mesh);
-  // Every 3×3 node block is stored dense; rows within a column are sorted by node.
-  std::vector<int> col_start(3 * n_nodes + 1, 0);
-  for (int node = 0; node < n_nodes; ++node)
-    for (int j = 0; j < 3; ++j) col_start[3 * node + j + 1] = col_start[3 * node + j] + 3 * static_cast<int>(neighbours[node].size());
-  SparseMatrix k(3 * n_nodes, 3 * n_nodes);
-  k.resizeNonZeros(col_start.back());
-  std::copy(col_start.begin(), col_start.end(), k.outerIndexPtr());
-  for (int node = 0; node < n_nodes; ++node)
-    for (int j = 0; j < 3; ++j) {
-      int pos = col_start[3 * node + j];
-      for (int row_node : neighbours[node])
-        for (int i = 0; i < 3; ++i) k.innerIndexPtr()[pos++] = 3 * row_node + i;
-    }
-  std::fill(k.valuePtr(), k.valuePtr() + k.nonZeros(), 0.0);
   const ElasticConstants c = elastic_constants(material);
-  if (mesh.order == 1)
-    scatter_all<4>(mesh, c, volumetric, neighbours, col_start, k.valuePtr());
-  else
-    scatter_all<10>(mesh, c, volumetric, neighbours, col_start, k.valuePtr());
+  SparseMatrix k;
+  const ElementKernel kernel = [&](int t, Eigen::Ref<Eigen::MatrixXd> ke, Eigen::Ref<Eigen::VectorXd>) {
+    if (mesh.order == 1) {
+      ElementMatrix<4> fixed;
+      fixed_element_stiffness<4>(mesh, t, c, volumetric, fixed);
+      ke = fixed;
+    } else {
+      ElementMatrix<10> fixed;
+      fixed_element_stiffness<10>(mesh, t, c, volumetric, fixed);
+      ke = fixed;
+    }
+  };
+  assemble(mesh, block_pattern(mesh), kernel, &k, nullptr);
   return k;
 }
 

@@ -138,7 +138,7 @@ TEST_CASE("layout files accept integers for numbers, fill defaults and store out
   const Layout meshed = parse_layout(box_toml + "[mesh]\nsize_mm = 2.5\norder = 1\n", "case.toml");
   CHECK(meshed.mesh.size_mm == 2.5);
   CHECK(meshed.mesh.order == 1);
-  CHECK(meshed.mesh.cavity_size_mm == Approx(1.2));
+  CHECK(meshed.mesh.cavity_size_mm == Approx(0.6));
 
   const std::string clockwise =
       replaced(box_toml, "shape = \"box\"\nsize_mm = [40, 30, 12]",

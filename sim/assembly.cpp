@@ -1,0 +1,90 @@
+#include "sim/assembly.hpp"
+
+#include <algorithm>
+#include <string>
+
+#include "layouts/errors.hpp"
+
+namespace cavsim {
+
+BlockPattern block_pattern(const TetMesh& mesh) {
+  const int n_el = mesh.nodes_per_tet(), n_nodes = mesh.node_count();
+  BlockPattern p;
+  p.neighbours.resize(n_nodes);
+  for (int t = 0; t < mesh.tet_count(); ++t)
+    for (int a = 0; a < n_el; ++a)
+      for (int b = 0; b < n_el; ++b) p.neighbours[mesh.tets(b, t)].push_back(mesh.tets(a, t));
+  p.col_start.assign(3 * n_nodes + 1, 0);
+  for (int node = 0; node < n_nodes; ++node) {
+    auto& list = p.neighbours[node];
+    std::sort(list.begin(), list.end());
+    list.erase(std::unique(list.begin(), list.end()), list.end());
+    for (int j = 0; j < 3; ++j) p.col_start[3 * node + j + 1] = p.col_start[3 * node + j] + 3 * static_cast<int>(list.size());
+  }
+  return p;
+}
+
+namespace {
+void shape_matrix(const BlockPattern& p, SparseMatrix& k) {
+  const int n = static_cast<int>(p.col_start.size()) - 1;
+  if (k.rows() == n && k.nonZeros() == p.col_start.back()) return;  // already has the pattern
+  k.resize(n, n);
+  k.resizeNonZeros(p.col_start.back());
+  std::copy(p.col_start.begin(), p.col_start.end(), k.outerIndexPtr());
+  for (int node = 0; node < n / 3; ++node)
+    for (int j = 0; j < 3; ++j) {
+      int pos = p.col_start[3 * node + j];
+      for (int row_node : p.neighbours[node])
+        for (int i = 0; i < 3; ++i) k.innerIndexPtr()[pos++] = 3 * row_node + i;
+    }
+}
+}  // namespace
+
+void assemble(const TetMesh& mesh, const BlockPattern& pattern, const ElementKernel& kernel, SparseMatrix* matrix, Eigen::VectorXd* vector) {
+  const int n_el = mesh.nodes_per_tet();
+  if (matrix) {
+    shape_matrix(pattern, *matrix);
+    std::fill(matrix->valuePtr(), matrix->valuePtr() + matrix->nonZeros(), 0.0);
+  }
+  if (vector) vector->setZero(3 * mesh.node_count());
+  double* values = matrix ? matrix->valuePtr() : nullptr;
+  std::string failure;
+#pragma omp parallel
+  {
+    Eigen::MatrixXd ke(matrix ? 3 * n_el : 0, matrix ? 3 * n_el : 0);
+    Eigen::VectorXd fe(vector ? 3 * n_el : 0);
+#pragma omp for schedule(dynamic, 256)
+    for (int t = 0; t < mesh.tet_count(); ++t) {
+      try {
+        kernel(t, ke, fe);
+      } catch (const NumericalError& e) {
+#pragma omp critical
+        failure = e.what();
+        continue;
+      }
+      for (int b = 0; b < n_el; ++b) {
+        const int nb = mesh.tets(b, t);
+        if (vector)
+          for (int j = 0; j < 3; ++j) {
+#pragma omp atomic
+            (*vector)[3 * nb + j] += fe[3 * b + j];
+          }
+        if (!matrix) continue;
+        const auto& rows = pattern.neighbours[nb];
+        for (int a = 0; a < n_el; ++a) {
+          const int offset = 3 * static_cast<int>(std::lower_bound(rows.begin(), rows.end(), mesh.tets(a, t)) - rows.begin());
+          for (int j = 0; j < 3; ++j) {
+            double* column = values + pattern.col_start[3 * nb + j] + offset;
+            for (int i = 0; i < 3; ++i) {
+#pragma omp atomic
+              column[i] += ke(3 * a + i, 3 * b + j);
+            }
+          }
+        }
+      }
+    }
+  }
+  if (!failure.empty()) throw NumericalError("assembly: " + failure);
+}
+
+}  // namespace cavsim
