@@ -1,0 +1,185 @@
+#include "sim/nonlinear_elasticity.hpp"
+
+#include <Eigen/SVD>
+#include <cmath>
+
+#include "layouts/errors.hpp"
+#include "sim/tet_element.hpp"
+
+namespace cavsim {
+
+Model parse_model(const std::string& name) {
+  if (name == "linear") return Model::linear;
+  if (name == "corotational") return Model::corotational;
+  if (name == "neohookean") return Model::neohookean;
+  throw InputError("--model: expected linear, corotational or neohookean, got \"" + name + "\"");
+}
+
+std::string model_name(Model model) {
+  switch (model) {
+    case Model::linear: return "linear";
+    case Model::corotational: return "corotational";
+    case Model::neohookean: return "neohookean";
+  }
+  return "";
+}
+
+namespace {
+
+// Volumetric energy U(θ) = κ/4 (θ² − 1 − 2 ln θ) and its derivatives; U ~ κ/2 (θ−1)² near
+// θ = 1 and → ∞ as θ → 0, which keeps elements from collapsing.
+struct Volumetric3 {
+  double u, du, ddu;
+};
+Volumetric3 volumetric_energy(double kappa, double theta) {
+  return {kappa / 4 * (theta * theta - 1 - 2 * std::log(theta)), kappa / 2 * (theta - 1 / theta), kappa / 2 * (1 + 1 / (theta * theta))};
+}
+
+// Neo-Hookean element: energy, force fe (3N) and tangent ke (3N × 3N; skipped when empty).
+// The volumetric term acts on groups of quadrature points: all of them (mean dilatation)
+// or each one alone (pointwise J).
+template <int N>
+double neohookean_element(const TetMesh& mesh, int t, const ElasticConstants& c, bool mean, const Eigen::VectorXd& ue,
+                          Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) {
+  const ElementGeometry<N> geo = element_geometry<N>(mesh, t);
+  const Eigen::Map<const Eigen::Matrix<double, 3, N>> u(ue.data());
+  const bool want_force = fe.size() > 0, want_tangent = ke.size() > 0;
+  if (want_force) fe.setZero();
+  if (want_tangent) ke.setZero();
+  double energy = 0;
+  // Per volumetric group: reference volume V, current volume v, dv/du, d²v/du².
+  double group_volume = 0, current_volume = 0;
+  Eigen::Matrix<double, 3 * N, 1> dv = Eigen::Matrix<double, 3 * N, 1>::Zero();
+  Eigen::Matrix<double, 3 * N, 3 * N> d2v = Eigen::Matrix<double, 3 * N, 3 * N>::Zero();
+  const int points = static_cast<int>(geo.g.size());
+  for (int p = 0; p < points; ++p) {
+    const Eigen::Matrix<double, N, 3>& g = geo.g[p];
+    const double w = geo.w[p];
+    const Eigen::Matrix3d f = Eigen::Matrix3d::Identity() + u * g;
+    const double j = f.determinant();
+    if (!(j > 0)) throw NumericalError("element " + std::to_string(t) + " inverted (J = " + std::to_string(j) + ")");
+    const Eigen::Matrix3d f_inv_t = f.inverse().transpose();
+    const double i1 = f.squaredNorm(), jm23 = std::pow(j, -2.0 / 3.0);
+    energy += w * c.mu / 2 * (jm23 * i1 - 3);
+    // q_a = F⁻ᵀ g_a (current-configuration gradients), p_a = F g_a.
+    const Eigen::Matrix<double, 3, N> q = f_inv_t * g.transpose(), pf = f * g.transpose();
+    if (want_force) {
+      const Eigen::Matrix3d stress = c.mu * jm23 * (f - i1 / 3 * f_inv_t);  // first Piola–Kirchhoff, isochoric
+      const Eigen::Matrix<double, 3, N> forces = w * stress * g.transpose();
+      fe += Eigen::Map<const Eigen::Matrix<double, 3 * N, 1>>(forces.data());
+    }
+    if (want_tangent) {
+      const double s = w * c.mu * jm23;
+      const Eigen::Matrix<double, N, N> gg = g * g.transpose();
+      for (int b = 0; b < N; ++b)
+        for (int a = 0; a < N; ++a)
+          ke.template block<3, 3>(3 * a, 3 * b) +=
+              s * (gg(a, b) * Eigen::Matrix3d::Identity() - 2.0 / 3.0 * (pf.col(a) * q.col(b).transpose() + q.col(a) * pf.col(b).transpose()) +
+                   2.0 / 9.0 * i1 * q.col(a) * q.col(b).transpose() + i1 / 3 * q.col(b) * q.col(a).transpose());
+    }
+    group_volume += w;
+    current_volume += w * j;
+    const Eigen::Matrix<double, 3 * N, 1> qa = w * j * Eigen::Map<const Eigen::Matrix<double, 3 * N, 1>>(q.data());
+    dv += qa;
+    if (want_tangent)
+      for (int b = 0; b < N; ++b)
+        for (int a = 0; a < N; ++a)
+          d2v.template block<3, 3>(3 * a, 3 * b) += w * j * (q.col(a) * q.col(b).transpose() - q.col(b) * q.col(a).transpose());
+    if (mean && p + 1 < points) continue;
+    const Volumetric3 vol = volumetric_energy(c.kappa, current_volume / group_volume);
+    energy += group_volume * vol.u;
+    if (want_force) fe += vol.du * dv;
+    if (want_tangent) ke += vol.ddu / group_volume * dv * dv.transpose() + vol.du * d2v;
+    group_volume = current_volume = 0;
+    dv.setZero();
+    d2v.setZero();
+  }
+  return energy;
+}
+
+// Rotation closest to F (polar factor), proper even when F is flat or inverted.
+Eigen::Matrix3d polar_rotation(const Eigen::Matrix3d& f) {
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(f, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  Eigen::Matrix3d u = svd.matrixU();
+  const Eigen::Matrix3d v = svd.matrixV();
+  if ((u * v.transpose()).determinant() < 0) u.col(2) = -u.col(2);
+  return u * v.transpose();
+}
+
+template <int N>
+void corotational_element(const TetMesh& mesh, int t, const ElasticConstants& c, Volumetric volumetric, const Eigen::VectorXd& ue,
+                          Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) {
+  Eigen::Matrix<double, 3, N> x_ref;
+  for (int a = 0; a < N; ++a) x_ref.col(a) = mesh.nodes_mm.col(mesh.tets(a, t));
+  const Eigen::Map<const Eigen::Matrix<double, 3, N>> u(ue.data());
+  const Eigen::Matrix<double, 3, N> x = x_ref + u;
+  Eigen::Matrix3d dx, dx_ref;
+  for (int k = 0; k < 3; ++k) {
+    dx.col(k) = x.col(k + 1) - x.col(0);
+    dx_ref.col(k) = x_ref.col(k + 1) - x_ref.col(0);
+  }
+  const Eigen::Matrix3d r = polar_rotation(dx * dx_ref.inverse());
+  ElementMatrix<N> k_linear;
+  fixed_element_stiffness<N>(mesh, t, c, volumetric, k_linear);
+  // Displacement in the rotated frame, linear force there, rotated back.
+  const Eigen::Matrix<double, 3, N> local = r.transpose() * x - x_ref;
+  const Eigen::Matrix<double, 3 * N, 1> local_force = k_linear * Eigen::Map<const Eigen::Matrix<double, 3 * N, 1>>(local.data());
+  if (fe.size() > 0)
+    for (int a = 0; a < N; ++a) fe.template segment<3>(3 * a) = r * local_force.template segment<3>(3 * a);
+  if (ke.size() > 0)
+    for (int b = 0; b < N; ++b)
+      for (int a = 0; a < N; ++a) ke.template block<3, 3>(3 * a, 3 * b) = r * k_linear.template block<3, 3>(3 * a, 3 * b) * r.transpose();
+}
+
+}  // namespace
+
+NonlinearBody::NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model)
+    : mesh_(&mesh), constants_(elastic_constants(material)), volumetric_(volumetric), model_(model), pattern_(block_pattern(mesh)) {
+  if (model == Model::linear) throw InputError("NonlinearBody: the linear model uses LinearBody");
+}
+
+void NonlinearBody::element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const {
+  const bool mean = volumetric_ == Volumetric::mean;
+  if (model_ == Model::neohookean) {
+    if (mesh_->order == 1)
+      neohookean_element<4>(*mesh_, t, constants_, mean, ue, fe, ke);
+    else
+      neohookean_element<10>(*mesh_, t, constants_, mean, ue, fe, ke);
+  } else {
+    if (mesh_->order == 1)
+      corotational_element<4>(*mesh_, t, constants_, volumetric_, ue, fe, ke);
+    else
+      corotational_element<10>(*mesh_, t, constants_, volumetric_, ue, fe, ke);
+  }
+}
+
+double NonlinearBody::element_energy(int t, const Eigen::VectorXd& ue) const {
+  if (model_ != Model::neohookean) throw InputError("energy: only the neo-Hookean model has a potential");
+  Eigen::VectorXd no_force;
+  Eigen::MatrixXd no_tangent;
+  const bool mean = volumetric_ == Volumetric::mean;
+  return mesh_->order == 1 ? neohookean_element<4>(*mesh_, t, constants_, mean, ue, no_force, no_tangent)
+                           : neohookean_element<10>(*mesh_, t, constants_, mean, ue, no_force, no_tangent);
+}
+
+namespace {
+Eigen::VectorXd gather(const TetMesh& mesh, int t, const Eigen::VectorXd& u) {
+  const int n = mesh.nodes_per_tet();
+  Eigen::VectorXd ue(3 * n);
+  for (int a = 0; a < n; ++a) ue.segment<3>(3 * a) = u.segment<3>(3 * mesh.tets(a, t));
+  return ue;
+}
+}  // namespace
+
+void NonlinearBody::evaluate(const Eigen::VectorXd& u, Eigen::VectorXd& force, SparseMatrix* tangent) const {
+  const ElementKernel kernel = [&](int t, Eigen::Ref<Eigen::MatrixXd> ke, Eigen::Ref<Eigen::VectorXd> fe) { element(t, gather(*mesh_, t, u), fe, ke); };
+  assemble(*mesh_, pattern_, kernel, tangent, &force);
+}
+
+double NonlinearBody::energy(const Eigen::VectorXd& u) const {
+  double total = 0;
+  for (int t = 0; t < mesh_->tet_count(); ++t) total += element_energy(t, gather(*mesh_, t, u));
+  return total;
+}
+
+}  // namespace cavsim

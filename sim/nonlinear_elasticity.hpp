@@ -1,0 +1,55 @@
+#pragma once
+// Finite-strain element models on 4- and 10-node tets. Both reduce to the linear element
+// of sim/elasticity.hpp (with the same volumetric treatment) for small displacements.
+//  corotational: linear elasticity in a per-element rotated frame (the paper's model);
+//                the rotation is the polar factor of the corner tet's deformation gradient,
+//                robust for flat or inverted elements; tangent R K Rᵀ.
+//  neohookean:   compressible neo-Hookean, ψ = μ/2 (J^(-2/3) tr C − 3) + U(θ), with the
+//                volumetric part on the element mean dilatation θ = v/V (order 2, "mean";
+//                pointwise J otherwise), U(θ) = κ/4 (θ² − 1 − 2 ln θ). Exact gradient and
+//                Hessian.
+#include <Eigen/Core>
+#include <string>
+
+#include "layouts/layout.hpp"
+#include "mesher/tet_mesh.hpp"
+#include "sim/assembly.hpp"
+#include "sim/elasticity.hpp"
+
+namespace cavsim {
+
+enum class Model { linear, corotational, neohookean };
+Model parse_model(const std::string& name);  // "linear" | "corotational" | "neohookean"
+std::string model_name(Model model);
+
+// A nonlinear elastic body: element kernels for internal forces and tangents at a
+// displacement u (3n, mm).
+class NonlinearBody {
+ public:
+  NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model);
+
+  // Internal force f(u) (3n, N) and, when tangent is not null, the tangent ∂f/∂u
+  // (3n × 3n, the mesh's block pattern). Throws NumericalError on an inverted element
+  // (neo-Hookean only; corotational elements survive inversion).
+  void evaluate(const Eigen::VectorXd& u_mm, Eigen::VectorXd& force_N, SparseMatrix* tangent) const;
+  // Stored energy (N·mm) at u; neo-Hookean only (the corotational force has no exact potential).
+  double energy(const Eigen::VectorXd& u_mm) const;
+
+  const TetMesh& mesh() const { return *mesh_; }
+  Model model() const { return model_; }
+  const BlockPattern& pattern() const { return pattern_; }
+
+  // Element-level evaluation (exposed for finite-difference tests): element force (3N) and
+  // tangent (3N × 3N) of tet t at nodal displacements ue (3N).
+  void element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const;
+  double element_energy(int t, const Eigen::VectorXd& ue) const;
+
+ private:
+  const TetMesh* mesh_;
+  ElasticConstants constants_;
+  Volumetric volumetric_;
+  Model model_;
+  BlockPattern pattern_;
+};
+
+}  // namespace cavsim

@@ -1,0 +1,81 @@
+// Finite-strain element models: finite-difference checks of the neo-Hookean gradient and
+// Hessian, the small-strain limit of both models, and frame indifference.
+#include <catch2/catch.hpp>
+#include <random>
+
+#include "sim/nonlinear_elasticity.hpp"
+#include "test_support.hpp"
+
+using namespace cavsim;
+
+namespace {
+TetMesh small_mesh(int order) {
+  Layout layout = test::block_with_sphere(5, 1, 1.0, 0.49);
+  layout.mesh.order = order;
+  layout.mesh.size_mm = layout.mesh.surface_size_mm = 2;
+  layout.mesh.cavity_size_mm = 0.8;
+  return test::mesh_of(layout);
+}
+Eigen::VectorXd random_vector(int n, double scale, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> normal;
+  Eigen::VectorXd v(n);
+  for (int i = 0; i < n; ++i) v[i] = scale * normal(rng);
+  return v;
+}
+const Material kSilicone{1.0, 0.49};
+}  // namespace
+
+TEST_CASE("neo-Hookean element force and tangent match finite differences", "[sim][derivative]") {
+  const int order = GENERATE(1, 2);
+  const Volumetric volumetric = GENERATE(Volumetric::full, Volumetric::mean);
+  const TetMesh mesh = small_mesh(order);
+  const NonlinearBody body(mesh, kSilicone, volumetric, Model::neohookean);
+  const int n = 3 * mesh.nodes_per_tet();
+  for (int t : {0, mesh.tet_count() / 2}) {
+    const Eigen::VectorXd ue = random_vector(n, 0.05, 17 + t);  // strains of order 10 %
+    const Eigen::VectorXd direction = random_vector(n, 1.0, 5 + t);
+    Eigen::VectorXd f(n), f_plus(n), f_minus(n);
+    Eigen::MatrixXd k(n, n), none;
+    body.element(t, ue, f, k);
+    const double h = 1e-6;
+    const double de = (body.element_energy(t, ue + h * direction) - body.element_energy(t, ue - h * direction)) / (2 * h);
+    CHECK(de == Approx(f.dot(direction)).epsilon(1e-6));
+    body.element(t, ue + h * direction, f_plus, none);
+    body.element(t, ue - h * direction, f_minus, none);
+    const Eigen::VectorXd df = (f_plus - f_minus) / (2 * h);
+    CHECK((df - k * direction).norm() < 1e-6 * df.norm());
+    CHECK((k - k.transpose()).norm() < 1e-10 * k.norm());
+  }
+}
+
+TEST_CASE("both finite-strain models reduce to the linear element at zero displacement", "[sim][identity]") {
+  const int order = GENERATE(1, 2);
+  const Volumetric volumetric = GENERATE(Volumetric::full, Volumetric::mean);
+  const Model model = GENERATE(Model::neohookean, Model::corotational);
+  const TetMesh mesh = small_mesh(order);
+  const NonlinearBody body(mesh, kSilicone, volumetric, model);
+  const int n = 3 * mesh.nodes_per_tet(), t = mesh.tet_count() / 3;
+  Eigen::VectorXd f(n);
+  Eigen::MatrixXd k(n, n);
+  body.element(t, Eigen::VectorXd::Zero(n), f, k);
+  const Eigen::MatrixXd k_linear = element_stiffness(mesh, t, elastic_constants(kSilicone), volumetric);
+  CHECK(f.norm() < 1e-12 * k_linear.norm());
+  CHECK((k - k_linear).norm() < 1e-10 * k_linear.norm());
+}
+
+TEST_CASE("frame indifference: a rigid rotation gives zero internal force", "[sim][identity]") {
+  const Model model = GENERATE(Model::neohookean, Model::corotational);
+  const TetMesh mesh = small_mesh(2);
+  const NonlinearBody body(mesh, kSilicone, Volumetric::mean, model);
+  const Eigen::Matrix3d rotation = Eigen::AngleAxisd(1.1, Eigen::Vector3d(1, 2, -0.5).normalized()).toRotationMatrix();
+  Eigen::VectorXd u(3 * mesh.node_count());
+  for (int v = 0; v < mesh.node_count(); ++v) u.segment<3>(3 * v) = rotation * mesh.nodes_mm.col(v) - mesh.nodes_mm.col(v) + Eigen::Vector3d(3, -1, 2);
+  Eigen::VectorXd force, stretched_force;
+  body.evaluate(u, force, nullptr);
+  // Scale of a genuinely loaded state: 1 % stretch along x.
+  Eigen::VectorXd stretch(u.size());
+  for (int v = 0; v < mesh.node_count(); ++v) stretch.segment<3>(3 * v) = Eigen::Vector3d(0.01 * mesh.nodes_mm(0, v), 0, 0);
+  body.evaluate(stretch, stretched_force, nullptr);
+  CHECK(force.norm() < 1e-9 * stretched_force.norm());
+}
