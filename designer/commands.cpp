@@ -8,6 +8,7 @@
 #include "reports/output_files.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/linear_static.hpp"
+#include "sim/nonlinear_static.hpp"
 
 namespace cavsim {
 
@@ -100,22 +101,30 @@ nlohmann::json run_indent(const IndentCommand& command) {
   if (command.depth_mm.has_value() == command.force_N.has_value()) throw InputError("indent: give exactly one of --depth and --force");
   const double value = command.depth_mm ? *command.depth_mm : *command.force_N;
   if (!(value >= 0) || !std::isfinite(value)) throw InputError(std::string(command.depth_mm ? "--depth" : "--force") + ": must be a finite number >= 0");
+  const Model model = parse_model(command.model);
   const double radius = layout.indenter.diameter_mm / 2;
   MeshRequest request{layout, {Footprint{command.at_mm, radius, 0}}};
   const MeshResult meshed = mesh_layout(request, command.mesh.use_cache);
   const auto solve_start = Clock::now();
-  const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
+  const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
   const IndentControl control{command.depth_mm ? IndentControl::Kind::depth : IndentControl::Kind::force, value};
-  const IndentResult result = indent_flat_punch(body, command.at_mm, radius, control);
+  IndentResult result;
+  if (model == Model::linear)
+    result = indent_flat_punch(make_linear_body(meshed.mesh, layout.material, volumetric), command.at_mm, radius, control);
+  else
+    result = indent_flat_punch_nonlinear(NonlinearBody(meshed.mesh, layout.material, volumetric, model), command.at_mm, radius, control);
   nlohmann::json out = mesh_summary(meshed);
   out["layout"] = layout.name;
-  out["model"] = "linear";
+  out["model"] = model_name(model);
   out["x_mm"] = command.at_mm[0];
   out["y_mm"] = command.at_mm[1];
   out["depth_mm"] = result.depth_mm;
   out["force_N"] = result.force_N;
   out["volume_change_uL"] = per_cavity(layout, result.volume_change_uL);
   out["contact_area_mm2"] = result.contact_area_mm2;
+  out["newton_iterations"] = result.newton_iterations;
+  out["depth_steps"] = result.depth_steps;
+  out["residual"] = result.residual_N;
   out["seconds"] = {{"mesh", meshed.seconds}, {"solve", seconds_since(solve_start)}, {"total", seconds_since(start)}};
   return out;
 }

@@ -41,8 +41,10 @@ struct IndentCommand {
   MeshOverrides mesh;
   Vec2 at_mm{0, 0};
   std::optional<double> depth_mm, force_N;  // exactly one
+  std::string model = "linear";             // linear | corotational | neohookean
 };
-// JSON: x_mm, y_mm, depth_mm, force_N, volume_change_uL {name: value}, contact_area_mm2, ...
+// JSON: model, x_mm, y_mm, depth_mm, force_N, volume_change_uL {name: value},
+// contact_area_mm2, newton_iterations, depth_steps, residual (N), ...
 nlohmann::json run_indent(const IndentCommand& command);
 
 }  // namespace cavsim

@@ -71,6 +71,7 @@ int main(int argc, char** argv) {
   auto* depth = indent_cmd->add_option("--depth", indent.depth_mm, "indentation depth (mm), depth-controlled");
   auto* force = indent_cmd->add_option("--force", indent.force_N, "indentation force (N), force-controlled");
   depth->excludes(force);
+  indent_cmd->add_option("--model", indent.model, "linear (default), corotational or neohookean");
   add_mesh_options(indent_cmd, indent.mesh);
 
   for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd}) {

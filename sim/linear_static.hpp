@@ -69,6 +69,9 @@ struct IndentResult {
   double contact_area_mm2 = 0;           // punch face area over the body
   int contact_nodes = 0;
   Eigen::VectorXd displacement_mm;       // 3n
+  int newton_iterations = 0;             // nonlinear models; 0 for the linear one
+  int depth_steps = 0;                   // nonlinear models: accepted depth increments
+  double residual_N = 0;                 // norm of the out-of-balance force on free DOFs
 };
 // Rigid frictionless flat punch of radius_mm centred at center_mm on the touch surface
 // (linear model: the contact set is the footprint, the surface under it moves down by
