@@ -2,6 +2,8 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
+#include <unistd.h>
 
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
@@ -33,6 +35,12 @@ nlohmann::json mesh_summary(const MeshResult& meshed) {
 }
 
 }  // namespace
+
+void reexec_with_huge_page_malloc(char** argv) {
+  if (std::getenv("GLIBC_TUNABLES")) return;
+  ::setenv("GLIBC_TUNABLES", "glibc.malloc.hugetlb=1", 1);
+  ::execv("/proc/self/exe", argv);
+}
 
 Layout load_layout_with(const std::string& path, const MeshOverrides& overrides) {
   Layout layout = load_layout(path);

@@ -1,6 +1,7 @@
 #include "sim/nonlinear_elasticity.hpp"
 
 #include <Eigen/SVD>
+#include <array>
 #include <cmath>
 
 #include "layouts/errors.hpp"
@@ -106,29 +107,81 @@ Eigen::Matrix3d polar_rotation(const Eigen::Matrix3d& f) {
   return u * v.transpose();
 }
 
+Eigen::Vector3d axial(const Eigen::Matrix3d& a) { return {a(2, 1), a(0, 2), a(1, 0)}; }
+Eigen::Matrix3d skew(const Eigen::Vector3d& w) {
+  Eigen::Matrix3d m;
+  m << 0, -w[2], w[1], w[2], 0, -w[0], -w[1], w[0], 0;
+  return m;
+}
+
+// Corotated linear elasticity at each quadrature point: ψ = μ‖S − I‖² + λ'/2 tr(S − I)²
+// with S = RᵀF the stretch of the polar decomposition F = R S, i.e. linear elasticity in
+// the frame that rotates with the material. It has an exact potential, so the tangent is
+// the symmetric Hessian: dR = R [w]×, (tr S·I − S) w = axial(RᵀdF − dFᵀR). With the
+// mean-dilatation treatment λ' = −2μ/3 and the element carries κ/(2V) (Σ w tr(S − I))².
 template <int N>
-void corotational_element(const TetMesh& mesh, int t, const ElasticConstants& c, Volumetric volumetric, const Eigen::VectorXd& ue,
-                          Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) {
-  Eigen::Matrix<double, 3, N> x_ref;
-  for (int a = 0; a < N; ++a) x_ref.col(a) = mesh.nodes_mm.col(mesh.tets(a, t));
+double corotational_element(const TetMesh& mesh, int t, const ElasticConstants& c, bool mean, const Eigen::VectorXd& ue,
+                            Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) {
+  const ElementGeometry<N> geo = element_geometry<N>(mesh, t);
   const Eigen::Map<const Eigen::Matrix<double, 3, N>> u(ue.data());
-  const Eigen::Matrix<double, 3, N> x = x_ref + u;
-  Eigen::Matrix3d dx, dx_ref;
-  for (int k = 0; k < 3; ++k) {
-    dx.col(k) = x.col(k + 1) - x.col(0);
-    dx_ref.col(k) = x_ref.col(k + 1) - x_ref.col(0);
-  }
-  const Eigen::Matrix3d r = polar_rotation(dx * dx_ref.inverse());
-  ElementMatrix<N> k_linear;
-  fixed_element_stiffness<N>(mesh, t, c, volumetric, k_linear);
-  // Displacement in the rotated frame, linear force there, rotated back.
-  const Eigen::Matrix<double, 3, N> local = r.transpose() * x - x_ref;
-  const Eigen::Matrix<double, 3 * N, 1> local_force = k_linear * Eigen::Map<const Eigen::Matrix<double, 3 * N, 1>>(local.data());
-  if (fe.size() > 0)
-    for (int a = 0; a < N; ++a) fe.template segment<3>(3 * a) = r * local_force.template segment<3>(3 * a);
-  if (ke.size() > 0)
+  const bool want_force = fe.size() > 0, want_tangent = ke.size() > 0;
+  if (want_force) fe.setZero();
+  if (want_tangent) ke.setZero();
+  const double lambda_point = mean ? -2.0 * c.mu / 3.0 : c.lambda;
+  double energy = 0, trace_sum = 0;
+  Eigen::Matrix<double, 3 * N, 1> dtrace = Eigen::Matrix<double, 3 * N, 1>::Zero();      // ∂(Σ w tr(S−I))/∂u
+  Eigen::Matrix<double, 3 * N, 3 * N> d2trace = Eigen::Matrix<double, 3 * N, 3 * N>::Zero();
+  for (size_t p = 0; p < geo.g.size(); ++p) {
+    const Eigen::Matrix<double, N, 3>& g = geo.g[p];
+    const double w = geo.w[p];
+    const Eigen::Matrix3d f = Eigen::Matrix3d::Identity() + u * g;
+    const Eigen::Matrix3d r = polar_rotation(f);
+    const Eigen::Matrix3d s = r.transpose() * f;
+    const double tr = s.trace() - 3;
+    energy += w * (c.mu * (f - r).squaredNorm() + lambda_point / 2 * tr * tr);
+    const Eigen::Matrix3d stress = 2 * c.mu * (f - r) + lambda_point * tr * r;
+    const Eigen::Matrix<double, 3, N> rg = r * g.transpose();  // ∂tr(S)/∂u_a = R g_a
+    if (want_force) {
+      const Eigen::Matrix<double, 3, N> forces = w * stress * g.transpose();
+      fe += Eigen::Map<const Eigen::Matrix<double, 3 * N, 1>>(forces.data());
+    }
+    trace_sum += w * tr;
+    dtrace += w * Eigen::Map<const Eigen::Matrix<double, 3 * N, 1>>(rg.data());
+    if (!want_tangent) continue;
+    // dR for each unit variation dF = e_j ⊗ e_l. A singular (tr S·I − S) only occurs for
+    // inverted elements; drop the rotation variation there (a Gauss–Newton tangent).
+    const Eigen::Matrix3d gmat = s.trace() * Eigen::Matrix3d::Identity() - 0.5 * (s + s.transpose());
+    const bool invertible = std::abs(gmat.determinant()) > 1e-12;
+    const Eigen::Matrix3d g_inv = invertible ? Eigen::Matrix3d(gmat.inverse()) : Eigen::Matrix3d::Zero();
+    std::array<Eigen::Matrix3d, 9> dr, dp;  // index 3 j + l
+    for (int j = 0; j < 3; ++j)
+      for (int l = 0; l < 3; ++l) {
+        Eigen::Matrix3d df = Eigen::Matrix3d::Zero();
+        df(j, l) = 1;
+        const Eigen::Matrix3d rdf = r.transpose() * df;
+        dr[3 * j + l] = r * skew(g_inv * axial(rdf - rdf.transpose()));
+        dp[3 * j + l] = 2 * c.mu * (df - dr[3 * j + l]) + lambda_point * (r(j, l) * r + tr * dr[3 * j + l]);
+      }
     for (int b = 0; b < N; ++b)
-      for (int a = 0; a < N; ++a) ke.template block<3, 3>(3 * a, 3 * b) = r * k_linear.template block<3, 3>(3 * a, 3 * b) * r.transpose();
+      for (int j = 0; j < 3; ++j) {
+        // Variation of P and of R for δu_b = e_j: Σ_l g_bl dP[j,l], Σ_l g_bl dR[j,l].
+        Eigen::Matrix3d dp_b = Eigen::Matrix3d::Zero(), dr_b = Eigen::Matrix3d::Zero();
+        for (int l = 0; l < 3; ++l) {
+          dp_b += g(b, l) * dp[3 * j + l];
+          dr_b += g(b, l) * dr[3 * j + l];
+        }
+        const Eigen::Matrix<double, 3, N> column = w * dp_b * g.transpose(), trace_column = w * dr_b * g.transpose();
+        ke.col(3 * b + j) += Eigen::Map<const Eigen::Matrix<double, 3 * N, 1>>(column.data());
+        d2trace.col(3 * b + j) += Eigen::Map<const Eigen::Matrix<double, 3 * N, 1>>(trace_column.data());
+      }
+  }
+  if (mean) {
+    const double k_over_v = c.kappa / geo.volume;
+    energy += k_over_v / 2 * trace_sum * trace_sum;
+    if (want_force) fe += k_over_v * trace_sum * dtrace;
+    if (want_tangent) ke += k_over_v * (dtrace * dtrace.transpose() + trace_sum * d2trace);
+  }
+  return energy;
 }
 
 }  // namespace
@@ -147,19 +200,21 @@ void NonlinearBody::element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::
       neohookean_element<10>(*mesh_, t, constants_, mean, ue, fe, ke);
   } else {
     if (mesh_->order == 1)
-      corotational_element<4>(*mesh_, t, constants_, volumetric_, ue, fe, ke);
+      corotational_element<4>(*mesh_, t, constants_, mean, ue, fe, ke);
     else
-      corotational_element<10>(*mesh_, t, constants_, volumetric_, ue, fe, ke);
+      corotational_element<10>(*mesh_, t, constants_, mean, ue, fe, ke);
   }
 }
 
 double NonlinearBody::element_energy(int t, const Eigen::VectorXd& ue) const {
-  if (model_ != Model::neohookean) throw InputError("energy: only the neo-Hookean model has a potential");
   Eigen::VectorXd no_force;
   Eigen::MatrixXd no_tangent;
   const bool mean = volumetric_ == Volumetric::mean;
-  return mesh_->order == 1 ? neohookean_element<4>(*mesh_, t, constants_, mean, ue, no_force, no_tangent)
-                           : neohookean_element<10>(*mesh_, t, constants_, mean, ue, no_force, no_tangent);
+  if (model_ == Model::neohookean)
+    return mesh_->order == 1 ? neohookean_element<4>(*mesh_, t, constants_, mean, ue, no_force, no_tangent)
+                             : neohookean_element<10>(*mesh_, t, constants_, mean, ue, no_force, no_tangent);
+  return mesh_->order == 1 ? corotational_element<4>(*mesh_, t, constants_, mean, ue, no_force, no_tangent)
+                           : corotational_element<10>(*mesh_, t, constants_, mean, ue, no_force, no_tangent);
 }
 
 namespace {

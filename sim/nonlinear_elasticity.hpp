@@ -1,9 +1,10 @@
 #pragma once
 // Finite-strain element models on 4- and 10-node tets. Both reduce to the linear element
 // of sim/elasticity.hpp (with the same volumetric treatment) for small displacements.
-//  corotational: linear elasticity in a per-element rotated frame (the paper's model);
-//                the rotation is the polar factor of the corner tet's deformation gradient,
-//                robust for flat or inverted elements; tangent R K Rᵀ.
+//  corotational: linear elasticity in the frame that rotates with the material (the
+//                paper's model), at every quadrature point: ψ = μ‖S − I‖² + λ/2 tr(S − I)²,
+//                S = RᵀF from the polar decomposition, robust for flat or inverted elements
+//                (the SVD-based rotation stays proper); exact gradient and Hessian.
 //  neohookean:   compressible neo-Hookean, ψ = μ/2 (J^(-2/3) tr C − 3) + U(θ), with the
 //                volumetric part on the element mean dilatation θ = v/V (order 2, "mean";
 //                pointwise J otherwise), U(θ) = κ/4 (θ² − 1 − 2 ln θ). Exact gradient and
@@ -32,7 +33,7 @@ class NonlinearBody {
   // (3n × 3n, the mesh's block pattern). Throws NumericalError on an inverted element
   // (neo-Hookean only; corotational elements survive inversion).
   void evaluate(const Eigen::VectorXd& u_mm, Eigen::VectorXd& force_N, SparseMatrix* tangent) const;
-  // Stored energy (N·mm) at u; neo-Hookean only (the corotational force has no exact potential).
+  // Stored energy (N·mm) at u.
   double energy(const Eigen::VectorXd& u_mm) const;
 
   const TetMesh& mesh() const { return *mesh_; }

@@ -115,6 +115,7 @@ void indent_end_to_end() {
 }  // namespace
 
 int main(int argc, char** argv) {
+  reexec_with_huge_page_malloc(argv);
   const std::string which = argc > 1 ? argv[1] : "all";
   if (which == "pad" || which == "all") pad_series();
   if (which == "sphere" || which == "all") sphere_series();

@@ -1,5 +1,4 @@
-// Finite-strain element models: finite-difference checks of the neo-Hookean gradient and
-// Hessian, the small-strain limit of both models, and frame indifference.
+// Finite-strain element models: finite-difference checks of gradients and Hessians, the small-strain limit of both models, and frame indifference.
 #include <catch2/catch.hpp>
 #include <random>
 
@@ -26,11 +25,12 @@ Eigen::VectorXd random_vector(int n, double scale, unsigned seed) {
 const Material kSilicone{1.0, 0.49};
 }  // namespace
 
-TEST_CASE("neo-Hookean element force and tangent match finite differences", "[sim][derivative]") {
+TEST_CASE("element force and tangent of both finite-strain models match finite differences", "[sim][derivative]") {
   const int order = GENERATE(1, 2);
   const Volumetric volumetric = GENERATE(Volumetric::full, Volumetric::mean);
+  const Model model = GENERATE(Model::neohookean, Model::corotational);
   const TetMesh mesh = small_mesh(order);
-  const NonlinearBody body(mesh, kSilicone, volumetric, Model::neohookean);
+  const NonlinearBody body(mesh, kSilicone, volumetric, model);
   const int n = 3 * mesh.nodes_per_tet();
   for (int t : {0, mesh.tet_count() / 2}) {
     const Eigen::VectorXd ue = random_vector(n, 0.05, 17 + t);  // strains of order 10 %
