@@ -96,6 +96,15 @@ TEST_CASE("cavsim indent and pressurize give signed volume changes", "[cli]") {
   REQUIRE(by_force.status == 0);
   CHECK(nlohmann::json::parse(by_force.out)["depth_mm"].get<double>() == Approx(0.2).epsilon(1e-6));
 
+  const Run nonlinear = run_cavsim("indent " + layout + " --at 10,10 --depth 0.2 --model neohookean --json");
+  REQUIRE(nonlinear.status == 0);
+  const auto n = nlohmann::json::parse(nonlinear.out);
+  CHECK(n["model"] == "neohookean");
+  CHECK(n["newton_iterations"].get<int>() > 0);
+  CHECK(n["residual"].get<double>() < 1e-8 * n["force_N"].get<double>());
+  CHECK(n["force_N"].get<double>() == Approx(j["force_N"].get<double>()).epsilon(0.02));  // 2.5 % strain: near linear
+  CHECK(n["contact_area_mm2"].get<double>() > 0);
+
   const Run inflate = run_cavsim("pressurize " + layout + " --cavity a --pressure 1 --json");
   REQUIRE(inflate.status == 0);
   CHECK(nlohmann::json::parse(inflate.out)["volume_change_uL"]["a"].get<double>() > 0);
@@ -116,6 +125,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"indent " + good + " --at 10,10 --depth -1", "--depth"},
       {"indent " + good + " --at ten,10 --depth 1", "--at"},
       {"mesh " + good + " --order 3", "--order"},
+      {"indent " + good + " --at 10,10 --depth 0.1 --model plastic", "--model"},
       {"mesh " + good + " --size 0", "--size"},
       {"pressurize " + good + " --cavity nope --pressure 1", "nope"},
       {"mesh " + bad_nu, "bad-nu.toml: material.poisson_ratio"},
