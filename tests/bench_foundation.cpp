@@ -1,16 +1,18 @@
 // Benchmarks of the foundation (not a test): prints Markdown tables for the README.
-//   build/cavsim_bench [pad|sphere|indent|all]
+//   build/cavsim_bench [pad|sphere|indent|nonlinear [size scale]|all]
 // Times are wall-clock seconds on this machine; errors are against closed forms or the
 // finest mesh of the series.
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <string>
 
 #include "designer/commands.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "sim/linear_static.hpp"
+#include "sim/nonlinear_static.hpp"
 
 using namespace cavsim;
 using Clock = std::chrono::steady_clock;
@@ -112,6 +114,39 @@ void indent_end_to_end() {
   }
 }
 
+// The pad pressed over its left cavity at the paper's force levels with each model: the
+// volume-per-force ratio (Table I trend), depth, Newton iterations and time.
+void nonlinear_levels(double size_scale) {
+  Layout layout = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
+  layout.mesh.size_mm *= size_scale;
+  layout.mesh.cavity_size_mm *= size_scale;
+  layout.mesh.surface_size_mm *= size_scale;
+  const Vec2 at{8, 26.5};
+  const double radius = layout.indenter.diameter_mm / 2;
+  const MeshResult meshed = mesh_layout(MeshRequest{layout, {Footprint{at, radius, 0}}});
+  std::printf("\n### Pad, force-controlled press over the left cavity at (8, 26.5), mesh size scale %.2f (%d nodes)\n\n", size_scale,
+              meshed.mesh.node_count());
+  std::printf("| model | force N | depth mm | dV left uL | dV/F uL/N | contact mm2 | Newton its | depth steps | s |\n|---|---|---|---|---|---|---|---|---|\n");
+  const LinearBody linear = make_linear_body(meshed.mesh, layout.material, Volumetric::mean);
+  for (Model model : {Model::linear, Model::corotational, Model::neohookean}) {
+    for (double force : {0.5, 3.3, 6.19, 9.42, 15.0}) {
+      const auto t = Clock::now();
+      const IndentControl control{IndentControl::Kind::force, force};
+      IndentResult r;
+      try {
+        r = model == Model::linear ? indent_flat_punch(linear, at, radius, control)
+                                   : indent_flat_punch_nonlinear(NonlinearBody(meshed.mesh, layout.material, Volumetric::mean, model), at, radius, control);
+      } catch (const NumericalError& e) {
+        std::printf("| %s | %.2f | failed: %s |\n", model_name(model).c_str(), force, e.what());
+        continue;
+      }
+      std::printf("| %s | %.2f | %.3f | %.2f | %.2f | %.1f | %d | %d | %.1f |\n", model_name(model).c_str(), r.force_N, r.depth_mm, r.volume_change_uL[0],
+                  -r.volume_change_uL[0] / r.force_N, r.contact_area_mm2, r.newton_iterations, r.depth_steps, since(t));
+      std::fflush(stdout);
+    }
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -120,5 +155,6 @@ int main(int argc, char** argv) {
   if (which == "pad" || which == "all") pad_series();
   if (which == "sphere" || which == "all") sphere_series();
   if (which == "indent" || which == "all") indent_end_to_end();
+  if (which == "nonlinear" || which == "all") nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0);
   return 0;
 }
