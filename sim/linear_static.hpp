@@ -27,6 +27,7 @@ class ConstrainedSystem {
  public:
   // constrained_dofs: DOF indices whose displacement is prescribed (any order, unique).
   ConstrainedSystem(const SparseMatrix& stiffness, const std::vector<int>& constrained_dofs);
+  ConstrainedSystem(SparseMatrix&&, const std::vector<int>&) = delete;  // it keeps a reference to K
   // Displacements u (3n × k) for loads f (3n × k, N) and prescribed values taken from the
   // constrained rows of u_prescribed (3n × k, mm; other rows ignored).
   Eigen::MatrixXd solve(const Eigen::MatrixXd& f_N, const Eigen::MatrixXd& u_prescribed_mm) const;
