@@ -7,6 +7,7 @@
 
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
+#include "reports/deformed_output.hpp"
 #include "reports/output_files.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/linear_static.hpp"
@@ -110,6 +111,12 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const double value = command.depth_mm ? *command.depth_mm : *command.force_N;
   if (!(value >= 0) || !std::isfinite(value)) throw InputError(std::string(command.depth_mm ? "--depth" : "--force") + ": must be a finite number >= 0");
   const Model model = parse_model(command.model);
+  const auto has_suffix = [&](const char* suffix) {
+    const std::string& p = command.deformed_path;
+    return p.size() > 4 && p.compare(p.size() - 4, 4, suffix) == 0;
+  };
+  if (!command.deformed_path.empty() && !has_suffix(".vtu") && !has_suffix(".msh"))
+    throw InputError("--deformed: " + command.deformed_path + ": expected a .vtu or .msh file name");
   const double radius = layout.indenter.diameter_mm / 2;
   MeshRequest request{layout, {Footprint{command.at_mm, radius, 0}}};
   const MeshResult meshed = mesh_layout(request, command.mesh.use_cache);
@@ -117,10 +124,19 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
   const IndentControl control{command.depth_mm ? IndentControl::Kind::depth : IndentControl::Kind::force, value};
   IndentResult result;
-  if (model == Model::linear)
+  StressField stress;
+  if (model == Model::linear) {
     result = indent_flat_punch(make_linear_body(meshed.mesh, layout.material, volumetric), command.at_mm, radius, control);
-  else
-    result = indent_flat_punch_nonlinear(NonlinearBody(meshed.mesh, layout.material, volumetric, model), command.at_mm, radius, control);
+    if (!command.deformed_path.empty()) stress = linear_element_stress(meshed.mesh, layout.material, volumetric, result.displacement_mm);
+  } else {
+    const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
+    result = indent_flat_punch_nonlinear(body, command.at_mm, radius, control);
+    if (!command.deformed_path.empty()) stress = body.element_stress(result.displacement_mm);
+  }
+  if (!command.deformed_path.empty()) {
+    if (!result.displacement_mm.allFinite() || !stress.allFinite()) throw NumericalError("indent: the deformation field is not finite");
+    write_deformed_mesh(command.deformed_path, meshed.mesh, result.displacement_mm, stress);
+  }
   nlohmann::json out = mesh_summary(meshed);
   out["layout"] = layout.name;
   out["model"] = model_name(model);
@@ -133,6 +149,7 @@ nlohmann::json run_indent(const IndentCommand& command) {
   out["newton_iterations"] = result.newton_iterations;
   out["depth_steps"] = result.depth_steps;
   out["residual"] = result.residual_N;
+  if (!command.deformed_path.empty()) out["deformed"] = command.deformed_path;
   out["seconds"] = {{"mesh", meshed.seconds}, {"solve", seconds_since(solve_start)}, {"total", seconds_since(start)}};
   return out;
 }

@@ -48,6 +48,7 @@ struct IndentCommand {
   Vec2 at_mm{0, 0};
   std::optional<double> depth_mm, force_N;  // exactly one
   std::string model = "linear";             // linear | corotational | neohookean
+  std::string deformed_path;                // .vtu or .msh: write the deformed mesh and fields
 };
 // JSON: model, x_mm, y_mm, depth_mm, force_N, volume_change_uL {name: value},
 // contact_area_mm2, newton_iterations, depth_steps, residual (N), ...

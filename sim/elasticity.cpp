@@ -54,4 +54,42 @@ SparseMatrix assemble_stiffness(const TetMesh& mesh, const Material& material, V
   return k;
 }
 
+Eigen::Matrix<double, 6, 1> voigt(const Eigen::Matrix3d& s) {
+  Eigen::Matrix<double, 6, 1> v;
+  v << s(0, 0), s(1, 1), s(2, 2), 0.5 * (s(1, 2) + s(2, 1)), 0.5 * (s(0, 2) + s(2, 0)), 0.5 * (s(0, 1) + s(1, 0));
+  return v;
+}
+
+namespace {
+template <int N>
+Eigen::Matrix3d linear_mean_stress(const TetMesh& mesh, int t, const ElasticConstants& c, bool mean, const Eigen::VectorXd& u) {
+  const ElementGeometry<N> geo = element_geometry<N>(mesh, t);
+  Eigen::Matrix<double, 3, N> ue;
+  for (int a = 0; a < N; ++a) ue.col(a) = u.segment<3>(3 * mesh.tets(a, t));
+  double dilatation = 0;
+  for (size_t p = 0; p < geo.g.size(); ++p) dilatation += geo.w[p] * (ue * geo.g[p]).trace() / geo.volume;
+  // Same split as the stiffness: pointwise deviatoric part, volumetric part on the mean.
+  const double lambda_point = mean ? -2.0 * c.mu / 3.0 : c.lambda;
+  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+  for (size_t p = 0; p < geo.g.size(); ++p) {
+    const Eigen::Matrix3d grad = ue * geo.g[p];
+    const Eigen::Matrix3d strain = 0.5 * (grad + grad.transpose());
+    sum += geo.w[p] * (2 * c.mu * strain + lambda_point * strain.trace() * Eigen::Matrix3d::Identity());
+  }
+  Eigen::Matrix3d stress = sum / geo.volume;
+  if (mean) stress += c.kappa * dilatation * Eigen::Matrix3d::Identity();
+  return stress;
+}
+}  // namespace
+
+StressField linear_element_stress(const TetMesh& mesh, const Material& material, Volumetric volumetric, const Eigen::VectorXd& u) {
+  const ElasticConstants c = elastic_constants(material);
+  const bool mean = volumetric == Volumetric::mean && mesh.order == 2;
+  StressField stress(6, mesh.tet_count());
+#pragma omp parallel for
+  for (int t = 0; t < mesh.tet_count(); ++t)
+    stress.col(t) = voigt(mesh.order == 1 ? linear_mean_stress<4>(mesh, t, c, false, u) : linear_mean_stress<10>(mesh, t, c, mean, u));
+  return stress;
+}
+
 }  // namespace cavsim

@@ -29,4 +29,12 @@ Eigen::MatrixXd element_stiffness(const TetMesh& mesh, int t, const ElasticConst
 // Global stiffness K (3n × 3n, N/mm, both triangles stored), assembled in parallel.
 SparseMatrix assemble_stiffness(const TetMesh& mesh, const Material& material, Volumetric volumetric);
 
+// Element-mean Cauchy stress (MPa) of every tet, rows xx, yy, zz, yz, xz, xy: 6 × n_tets.
+using StressField = Eigen::Matrix<double, 6, Eigen::Dynamic>;
+// The Voigt row of a symmetric 3 × 3 stress.
+Eigen::Matrix<double, 6, 1> voigt(const Eigen::Matrix3d& stress);
+
+// Small-strain stress field of displacement u (3n, mm) for the linear element.
+StressField linear_element_stress(const TetMesh& mesh, const Material& material, Volumetric volumetric, const Eigen::VectorXd& u_mm);
+
 }  // namespace cavsim

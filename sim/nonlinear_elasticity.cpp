@@ -184,7 +184,58 @@ double corotational_element(const TetMesh& mesh, int t, const ElasticConstants& 
   return energy;
 }
 
+Eigen::VectorXd gather(const TetMesh& mesh, int t, const Eigen::VectorXd& u) {
+  const int n = mesh.nodes_per_tet();
+  Eigen::VectorXd ue(3 * n);
+  for (int a = 0; a < n; ++a) ue.segment<3>(3 * a) = u.segment<3>(3 * mesh.tets(a, t));
+  return ue;
+}
+
+// Element-mean Cauchy stress of either model: first Piola–Kirchhoff P at each point (its
+// volumetric part from the element mean when `mean`), then σ = P Fᵀ / J, volume-averaged.
+template <int N>
+Eigen::Matrix3d finite_strain_mean_stress(const TetMesh& mesh, int t, const ElasticConstants& c, bool mean, Model model, const Eigen::VectorXd& ue) {
+  const ElementGeometry<N> geo = element_geometry<N>(mesh, t);
+  const Eigen::Map<const Eigen::Matrix<double, 3, N>> u(ue.data());
+  const int points = static_cast<int>(geo.g.size());
+  std::array<Eigen::Matrix3d, 4> f;
+  double volume_measure = 0;  // Σ w J (neo-Hookean) or Σ w tr(S − I) (corotational)
+  for (int p = 0; p < points; ++p) {
+    f[p] = Eigen::Matrix3d::Identity() + u * geo.g[p];
+    volume_measure += geo.w[p] * (model == Model::neohookean ? f[p].determinant() : (polar_rotation(f[p]).transpose() * f[p]).trace() - 3);
+  }
+  const double element_measure = volume_measure / geo.volume;
+  Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
+  for (int p = 0; p < points; ++p) {
+    const double j = f[p].determinant();
+    Eigen::Matrix3d piola;
+    if (model == Model::neohookean) {
+      const Eigen::Matrix3d f_inv_t = f[p].inverse().transpose();
+      const double theta = mean ? element_measure : j;
+      piola = c.mu * std::pow(j, -2.0 / 3.0) * (f[p] - f[p].squaredNorm() / 3 * f_inv_t) + volumetric_energy(c.kappa, theta).du * j * f_inv_t;
+    } else {
+      const Eigen::Matrix3d r = polar_rotation(f[p]);
+      const double tr = (r.transpose() * f[p]).trace() - 3;
+      piola = 2 * c.mu * (f[p] - r) + (mean ? -2.0 * c.mu / 3.0 * tr + c.kappa * element_measure : c.lambda * tr) * r;
+    }
+    sum += geo.w[p] * piola * f[p].transpose() / j;
+  }
+  return sum / geo.volume;
+}
+
 }  // namespace
+
+StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
+  const bool mean = volumetric_ == Volumetric::mean && mesh_->order == 2;
+  StressField stress(6, mesh_->tet_count());
+#pragma omp parallel for
+  for (int t = 0; t < mesh_->tet_count(); ++t) {
+    const Eigen::VectorXd ue = gather(*mesh_, t, u);
+    stress.col(t) = voigt(mesh_->order == 1 ? finite_strain_mean_stress<4>(*mesh_, t, constants_, false, model_, ue)
+                                            : finite_strain_mean_stress<10>(*mesh_, t, constants_, mean, model_, ue));
+  }
+  return stress;
+}
 
 NonlinearBody::NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model)
     : mesh_(&mesh), constants_(elastic_constants(material)), volumetric_(volumetric), model_(model), pattern_(block_pattern(mesh)) {
@@ -217,14 +268,6 @@ double NonlinearBody::element_energy(int t, const Eigen::VectorXd& ue) const {
                            : corotational_element<10>(*mesh_, t, constants_, mean, ue, no_force, no_tangent);
 }
 
-namespace {
-Eigen::VectorXd gather(const TetMesh& mesh, int t, const Eigen::VectorXd& u) {
-  const int n = mesh.nodes_per_tet();
-  Eigen::VectorXd ue(3 * n);
-  for (int a = 0; a < n; ++a) ue.segment<3>(3 * a) = u.segment<3>(3 * mesh.tets(a, t));
-  return ue;
-}
-}  // namespace
 
 void NonlinearBody::evaluate(const Eigen::VectorXd& u, Eigen::VectorXd& force, SparseMatrix* tangent) const {
   const ElementKernel kernel = [&](int t, Eigen::Ref<Eigen::MatrixXd> ke, Eigen::Ref<Eigen::VectorXd> fe) { element(t, gather(*mesh_, t, u), fe, ke); };

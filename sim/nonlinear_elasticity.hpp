@@ -33,6 +33,8 @@ class NonlinearBody {
   // (3n × 3n, the mesh's block pattern). Throws NumericalError on an inverted element
   // (neo-Hookean only; corotational elements survive inversion).
   void evaluate(const Eigen::VectorXd& u_mm, Eigen::VectorXd& force_N, SparseMatrix* tangent) const;
+  // Element-mean Cauchy stress σ = P Fᵀ / J (MPa) at u.
+  StressField element_stress(const Eigen::VectorXd& u_mm) const;
   // Stored energy (N·mm) at u.
   double energy(const Eigen::VectorXd& u_mm) const;
 

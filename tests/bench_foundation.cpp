@@ -1,5 +1,5 @@
 // Benchmarks of the foundation (not a test): prints Markdown tables for the README.
-//   build/cavsim_bench [pad|sphere|indent|nonlinear [size scale]|all]
+//   build/cavsim_bench [pad|sphere|indent|nonlinear [size scale [model]]|all]
 // Times are wall-clock seconds on this machine; errors are against closed forms or the
 // finest mesh of the series.
 #include <chrono>
@@ -116,7 +116,7 @@ void indent_end_to_end() {
 
 // The pad pressed over its left cavity at the paper's force levels with each model: the
 // volume-per-force ratio (Table I trend), depth, Newton iterations and time.
-void nonlinear_levels(double size_scale) {
+void nonlinear_levels(double size_scale, const std::string& only_model) {
   Layout layout = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
   layout.mesh.size_mm *= size_scale;
   layout.mesh.cavity_size_mm *= size_scale;
@@ -129,6 +129,7 @@ void nonlinear_levels(double size_scale) {
   std::printf("| model | force N | depth mm | dV left uL | dV/F uL/N | contact mm2 | Newton its | depth steps | s |\n|---|---|---|---|---|---|---|---|---|\n");
   const LinearBody linear = make_linear_body(meshed.mesh, layout.material, Volumetric::mean);
   for (Model model : {Model::linear, Model::corotational, Model::neohookean}) {
+    if (!only_model.empty() && model_name(model) != only_model) continue;
     for (double force : {0.5, 3.3, 6.19, 9.42, 15.0}) {
       const auto t = Clock::now();
       const IndentControl control{IndentControl::Kind::force, force};
@@ -155,6 +156,6 @@ int main(int argc, char** argv) {
   if (which == "pad" || which == "all") pad_series();
   if (which == "sphere" || which == "all") sphere_series();
   if (which == "indent" || which == "all") indent_end_to_end();
-  if (which == "nonlinear" || which == "all") nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0);
+  if (which == "nonlinear" || which == "all") nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0, argc > 3 ? argv[3] : "");
   return 0;
 }

@@ -105,6 +105,11 @@ TEST_CASE("cavsim indent and pressurize give signed volume changes", "[cli]") {
   CHECK(n["force_N"].get<double>() == Approx(j["force_N"].get<double>()).epsilon(0.02));  // 2.5 % strain: near linear
   CHECK(n["contact_area_mm2"].get<double>() > 0);
 
+  const std::string vtu = scratch_dir() + "/deformed.vtu";
+  std::filesystem::remove(vtu);
+  REQUIRE(run_cavsim("indent " + layout + " --at 10,10 --depth 0.2 --deformed " + vtu).status == 0);
+  CHECK(std::filesystem::file_size(vtu) > 0);
+
   const Run inflate = run_cavsim("pressurize " + layout + " --cavity a --pressure 1 --json");
   REQUIRE(inflate.status == 0);
   CHECK(nlohmann::json::parse(inflate.out)["volume_change_uL"]["a"].get<double>() > 0);
@@ -126,6 +131,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"indent " + good + " --at ten,10 --depth 1", "--at"},
       {"mesh " + good + " --order 3", "--order"},
       {"indent " + good + " --at 10,10 --depth 0.1 --model plastic", "--model"},
+      {"indent " + good + " --at 10,10 --depth 0.1 --deformed " + scratch_dir() + "/deformed.txt", "--deformed"},
       {"mesh " + good + " --size 0", "--size"},
       {"pressurize " + good + " --cavity nope --pressure 1", "nope"},
       {"mesh " + bad_nu, "bad-nu.toml: material.poisson_ratio"},

@@ -1,0 +1,87 @@
+// Stress recovery against a uniform-strain closed form, and the deformed-mesh files.
+#include <catch2/catch.hpp>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "reports/deformed_output.hpp"
+#include "sim/nonlinear_elasticity.hpp"
+#include "test_support.hpp"
+
+using namespace cavsim;
+
+namespace {
+// u = ε x for a symmetric ε: a uniform strain.
+Eigen::VectorXd uniform_strain_field(const TetMesh& mesh, const Eigen::Matrix3d& strain) {
+  Eigen::VectorXd u(3 * mesh.node_count());
+  for (int v = 0; v < mesh.node_count(); ++v) u.segment<3>(3 * v) = strain * mesh.nodes_mm.col(v);
+  return u;
+}
+TetMesh block_mesh() {
+  Layout layout = test::block_with_sphere(6, 1, 1.0, 0.45);
+  layout.mesh.size_mm = layout.mesh.surface_size_mm = 2;
+  layout.mesh.cavity_size_mm = 0.8;
+  return test::mesh_of(layout);
+}
+}  // namespace
+
+TEST_CASE("stress of a uniform strain is Hooke's law in every element", "[sim][stress]") {
+  const TetMesh mesh = block_mesh();
+  const Material material{1.0, 0.45};
+  const ElasticConstants c = elastic_constants(material);
+  Eigen::Matrix3d strain;
+  strain << 1e-3, 2e-4, -1e-4, 2e-4, -5e-4, 3e-4, -1e-4, 3e-4, 8e-4;
+  const Eigen::Matrix3d hooke = 2 * c.mu * strain + c.lambda * strain.trace() * Eigen::Matrix3d::Identity();
+  const Eigen::Matrix<double, 6, 1> expected = voigt(hooke);
+  const Eigen::VectorXd u = uniform_strain_field(mesh, strain);
+  for (Volumetric volumetric : {Volumetric::full, Volumetric::mean}) {
+    const StressField linear = linear_element_stress(mesh, material, volumetric, u);
+    CHECK((linear.colwise() - expected).cwiseAbs().maxCoeff() < 1e-12 * expected.norm());
+    // Finite-strain models agree with Hooke's law to first order in the strain.
+    for (Model model : {Model::neohookean, Model::corotational}) {
+      const StressField s = NonlinearBody(mesh, material, volumetric, model).element_stress(u);
+      INFO(model_name(model));
+      CHECK((s.colwise() - expected).cwiseAbs().maxCoeff() < 5e-3 * expected.norm());
+    }
+  }
+}
+
+TEST_CASE("deformed mesh files: VTU and gmsh views with displacement and stress", "[reports]") {
+  const TetMesh mesh = block_mesh();
+  Eigen::Matrix3d strain = Eigen::Matrix3d::Zero();
+  strain(0, 0) = 0.01;
+  const Eigen::VectorXd u = uniform_strain_field(mesh, strain);
+  const StressField stress = linear_element_stress(mesh, {1.0, 0.45}, Volumetric::mean, u);
+  const std::string dir = std::filesystem::temp_directory_path().string() + "/cavsim-deformed-test";
+  std::filesystem::create_directories(dir);
+  auto read = [](const std::string& path) {
+    std::ifstream in(path);
+    std::stringstream text;
+    text << in.rdbuf();
+    return text.str();
+  };
+  write_deformed_mesh(dir + "/d.vtu", mesh, u, stress);
+  const std::string vtu = read(dir + "/d.vtu");
+  CHECK(vtu.find("NumberOfPoints=\"" + std::to_string(mesh.node_count()) + "\"") != std::string::npos);
+  CHECK(vtu.find("Name=\"displacement_mm\"") != std::string::npos);
+  CHECK(vtu.find("Name=\"von_mises_MPa\"") != std::string::npos);
+
+  write_deformed_mesh(dir + "/d.msh", mesh, u, stress);
+  std::istringstream msh(read(dir + "/d.msh"));
+  std::string line;
+  while (std::getline(msh, line) && line != "$NodeData") {
+  }
+  for (int i = 0; i < 8; ++i) std::getline(msh, line);  // view header: up to the entity count
+  CHECK(std::stoi(line) == mesh.node_count());
+  int id = 0;
+  double ux = 0, uy = 0, uz = 0;
+  msh >> id >> ux >> uy >> uz;
+  CHECK(ux == Approx(0.01 * mesh.nodes_mm(0, id - 1)).margin(1e-9));
+  CHECK(uy == 0);
+
+  CHECK_THROWS_AS(write_deformed_mesh(dir + "/d.txt", mesh, u, stress), InputError);
+  CHECK(!std::filesystem::exists(dir + "/d.txt"));
+  // Uniaxial strain 1 %: σxx = (λ + 2μ) ε, von Mises |σxx − σyy| = 2μ ε.
+  const double mu = 1.0 / (2 * 1.45);
+  CHECK(von_mises(stress).maxCoeff() == Approx(2 * mu * 0.01).epsilon(1e-9));
+}
