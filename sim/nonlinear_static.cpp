@@ -29,8 +29,10 @@ class FixedPatternSolver {
     solver_.analyze_pattern(lower_, group);
   }
 
-  // Solves K du = rhs with du fixed to `prescribed` on DOFs where constrained is true.
-  Eigen::VectorXd solve(const SparseMatrix& k, const std::vector<bool>& constrained, const Eigen::VectorXd& rhs, const Eigen::VectorXd& prescribed) {
+  // Solves (K + shift·diag|K|) du = rhs with du fixed to `prescribed` on DOFs where
+  // constrained is true. A positive shift regularises an indefinite tangent.
+  Eigen::VectorXd solve(const SparseMatrix& k, const std::vector<bool>& constrained, const Eigen::VectorXd& rhs, const Eigen::VectorXd& prescribed,
+                        double shift = 0) {
     const int n = static_cast<int>(k.rows());
     Eigen::VectorXd b = rhs;
     for (int col = 0; col < n; ++col) {
@@ -43,7 +45,7 @@ class FixedPatternSolver {
       while (it && it.row() < col) ++it;
       for (int p = lower_.outerIndexPtr()[col]; p < lower_.outerIndexPtr()[col + 1]; ++p, ++it, ++value) {
         const int row = lower_.innerIndexPtr()[p];
-        *value = constrained[row] || constrained[col] ? (row == col ? 1.0 : 0.0) : it.value();
+        *value = constrained[row] || constrained[col] ? (row == col ? 1.0 : 0.0) : it.value() * (row == col ? 1 + shift : 1.0);
       }
       if (constrained[col]) b[col] = prescribed[col];
     }
@@ -88,6 +90,8 @@ class PunchSolver {
         for (int v : {a, b}) spacing_[v] = std::min(spacing_[v], edge);
         if (tris.rows() == 6) spacing_[tris(3 + k, t)] = std::min(spacing_[tris(3 + k, t)], edge / 2);
       }
+    in_footprint_.assign(mesh_.node_count(), false);
+    for (int v : nodes_under_punch(mesh_, center_, radius_)) in_footprint_[v] = true;
     ring_.resize(mesh_.node_count());
     for (int t = 0; t < tris.cols(); ++t)
       for (int i = 0; i < tris.rows(); ++i)
@@ -162,6 +166,7 @@ class PunchSolver {
   //  - Tension is judged on a node's patch (itself and its touch-surface neighbours): a
   //    quadratic triangle gives corner nodes reactions of either sign even under a uniform
   //    compressive pressure, so a single node's reaction cannot decide.
+  //  - Only nodes of the undeformed footprint touch the face (see below).
   //  - A contact node may slide up to a quarter of its node spacing beyond the rim before
   //    it is released: without this band the node on a sharp rim alternates forever.
   bool update_contact(PunchState& state) {
@@ -180,7 +185,10 @@ class PunchSolver {
           if (active[w]) patch_compression -= force_[3 * w + 2];
         keep = r <= radius_ + 0.25 * spacing_[v] && patch_compression >= 0;
       } else {
-        keep = r <= radius_ && x[2] > plane + tolerance;  // above the punch face: penetrates it
+        // A footprint node back above the punch face penetrates it. Nodes from outside the
+        // footprint that wrap around the rim at large depth meet the punch's side wall,
+        // which is not a contact surface here: pressing them onto the face would be wrong.
+        keep = in_footprint_[v] && r <= radius_ && x[2] > plane + tolerance;
       }
       if (keep) next.push_back(v);
       changed |= keep != active[v];
@@ -210,12 +218,18 @@ class PunchSolver {
       Eigen::VectorXd prescribed = Eigen::VectorXd::Zero(n);
       for (int dof = 0; dof < n; ++dof)
         if (constrained[dof]) prescribed[dof] = target[dof] - state.u[dof];
+      // An indefinite tangent (large compression near the rim) is regularised by a growing
+      // diagonal shift; Newton then converges more slowly but to the same equilibrium.
       Eigen::VectorXd du;
-      try {
-        du = solver_->solve(tangent_, constrained, -force_, prescribed);
-      } catch (const NumericalError&) {
-        return false;  // an indefinite tangent: cut the step
+      for (double shift : {0.0, 1e-6, 1e-4, 1e-2, 1.0}) {
+        try {
+          du = solver_->solve(tangent_, constrained, -force_, prescribed, shift);
+          break;
+        } catch (const NumericalError&) {
+          du.resize(0);
+        }
       }
+      if (du.size() == 0) return false;
       const double before = free_norm(force_, constrained);
       // Backtracking on the free-DOF residual; elements that invert reject a trial. The
       // first iteration moves the constraints and may raise the residual: accept it.
@@ -271,6 +285,7 @@ class PunchSolver {
   NewtonSettings settings_;
   std::vector<int> touch_;
   std::vector<bool> is_bottom_;
+  std::vector<bool> in_footprint_;       // per node: under the punch in the reference configuration
   std::vector<std::vector<int>> ring_;  // per touch node: itself and its touch-surface neighbours
   std::vector<double> spacing_;  // per node: distance to its nearest touch-surface neighbour (mm)
   double top_z_ = 0, size_mm_ = 1;
