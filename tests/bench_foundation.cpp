@@ -130,7 +130,7 @@ void nonlinear_levels(double size_scale, const std::string& only_model) {
   const LinearBody linear = make_linear_body(meshed.mesh, layout.material, Volumetric::mean);
   for (Model model : {Model::linear, Model::corotational, Model::neohookean}) {
     if (!only_model.empty() && model_name(model) != only_model) continue;
-    for (double force : {0.5, 3.3, 6.19, 9.42, 15.0}) {
+    for (double force : {3.3, 6.19, 9.42, 15.0}) {
       const auto t = Clock::now();
       const IndentControl control{IndentControl::Kind::force, force};
       IndentResult r;
