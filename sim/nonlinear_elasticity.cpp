@@ -274,10 +274,4 @@ void NonlinearBody::evaluate(const Eigen::VectorXd& u, Eigen::VectorXd& force, S
   assemble(*mesh_, pattern_, kernel, tangent, &force);
 }
 
-double NonlinearBody::energy(const Eigen::VectorXd& u) const {
-  double total = 0;
-  for (int t = 0; t < mesh_->tet_count(); ++t) total += element_energy(t, gather(*mesh_, t, u));
-  return total;
-}
-
 }  // namespace cavsim

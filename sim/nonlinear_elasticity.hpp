@@ -35,8 +35,6 @@ class NonlinearBody {
   void evaluate(const Eigen::VectorXd& u_mm, Eigen::VectorXd& force_N, SparseMatrix* tangent) const;
   // Element-mean Cauchy stress σ = P Fᵀ / J (MPa) at u.
   StressField element_stress(const Eigen::VectorXd& u_mm) const;
-  // Stored energy (N·mm) at u.
-  double energy(const Eigen::VectorXd& u_mm) const;
 
   const TetMesh& mesh() const { return *mesh_; }
   Model model() const { return model_; }

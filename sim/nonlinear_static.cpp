@@ -143,22 +143,12 @@ class PunchSolver {
  private:
   // Newton for a fixed contact set, then contact updates; false when Newton fails.
   bool equilibrate_with_contact(PunchState& state, int& used) {
-    if (state.contact.empty()) state.contact = nodes_within_radius(state, true);
+    if (state.contact.empty()) state.contact = nodes_under_punch(mesh_, center_, radius_);
     for (int update = 0; update <= settings_.max_contact_updates; ++update) {
       if (!newton(state, used)) return false;
       if (!update_contact(state)) return true;
     }
     return false;
-  }
-
-  std::vector<int> nodes_within_radius(const PunchState& state, bool reference) const {
-    std::vector<int> inside;
-    for (int v : touch_) {
-      Eigen::Vector3d x = mesh_.nodes_mm.col(v);
-      if (!reference) x += state.u.segment<3>(3 * v);
-      if (std::hypot(x[0] - center_[0], x[1] - center_[1]) <= radius_ * (1 + 1e-7)) inside.push_back(v);
-    }
-    return inside;
   }
 
   // Releases contact nodes under tension or slid past the rim, adds free nodes that

@@ -29,9 +29,6 @@ class SparseSpdSolver {
   // Solves A X = B for n × k right-hand sides B.
   Eigen::MatrixXd solve(const Eigen::MatrixXd& b) const;
   int size() const { return size_; }
-  // Floating-point operations of the last factorisation and nonzeros of the factor.
-  double factor_flops() const;
-  double factor_nonzeros() const;
 
  private:
   struct Backend;

@@ -122,7 +122,4 @@ Eigen::MatrixXd SparseSpdSolver::solve(const Eigen::MatrixXd& b) const {
   return out;
 }
 
-double SparseSpdSolver::factor_flops() const { return backend_->common.fl; }
-double SparseSpdSolver::factor_nonzeros() const { return backend_->common.lnz; }
-
 }  // namespace cavsim
