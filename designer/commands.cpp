@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <sys/personality.h>
 #include <unistd.h>
 
 #include "layouts/layouts.hpp"
@@ -37,9 +38,15 @@ nlohmann::json mesh_summary(const MeshResult& meshed) {
 
 }  // namespace
 
-void reexec_with_huge_page_malloc(char** argv) {
-  if (std::getenv("GLIBC_TUNABLES")) return;
-  ::setenv("GLIBC_TUNABLES", "glibc.malloc.hugetlb=1", 1);
+void reexec_for_speed_and_reproducibility(char** argv) {
+  const int persona = ::personality(0xffffffff);
+  const bool randomised = persona != -1 && !(persona & ADDR_NO_RANDOMIZE);
+  const bool default_malloc = !std::getenv("GLIBC_TUNABLES");
+  if (!randomised && !default_malloc) return;
+  if (default_malloc) ::setenv("GLIBC_TUNABLES", "glibc.malloc.hugetlb=1", 1);
+  // A sandbox may refuse the personality change: then only the malloc setting applies, and
+  // the loop guard is GLIBC_TUNABLES alone.
+  if (randomised && ::personality(persona | ADDR_NO_RANDOMIZE) == -1 && !default_malloc) return;
   ::execv("/proc/self/exe", argv);
 }
 

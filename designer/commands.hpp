@@ -16,11 +16,13 @@ struct MeshOverrides {
   bool use_cache = true;
 };
 
-// Re-executes the running program once with glibc's transparent-huge-page malloc
-// (GLIBC_TUNABLES=glibc.malloc.hugetlb=1) unless GLIBC_TUNABLES is already set: the
-// factorisation's large work arrays then fault in 2 MB pages instead of 4 kB ones, which
-// measured 15-30 % faster assembly and factorisation here. Returns if exec fails.
-void reexec_with_huge_page_malloc(char** argv);
+// Re-executes the running program once (returns if exec fails or nothing is to change):
+// - with glibc's transparent-huge-page malloc (GLIBC_TUNABLES=glibc.malloc.hugetlb=1) unless
+//   GLIBC_TUNABLES is set: the factorisation's large work arrays then fault in 2 MB pages
+//   instead of 4 kB ones, which measured 15-30 % faster assembly and factorisation here;
+// - without address-space randomisation: gmsh's 3D mesher and high-order optimiser visit
+//   entities in pointer order, so only then are two runs' meshes byte-identical.
+void reexec_for_speed_and_reproducibility(char** argv);
 
 // Loads a layout file and applies the command-line mesh overrides (InputError on bad values).
 Layout load_layout_with(const std::string& path, const MeshOverrides& overrides);

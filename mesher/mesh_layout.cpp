@@ -299,8 +299,8 @@ TetMesh run_gmsh(const MeshRequest& request, const std::string& msh_path) {
     gmsh::option::setNumber("Mesh.MeshSizeExtendFromBoundary", 0);
     gmsh::option::setNumber("Mesh.MeshSizeFromPoints", 0);
     gmsh::option::setNumber("Mesh.MeshSizeFromCurvature", 0);
-    gmsh::option::setNumber("Mesh.Algorithm3D", 10);  // HXT: parallel and much faster than Delaunay here
-    gmsh::option::setNumber("Mesh.MaxNumThreads3D", 2);
+    gmsh::option::setNumber("Mesh.Algorithm3D", 10);  // HXT: much faster than Delaunay here
+    gmsh::option::setNumber("Mesh.MaxNumThreads3D", 1);  // one thread: HXT is deterministic only then
     gmsh::option::setNumber("Mesh.Optimize", 1);
     gmsh::model::mesh::setSizeCallback([&request](int, int, double x, double y, double z) { return mesh_size_at(request, {x, y, z}); });
     gmsh::model::mesh::generate(3);

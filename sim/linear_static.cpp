@@ -19,7 +19,8 @@ LinearBody make_linear_body(const TetMesh& mesh, const Material& material, Volum
   return body;
 }
 
-ConstrainedSystem::ConstrainedSystem(const SparseMatrix& k, const std::vector<int>& constrained) : stiffness_(&k) {
+ConstrainedSystem::ConstrainedSystem(const SparseMatrix& k, const std::vector<int>& constrained, const std::vector<int>& condensed)
+    : stiffness_(&k) {
   const int n = static_cast<int>(k.rows());
   free_index_.assign(n, 0);
   for (int dof : constrained) free_index_[dof] = -1;
@@ -50,7 +51,12 @@ ConstrainedSystem::ConstrainedSystem(const SparseMatrix& k, const std::vector<in
   }
   const SparseMatrix reduced = Eigen::Map<const SparseMatrix>(n_free, n_free, static_cast<int>(inner.size()), outer.data(), inner.data(), values.data());
   const auto start = std::chrono::steady_clock::now();
-  solver_.analyze_pattern(reduced, node_of_free);
+  std::vector<int> condensed_free;
+  for (int dof : condensed) {
+    if (free_index_[dof] < 0) throw NumericalError("solver: a condensed DOF is also constrained");
+    condensed_free.push_back(free_index_[dof]);
+  }
+  solver_.analyze_pattern(reduced, node_of_free, condensed_free);
   solver_.factorize(reduced);
   factor_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
@@ -107,8 +113,7 @@ PressurizeResult pressurize(const LinearBody& body, int cavity, double pressure_
   return result;
 }
 
-namespace {
-double footprint_area_mm2(const TetMesh& mesh, const std::vector<int>& contact_nodes) {
+double contact_area_mm2(const TetMesh& mesh, const std::vector<int>& contact_nodes) {
   std::vector<bool> in_contact(mesh.node_count(), false);
   for (int v : contact_nodes) in_contact[v] = true;
   double area = 0;
@@ -120,7 +125,6 @@ double footprint_area_mm2(const TetMesh& mesh, const std::vector<int>& contact_n
   }
   return area;
 }
-}  // namespace
 
 IndentResult indent_flat_punch(const LinearBody& body, const Vec2& center, double radius, const IndentControl& control) {
   const TetMesh& mesh = *body.mesh;
@@ -149,7 +153,7 @@ IndentResult indent_flat_punch(const LinearBody& body, const Vec2& center, doubl
   result.displacement_mm = depth * u1;
   result.volume_change_uL = cavity_volume_changes(body, result.displacement_mm);
   result.contact_nodes = static_cast<int>(contact.size());
-  result.contact_area_mm2 = footprint_area_mm2(mesh, contact);
+  result.contact_area_mm2 = contact_area_mm2(mesh, contact);
   return result;
 }
 

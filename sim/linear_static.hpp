@@ -26,11 +26,16 @@ LinearBody make_linear_body(const TetMesh& mesh, const Material& material, Volum
 class ConstrainedSystem {
  public:
   // constrained_dofs: DOF indices whose displacement is prescribed (any order, unique).
-  ConstrainedSystem(const SparseMatrix& stiffness, const std::vector<int>& constrained_dofs);
-  ConstrainedSystem(SparseMatrix&&, const std::vector<int>&) = delete;  // it keeps a reference to K
+  // condensed_dofs (free DOFs, optional): eliminated last, so that schur_complement() is
+  // available after the one factorisation.
+  ConstrainedSystem(const SparseMatrix& stiffness, const std::vector<int>& constrained_dofs, const std::vector<int>& condensed_dofs = {});
+  ConstrainedSystem(SparseMatrix&&, const std::vector<int>&, const std::vector<int>& = {}) = delete;  // keeps a reference to K
   // Displacements u (3n × k) for loads f (3n × k, N) and prescribed values taken from the
   // constrained rows of u_prescribed (3n × k, mm; other rows ignored).
   Eigen::MatrixXd solve(const Eigen::MatrixXd& f_N, const Eigen::MatrixXd& u_prescribed_mm) const;
+  // Stiffness of the free system condensed onto condensed_dofs (m × m, N/mm, in their order):
+  // the force on them for a unit displacement of one of them, all other free DOFs unloaded.
+  Eigen::MatrixXd schur_complement() const { return solver_.schur_complement(); }
   double factorization_seconds() const { return factor_seconds_; }
 
  private:
@@ -46,6 +51,9 @@ std::vector<int> bottom_dofs(const TetMesh& mesh);
 
 // Touch-surface nodes within radius_mm (plus a round-off tolerance) of center in the xy-plane.
 std::vector<int> nodes_under_punch(const TetMesh& mesh, const Vec2& center_mm, double radius_mm);
+
+// Area (mm²) of the touch-surface triangles whose corners are all in contact_nodes.
+double contact_area_mm2(const TetMesh& mesh, const std::vector<int>& contact_nodes);
 
 // Volume changes (µL) of every cavity for displacement u (3n).
 std::vector<double> cavity_volume_changes(const LinearBody& body, const Eigen::VectorXd& u_mm);

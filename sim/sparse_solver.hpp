@@ -22,18 +22,25 @@ class SparseSpdSolver {
   // triangle is read, the upper ignored). group_of_row (size n, optional) names rows that
   // share one sparsity pattern, e.g. the DOFs of one mesh node: the ordering is computed on
   // the compressed graph of groups, which is several times cheaper and as good.
-  void analyze_pattern(const SparseMatrix& a, const std::vector<int>& group_of_row = {});
+  // trailing_rows (optional, distinct) are ordered after all other rows, so that the last
+  // block of the factor is the Cholesky factor of their Schur complement.
+  void analyze_pattern(const SparseMatrix& a, const std::vector<int>& group_of_row = {}, const std::vector<int>& trailing_rows = {});
   // Numeric factorisation of a matrix with the analysed pattern; throws NumericalError
   // when A is not positive definite (e.g. a body without enough supports).
   void factorize(const SparseMatrix& a);
   // Solves A X = B for n × k right-hand sides B.
   Eigen::MatrixXd solve(const Eigen::MatrixXd& b) const;
+  // The Schur complement S = A_tt - A_to A_oo⁻¹ A_ot of the trailing rows t (m × m, in the
+  // order they were given to analyze_pattern), read from the last block of the factor: the
+  // stiffness of A condensed onto those rows. Requires a factorisation.
+  Eigen::MatrixXd schur_complement() const;
   int size() const { return size_; }
 
  private:
   struct Backend;
   std::unique_ptr<Backend> backend_;
   int size_ = 0;
+  std::vector<int> trailing_rows_;
 };
 
 }  // namespace cavsim

@@ -77,13 +77,27 @@ SparseSpdSolver::~SparseSpdSolver() = default;
 SparseSpdSolver::SparseSpdSolver(SparseSpdSolver&&) noexcept = default;
 SparseSpdSolver& SparseSpdSolver::operator=(SparseSpdSolver&&) noexcept = default;
 
-void SparseSpdSolver::analyze_pattern(const SparseMatrix& a, const std::vector<int>& group_of_row) {
+void SparseSpdSolver::analyze_pattern(const SparseMatrix& a, const std::vector<int>& group_of_row, const std::vector<int>& trailing_rows) {
   cholmod_common* common = &backend_->common;
   size_ = static_cast<int>(a.rows());
+  trailing_rows_ = trailing_rows;
   if (backend_->factor) cholmod_free_factor(&backend_->factor, common);
   cholmod_sparse view = view_lower(a);
-  if (!group_of_row.empty() && size_ > 0) {
-    std::vector<int> perm = grouped_ordering(a, group_of_row, common);
+  if ((!group_of_row.empty() || !trailing_rows.empty()) && size_ > 0) {
+    std::vector<int> perm(size_);
+    if (group_of_row.empty()) {
+      if (!cholmod_metis(&view, nullptr, 0, 1, perm.data(), common)) throw NumericalError("solver: METIS ordering failed");
+    } else {
+      perm = grouped_ordering(a, group_of_row, common);
+    }
+    if (!trailing_rows.empty()) {
+      // Moving rows to the end keeps the relative order of the rest, so the fill among
+      // them cannot grow; the trailing block itself becomes dense.
+      std::vector<bool> is_trailing(size_, false);
+      for (int row : trailing_rows) is_trailing[row] = true;
+      perm.erase(std::remove_if(perm.begin(), perm.end(), [&](int row) { return is_trailing[row]; }), perm.end());
+      perm.insert(perm.end(), trailing_rows.begin(), trailing_rows.end());
+    }
     common->nmethods = 1;
     common->method[0].ordering = CHOLMOD_GIVEN;
     backend_->factor = cholmod_analyze_p(&view, perm.data(), nullptr, 0, common);
@@ -102,6 +116,44 @@ void SparseSpdSolver::factorize(const SparseMatrix& a) {
   if (common->status == CHOLMOD_NOT_POSDEF)
     throw NumericalError("solver: the stiffness matrix is not positive definite (singular or unsupported body, or inverted elements)");
   if (common->status < CHOLMOD_OK) throw NumericalError("solver: CHOLMOD factorisation failed (status " + std::to_string(common->status) + ")");
+}
+
+Eigen::MatrixXd SparseSpdSolver::schur_complement() const {
+  const cholmod_factor* l = backend_->factor;
+  const int m = static_cast<int>(trailing_rows_.size()), first = size_ - m;
+  if (!l || !l->is_super || l->minor < l->n) throw NumericalError("solver: no supernodal factorisation to condense");
+  // The etree postorder may have moved rows; the trailing block is usable only if the last m
+  // factor positions still hold exactly the trailing rows.
+  const int* perm = static_cast<const int*>(l->Perm);
+  std::vector<int> slot_of_row(size_, -1);
+  for (int j = 0; j < m; ++j) slot_of_row[trailing_rows_[j]] = j;
+  std::vector<int> slot_of_position(m);
+  for (int p = first; p < size_; ++p) {
+    slot_of_position[p - first] = slot_of_row[perm[p]];
+    if (slot_of_position[p - first] < 0) throw NumericalError("solver: the factor ordering did not keep the condensed rows last");
+  }
+  // Supernode s holds columns super[s]..super[s+1]-1 as a column-major block of nsrow rows
+  // (row indices s[pi[s]..]) starting at x[px[s]].
+  const int* super = static_cast<const int*>(l->super);
+  const int* pi = static_cast<const int*>(l->pi);
+  const int* px = static_cast<const int*>(l->px);
+  const int* rows = static_cast<const int*>(l->s);
+  const double* x = static_cast<const double*>(l->x);
+  Eigen::MatrixXd lower = Eigen::MatrixXd::Zero(m, m);
+  for (size_t sn = 0; sn < l->nsuper; ++sn) {
+    if (super[sn + 1] <= first) continue;
+    const int nsrow = pi[sn + 1] - pi[sn];
+    for (int col = std::max(super[sn], first); col < super[sn + 1]; ++col)
+      for (int r = 0; r < nsrow; ++r) {
+        const int row = rows[pi[sn] + r];
+        if (row >= col) lower(row - first, col - first) = x[px[sn] + r + (col - super[sn]) * nsrow];
+      }
+  }
+  const Eigen::MatrixXd s = lower.triangularView<Eigen::Lower>() * lower.transpose();
+  Eigen::MatrixXd out(m, m);
+  for (int a = 0; a < m; ++a)
+    for (int b = 0; b < m; ++b) out(slot_of_position[a], slot_of_position[b]) = s(a, b);
+  return out;
 }
 
 Eigen::MatrixXd SparseSpdSolver::solve(const Eigen::MatrixXd& b) const {

@@ -151,7 +151,7 @@ void nonlinear_levels(double size_scale, const std::string& only_model) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  reexec_with_huge_page_malloc(argv);
+  reexec_for_speed_and_reproducibility(argv);
   const std::string which = argc > 1 ? argv[1] : "all";
   if (which == "pad" || which == "all") pad_series();
   if (which == "sphere" || which == "all") sphere_series();

@@ -1,0 +1,65 @@
+#pragma once
+// The linear body condensed onto the normal (z) DOFs of its touch surface: the fast path
+// for many rigid flat-punch indentations on one mesh. One factorisation with the touch
+// DOFs ordered last yields their Schur complement; its inverse (the surface compliance)
+// and one adjoint solve per cavity (Maxwell–Betti) turn every further indentation into a
+// small dense problem over the nodes under the punch. Units: mm, N, µL.
+#include <Eigen/Core>
+#include <vector>
+
+#include "sim/linear_static.hpp"
+
+namespace cavsim {
+
+// The response of one flat-punch position per mm of depth (the linear model scales with it).
+struct PunchResponse {
+  Vec2 center_mm{0, 0};
+  std::vector<int> contact_nodes;              // mesh nodes under the punch
+  Eigen::VectorXd contact_force_N_per_mm;      // per contact node: z force of the punch on the body (< 0 presses)
+  double force_N_per_mm = 0;                   // total pressing force per mm of depth (> 0)
+  std::vector<double> volume_change_uL_per_mm; // per cavity
+  double contact_area_mm2 = 0;
+};
+
+// Keeps the invariant "compliance, volume sensitivities and factor belong to one body".
+class TouchCompliance {
+ public:
+  // touch_nodes: mesh nodes of the touch surface whose z DOF is condensed (not on the fixed
+  // bottom). Every punch later evaluated must fall on these nodes only.
+  TouchCompliance(const LinearBody& body, std::vector<int> touch_nodes);
+  TouchCompliance(LinearBody&&, std::vector<int>) = delete;  // keeps a reference to the body
+
+  // Unit-depth response of a flat punch of radius_mm centred at center_mm; throws
+  // InputError when no condensed node lies under it, NumericalError when the punch reaches
+  // nodes that were not condensed or the contact stiffness is not positive.
+  PunchResponse flat_punch(const Vec2& center_mm, double radius_mm) const;
+  // The same indentation as indent_flat_punch (depth or force control), without a solve
+  // unless with_displacement asks for the full field (one solve with the kept factor).
+  IndentResult indent(const PunchResponse& response, const IndentControl& control, bool with_displacement) const;
+  // Displacement field (3n, mm) of `response` pressed to depth_mm: one solve.
+  Eigen::VectorXd displacement_mm(const PunchResponse& response, double depth_mm) const;
+
+  const std::vector<int>& nodes() const { return nodes_; }
+  // u_z (mm) of condensed node i under a unit +z force (N) at condensed node j; m × m.
+  const Eigen::MatrixXd& compliance_mm_per_N() const { return compliance_; }
+  // Volume change of cavity c (µL) per unit +z force (N) at condensed node j; n_cavities × m.
+  const Eigen::MatrixXd& volume_per_force_uL_per_N() const { return volume_per_force_; }
+  double factorization_seconds() const { return system_.factorization_seconds(); }
+  double condensation_seconds() const { return condensation_seconds_; }
+
+ private:
+  const LinearBody* body_;
+  std::vector<int> nodes_;
+  std::vector<int> local_of_node_;  // mesh node -> index in nodes_, or -1
+  ConstrainedSystem system_;
+  Eigen::MatrixXd compliance_;
+  Eigen::MatrixXd volume_per_force_;
+  double condensation_seconds_ = 0;
+};
+
+// Touch-surface nodes (not on the bottom) whose xy position lies in the box
+// [origin - margin, origin + size + margin]: the nodes a punch of radius margin centred
+// anywhere in the box can reach.
+std::vector<int> touch_nodes_in_region(const TetMesh& mesh, const Vec2& origin_mm, const Vec2& size_mm, double margin_mm);
+
+}  // namespace cavsim
