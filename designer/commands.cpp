@@ -10,7 +10,9 @@
 #include "mesher/mesher.hpp"
 #include "reports/deformed_output.hpp"
 #include "reports/output_files.hpp"
+#include "reports/sweep_report.hpp"
 #include "sim/cavity_volume.hpp"
+#include "sim/indentation_sweep.hpp"
 #include "sim/linear_static.hpp"
 #include "sim/nonlinear_static.hpp"
 
@@ -34,6 +36,15 @@ nlohmann::json mesh_summary(const MeshResult& meshed) {
           {"order", m.order},
           {"quality", {{"min_shape", m.quality.min_shape}, {"mean_shape", m.quality.mean_shape}, {"min_jacobian_ratio", m.quality.min_jacobian_ratio}}},
           {"cache", {{"hit", meshed.from_cache}, {"key", meshed.cache_key}}}};
+}
+
+// "NxM" with 1 <= N, M <= 1000.
+std::pair<int, int> parse_grid(const std::string& text, const std::string& key) {
+  int nx = 0, ny = 0;
+  char x = 0, extra = 0;
+  if (std::sscanf(text.c_str(), "%d%c%d%c", &nx, &x, &ny, &extra) != 3 || (x != 'x' && x != 'X') || nx < 1 || ny < 1 || nx > 1000 || ny > 1000)
+    throw InputError(key + ": expected NxM with 1 <= N, M <= 1000, got \"" + text + "\"");
+  return {nx, ny};
 }
 
 }  // namespace
@@ -158,6 +169,79 @@ nlohmann::json run_indent(const IndentCommand& command) {
   out["residual"] = result.residual_N;
   if (!command.deformed_path.empty()) out["deformed"] = command.deformed_path;
   out["seconds"] = {{"mesh", meshed.seconds}, {"solve", seconds_since(solve_start)}, {"total", seconds_since(start)}};
+  return out;
+}
+
+nlohmann::json run_sweep(const SweepCommand& command) {
+  const auto start = Clock::now();
+  const Layout layout = load_layout_with(command.layout_path, command.mesh);
+  if (command.out_dir.empty()) throw InputError("--out: a directory for the sweep report is required");
+  SweepProtocol protocol;
+  if (!command.grid.empty()) {
+    const auto [nx, ny] = parse_grid(command.grid, "--grid");
+    protocol = {"grid " + command.grid, {{"grid", nx, ny, command.levels_N.empty() ? std::vector<double>{3.0} : command.levels_N}}};
+  } else if (command.protocol == "paper") {
+    if (!command.levels_N.empty()) throw InputError("--levels: only with --grid (the paper protocol fixes its levels)");
+    protocol = paper_protocol();
+  } else {
+    throw InputError("--protocol: unknown protocol \"" + command.protocol + "\" (expected paper)");
+  }
+  const Model model = parse_model(command.model);
+  if (model != Model::linear)
+    throw InputError("--model " + command.model + ": sweeps run the linear model only in this version (use indent --model for single presses)");
+  SweepSettings settings;
+  std::tie(settings.map_nx, settings.map_ny) = parse_grid(command.map_grid, "--map-grid");
+  settings.map_force_N = command.map_force_N;
+  validate_sweep(protocol, settings);
+  if (command.progress) settings.progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
+
+  // No footprint: the sweep's mesh serves every punch position.
+  const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, command.mesh.use_cache);
+  const auto assemble_start = Clock::now();
+  const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
+  const double assemble_s = seconds_since(assemble_start);
+  const SweepData data = run_linear_sweep(layout, body, protocol, settings);
+
+  const auto report_start = Clock::now();
+  nlohmann::json out;
+  out["layout"] = layout.name;
+  out["source"] = layout.source;
+  out["model"] = model_name(model);
+  out["protocol"] = protocol.name;
+  out["mesh"] = mesh_summary(meshed);
+  out["condensed_dofs"] = data.condensed_dofs;
+  out["indentations"] = data.points.size();
+  out["grids"] = nlohmann::json::array();
+  for (const SweepGrid& g : protocol.grids) {
+    const double dx = g.nx > 1 ? layout.sampling.size_mm[0] / (g.nx - 1) : 0, dy = g.ny > 1 ? layout.sampling.size_mm[1] / (g.ny - 1) : 0;
+    out["grids"].push_back({{"set", g.set}, {"nx", g.nx}, {"ny", g.ny}, {"spacing_mm", {dx, dy}}, {"levels_N", g.levels_N}});
+  }
+  out["levels"] = nlohmann::json::array();
+  for (const SweepLevel& l : data.levels) {
+    const SweepGrid& g = protocol.grids[l.grid];
+    out["levels"].push_back({{"set", g.set}, {"grid", std::to_string(g.nx) + "x" + std::to_string(g.ny)}, {"level", l.level}, {"nominal_force_N", l.nominal_N},
+                             {"depth_mm", l.depth_mm}, {"mean_force_N", l.mean_force_N}, {"min_force_N", l.min_force_N}, {"max_force_N", l.max_force_N}, {"points", l.points}});
+  }
+  const std::vector<MapLayer> layers = sensing_layers(layout, data.map);
+  out["maps"] = nlohmann::json::object();
+  for (const MapLayer& layer : layers) out["maps"][layer.key] = layer_statistics(layer);
+  out["map_settings"] = {{"nx", settings.map_nx}, {"ny", settings.map_ny}, {"force_N", settings.map_force_N}, {"step_mm", settings.map_step_mm},
+                         {"threshold_uL_per_s", settings.detection.threshold_uL_per_s}, {"response_time_s", settings.detection.response_time_s},
+                         {"noise_relative", settings.noise.relative}, {"noise_floor_uL", settings.noise.floor_uL}};
+  const std::string dir = command.out_dir;
+  out["out_dir"] = dir;
+  out["index_html"] = dir + "/index.html";
+  out["files"] = {{"points_csv", "points.csv"}, {"summary_json", "summary.json"}, {"index_html", "index.html"}, {"maps", nlohmann::json::array()}};
+  std::vector<std::pair<std::string, std::string>> files = {{"points.csv", sweep_points_csv(layout, data)}};
+  for (const MapLayer& layer : layers) {
+    files.emplace_back(layer.file, heatmap_svg(layout, data.map, layer));
+    out["files"]["maps"].push_back(layer.file);
+  }
+  out["seconds"] = {{"mesh", meshed.seconds}, {"assemble", assemble_s}, {"factorize", data.seconds.factorize_s}, {"condense", data.seconds.condense_s},
+                    {"points", data.seconds.points_s}, {"maps", data.seconds.maps_s}, {"report", seconds_since(report_start)}, {"total", seconds_since(start)}};
+  files.emplace_back("index.html", sweep_index_html(layout, out, layers));
+  files.emplace_back("summary.json", json_text(out));
+  for (const auto& [name, text] : files) write_file_atomically(dir + "/" + name, text);
   return out;
 }
 

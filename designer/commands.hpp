@@ -56,4 +56,20 @@ struct IndentCommand {
 // contact_area_mm2, newton_iterations, depth_steps, residual (N), ...
 nlohmann::json run_indent(const IndentCommand& command);
 
+struct SweepCommand {
+  std::string layout_path;
+  MeshOverrides mesh;
+  std::string protocol = "paper";   // "paper" unless a grid is given
+  std::string grid;                 // "NxM": one grid over the sampling region
+  std::vector<double> levels_N;     // with --grid: nominal mean forces (default 3 N)
+  std::string model = "linear";
+  std::string out_dir;              // required: points.csv, summary.json, *.svg, index.html
+  std::string map_grid = "25x25";
+  double map_force_N = 3;
+  bool progress = true;             // progress lines on stderr
+};
+// Runs the sweep and writes its report files into out_dir (each atomically, after every
+// computation has succeeded). JSON: the summary (also summary.json), with "index_html".
+nlohmann::json run_sweep(const SweepCommand& command);
+
 }  // namespace cavsim

@@ -76,7 +76,20 @@ int main(int argc, char** argv) {
   indent_cmd->add_option("--deformed", indent.deformed_path, "write the deformed mesh with displacement and stress (.vtu or .msh)");
   add_mesh_options(indent_cmd, indent.mesh);
 
-  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd}) {
+  cavsim::SweepCommand sweep;
+  CLI::App* sweep_cmd = app.add_subcommand("sweep", "press the load button over the touch surface -> points.csv, sensing maps, index.html (linear fast path)");
+  sweep_cmd->add_option("layout", sweep.layout_path, "layout TOML file")->required();
+  auto* protocol = sweep_cmd->add_option("--protocol", sweep.protocol, "paper (default): the paper's training and test grids and levels");
+  auto* grid = sweep_cmd->add_option("--grid", sweep.grid, "NxM: one grid spanning the sampling region instead of the protocol");
+  protocol->excludes(grid);
+  sweep_cmd->add_option("--levels", sweep.levels_N, "with --grid: nominal mean forces in N, comma separated (default 3)")->delimiter(',');
+  sweep_cmd->add_option("--model", sweep.model, "linear (default)");
+  sweep_cmd->add_option("--out", sweep.out_dir, "output directory")->required();
+  sweep_cmd->add_option("--map-grid", sweep.map_grid, "NxM resolution of the sensing maps (default 25x25)");
+  sweep_cmd->add_option("--map-force", sweep.map_force_N, "force (N) at which the error bounds are evaluated (default 3)");
+  add_mesh_options(sweep_cmd, sweep.mesh);
+
+  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd}) {
     sub->add_flag("--json", json, "print one JSON object on stdout and nothing else");
     sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
   }
@@ -97,6 +110,10 @@ int main(int argc, char** argv) {
       indent.at_mm = parse_point(at_text, "--at");
       if (!*depth && !*force) throw InputError("indent: give one of --depth MM or --force N");
       result = cavsim::run_indent(indent);
+    }
+    if (*sweep_cmd) {
+      sweep.progress = !json;
+      result = cavsim::run_sweep(sweep);
     }
     const std::string text = cavsim::json_text(result);
     if (!result_path.empty()) cavsim::write_file_atomically(result_path, text);

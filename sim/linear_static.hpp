@@ -26,16 +26,16 @@ LinearBody make_linear_body(const TetMesh& mesh, const Material& material, Volum
 class ConstrainedSystem {
  public:
   // constrained_dofs: DOF indices whose displacement is prescribed (any order, unique).
-  // condensed_dofs (free DOFs, optional): eliminated last, so that schur_complement() is
+  // condensed_dofs (free DOFs, optional): eliminated last, so that condensed_compliance() is
   // available after the one factorisation.
   ConstrainedSystem(const SparseMatrix& stiffness, const std::vector<int>& constrained_dofs, const std::vector<int>& condensed_dofs = {});
   ConstrainedSystem(SparseMatrix&&, const std::vector<int>&, const std::vector<int>& = {}) = delete;  // keeps a reference to K
   // Displacements u (3n × k) for loads f (3n × k, N) and prescribed values taken from the
   // constrained rows of u_prescribed (3n × k, mm; other rows ignored).
   Eigen::MatrixXd solve(const Eigen::MatrixXd& f_N, const Eigen::MatrixXd& u_prescribed_mm) const;
-  // Stiffness of the free system condensed onto condensed_dofs (m × m, N/mm, in their order):
-  // the force on them for a unit displacement of one of them, all other free DOFs unloaded.
-  Eigen::MatrixXd schur_complement() const { return solver_.schur_complement(); }
+  // Compliance of the free system on condensed_dofs (m × m, mm/N, in their order): the
+  // displacement of one of them under a unit force on another, all other free DOFs unloaded.
+  Eigen::MatrixXd condensed_compliance() const { return solver_.trailing_inverse(); }
   double factorization_seconds() const { return factor_seconds_; }
 
  private:

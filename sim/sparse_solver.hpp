@@ -30,10 +30,10 @@ class SparseSpdSolver {
   void factorize(const SparseMatrix& a);
   // Solves A X = B for n × k right-hand sides B.
   Eigen::MatrixXd solve(const Eigen::MatrixXd& b) const;
-  // The Schur complement S = A_tt - A_to A_oo⁻¹ A_ot of the trailing rows t (m × m, in the
-  // order they were given to analyze_pattern), read from the last block of the factor: the
-  // stiffness of A condensed onto those rows. Requires a factorisation.
-  Eigen::MatrixXd schur_complement() const;
+  // The block of A⁻¹ on the trailing rows t (m × m, in the order given to analyze_pattern),
+  // from the last block L_tt of the factor: (A⁻¹)_tt = S⁻¹ = L_tt⁻ᵀ L_tt⁻¹, where S is the
+  // Schur complement A_tt - A_to A_oo⁻¹ A_ot. Costs O(m³), no sparse solve.
+  Eigen::MatrixXd trailing_inverse() const;
   int size() const { return size_; }
 
  private:

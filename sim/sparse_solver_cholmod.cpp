@@ -1,6 +1,7 @@
 // CHOLMOD backend of SparseSpdSolver: the only file that includes cholmod.h.
 #include <cholmod.h>
 
+#include <Eigen/Core>
 #include <algorithm>
 
 #include "layouts/errors.hpp"
@@ -118,7 +119,7 @@ void SparseSpdSolver::factorize(const SparseMatrix& a) {
   if (common->status < CHOLMOD_OK) throw NumericalError("solver: CHOLMOD factorisation failed (status " + std::to_string(common->status) + ")");
 }
 
-Eigen::MatrixXd SparseSpdSolver::schur_complement() const {
+Eigen::MatrixXd SparseSpdSolver::trailing_inverse() const {
   const cholmod_factor* l = backend_->factor;
   const int m = static_cast<int>(trailing_rows_.size()), first = size_ - m;
   if (!l || !l->is_super || l->minor < l->n) throw NumericalError("solver: no supernodal factorisation to condense");
@@ -149,10 +150,12 @@ Eigen::MatrixXd SparseSpdSolver::schur_complement() const {
         if (row >= col) lower(row - first, col - first) = x[px[sn] + r + (col - super[sn]) * nsrow];
       }
   }
-  const Eigen::MatrixXd s = lower.triangularView<Eigen::Lower>() * lower.transpose();
+  const Eigen::MatrixXd inverse_factor = lower.triangularView<Eigen::Lower>().solve(Eigen::MatrixXd::Identity(m, m));
+  Eigen::MatrixXd inverse = Eigen::MatrixXd::Zero(m, m);
+  inverse.selfadjointView<Eigen::Lower>().rankUpdate(inverse_factor.transpose());
   Eigen::MatrixXd out(m, m);
-  for (int a = 0; a < m; ++a)
-    for (int b = 0; b < m; ++b) out(slot_of_position[a], slot_of_position[b]) = s(a, b);
+  for (int b = 0; b < m; ++b)
+    for (int a = 0; a < m; ++a) out(slot_of_position[a], slot_of_position[b]) = a >= b ? inverse(a, b) : inverse(b, a);
   return out;
 }
 

@@ -44,10 +44,7 @@ TouchCompliance::TouchCompliance(const LinearBody& body, std::vector<int> touch_
       system_(body.stiffness, bottom_dofs(*body.mesh), z_dofs(nodes_)) {
   for (size_t j = 0; j < nodes_.size(); ++j) local_of_node_[nodes_[j]] = static_cast<int>(j);
   const auto start = std::chrono::steady_clock::now();
-  const Eigen::MatrixXd stiffness = system_.schur_complement();
-  const Eigen::LLT<Eigen::MatrixXd> llt(stiffness);
-  if (llt.info() != Eigen::Success) throw NumericalError("touch compliance: the condensed surface stiffness is not positive definite");
-  compliance_ = llt.solve(Eigen::MatrixXd::Identity(stiffness.rows(), stiffness.cols()));
+  compliance_ = system_.condensed_compliance();
   // Maxwell–Betti: ΔV_c = a_c·u = (K⁻¹a_c)·f, so the adjoint field of cavity c read at the
   // condensed DOFs is the volume change per unit force there.
   const int n_dofs = static_cast<int>(body.stiffness.rows()), n_cav = static_cast<int>(body.cavity_gradients.size());

@@ -1,5 +1,5 @@
 // Benchmarks of the foundation (not a test): prints Markdown tables for the README.
-//   build/cavsim_bench [pad|sphere|indent|nonlinear [size scale [model]]|all]
+//   build/cavsim_bench [pad|sphere|indent|sweep [naive points]|nonlinear [size scale [model]]|all]
 // Times are wall-clock seconds on this machine; errors are against closed forms or the
 // finest mesh of the series.
 #include <chrono>
@@ -11,6 +11,7 @@
 #include "designer/commands.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
+#include "sim/indentation_sweep.hpp"
 #include "sim/linear_static.hpp"
 #include "sim/nonlinear_static.hpp"
 
@@ -148,6 +149,47 @@ void nonlinear_levels(double size_scale, const std::string& only_model) {
   }
 }
 
+// Paper protocol on the default pad: the condensed fast path against the naive path that
+// refactorises per indentation (timed on `naive_points` positions of the protocol, every
+// level, and scaled to the protocol's indentation count).
+void sweep_benchmark(int naive_points) {
+  const Layout layout = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
+  const MeshResult meshed = mesh_layout(MeshRequest{layout, {}});
+  auto t = Clock::now();
+  const LinearBody body = make_linear_body(meshed.mesh, layout.material, Volumetric::mean);
+  const double assemble_s = since(t);
+  const double plain_factor_s = ConstrainedSystem(body.stiffness, bottom_dofs(meshed.mesh)).factorization_seconds();
+  t = Clock::now();
+  const SweepData fast = run_linear_sweep(layout, body, paper_protocol(), SweepSettings{});
+  const double fast_s = since(t);
+  const double radius = layout.indenter.diameter_mm / 2;
+  t = Clock::now();
+  double worst_difference = 0;
+  int naive_indentations = 0;
+  const int stride = std::max<int>(1, fast.points.size() / naive_points);
+  for (size_t p = 0; p < fast.points.size() && naive_indentations < naive_points; p += stride, ++naive_indentations) {
+    const SweepPoint& point = fast.points[p];
+    const IndentResult direct = indent_flat_punch(body, point.at_mm, radius, {IndentControl::Kind::depth, point.depth_mm});
+    worst_difference = std::max(worst_difference, std::abs(direct.force_N / point.force_N - 1));
+    for (size_t c = 0; c < direct.volume_change_uL.size(); ++c)
+      worst_difference = std::max(worst_difference, std::abs(direct.volume_change_uL[c] - point.volume_change_uL[c]) / std::abs(direct.volume_change_uL[c]));
+  }
+  const double naive_per_point_s = since(t) / naive_indentations;
+  const double naive_total_s = naive_per_point_s * fast.points.size();
+  std::printf("\n### Paper protocol on the default pad (%d nodes, %d condensed touch DOFs, %zu indentations)\n\n", meshed.mesh.node_count(), fast.condensed_dofs,
+              fast.points.size());
+  std::printf("| quantity | seconds |\n|---|---|\n");
+  std::printf("| assembly | %.2f |\n| one plain factorisation (bottom fixed) | %.2f |\n", assemble_s, plain_factor_s);
+  std::printf("| fast path: factorisation with touch DOFs last | %.2f |\n| fast path: condensation (trailing inverse + %zu adjoint solves) | %.2f |\n",
+              fast.seconds.factorize_s, layout.cavities.size(), fast.seconds.condense_s);
+  std::printf("| fast path: %zu indentations | %.3f |\n| fast path: maps (%d × %d, 5 punches each) | %.2f |\n", fast.points.size(), fast.seconds.points_s,
+              SweepSettings{}.map_nx, SweepSettings{}.map_ny, fast.seconds.maps_s);
+  std::printf("| fast path total (after assembly) | %.2f |\n| naive path per indentation (mean of %d) | %.2f |\n| naive path, %zu indentations (scaled) | %.0f |\n",
+              fast_s, naive_indentations, naive_per_point_s, fast.points.size(), naive_total_s);
+  std::printf("\nfast total / plain factorisation = %.2f; naive / fast = %.0f; worst relative difference fast vs naive on the timed points = %.1e\n",
+              fast_s / plain_factor_s, naive_total_s / fast_s, worst_difference);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -156,6 +198,7 @@ int main(int argc, char** argv) {
   if (which == "pad" || which == "all") pad_series();
   if (which == "sphere" || which == "all") sphere_series();
   if (which == "indent" || which == "all") indent_end_to_end();
+  if (which == "sweep" || which == "all") sweep_benchmark(argc > 2 ? std::atoi(argv[2]) : 20);
   if (which == "nonlinear" || which == "all") nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0, argc > 3 ? argv[3] : "");
   return 0;
 }

@@ -137,8 +137,15 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"mesh " + bad_nu, "bad-nu.toml: material.poisson_ratio"},
       {"mesh " + unknown, "unknown-key.toml: mesh.colour: unknown key"},
       {"mesh /nonexistent/layout.toml", "/nonexistent/layout.toml"},
+      {"sweep " + good + " --grid 0x3 --out " + scratch_dir() + "/no-sweep", "--grid"},
+      {"sweep " + good + " --levels 1,2 --out " + scratch_dir() + "/no-sweep", "--levels"},
+      {"sweep " + good + " --grid 3x3 --levels 1,-2 --out " + scratch_dir() + "/no-sweep", "--levels"},
+      {"sweep " + good + " --map-grid 1x9 --out " + scratch_dir() + "/no-sweep", "--map-grid"},
+      {"sweep " + good + " --protocol spiral --out " + scratch_dir() + "/no-sweep", "--protocol"},
+      {"sweep " + good, "--out"},
       {"frobnicate", ""},
   };
+  std::filesystem::remove_all(scratch_dir() + "/no-sweep");
   for (const Case& c : cases) {
     const Run run = run_cavsim(c.args + " --result " + result);
     INFO(c.args << "\n -> " << run.err);
@@ -146,10 +153,73 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
     CHECK(run.out.empty());
     CHECK(run.err.find(c.expected_fragment) != std::string::npos);
     CHECK(!std::filesystem::exists(result));
+    CHECK(!std::filesystem::exists(scratch_dir() + "/no-sweep"));
   }
 }
 
 TEST_CASE("cavsim --help exits 0", "[cli]") {
   CHECK(run_cavsim("--help").status == 0);
   CHECK(run_cavsim("indent --help").status == 0);
+}
+
+TEST_CASE("cavsim sweep writes points, maps and a report that agree", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const std::string dir = scratch_dir() + "/sweep";
+  std::filesystem::remove_all(dir);
+  const Run run = run_cavsim("sweep " + layout + " --grid 4x3 --levels 0.5,1 --map-grid 6x5 --out " + dir + " --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  std::ifstream summary_file(dir + "/summary.json");
+  CHECK(nlohmann::json::parse(summary_file) == j);
+  CHECK(j["indentations"] == 24);
+  CHECK(j["index_html"] == dir + "/index.html");
+
+  // Every level's mean force over its grid is the nominal force (the depth is chosen so).
+  std::ifstream csv(dir + "/points.csv");
+  std::string line;
+  std::getline(csv, line);
+  CHECK(line == "set,grid,level,nominal_force_N,x_mm,y_mm,u,v,depth_mm,force_N,contact_area_mm2,dV_a_uL");
+  double force_sum[2] = {0, 0};
+  int rows = 0;
+  while (std::getline(csv, line)) {
+    std::vector<std::string> cells;
+    std::stringstream fields(line);
+    for (std::string cell; std::getline(fields, cell, ',');) cells.push_back(cell);
+    REQUIRE(cells.size() == 12);
+    force_sum[std::stoi(cells[2])] += std::stod(cells[9]);
+    // A press near the cavity shrinks it (one at a corner may make it bulge).
+    if (std::abs(std::stod(cells[4]) - 10) < 4 && std::abs(std::stod(cells[5]) - 10) < 1) CHECK(std::stod(cells[11]) < 0);
+    ++rows;
+  }
+  CHECK(rows == 24);
+  CHECK(force_sum[0] / 12 == Approx(0.5).epsilon(1e-8));
+  CHECK(force_sum[1] / 12 == Approx(1.0).epsilon(1e-8));
+
+  std::ifstream index_file(dir + "/index.html");
+  std::stringstream index;
+  index << index_file.rdbuf();
+  for (const auto& map : j["files"]["maps"]) {
+    const std::string name = map.get<std::string>();
+    CHECK(index.str().find("src=\"" + name + "\"") != std::string::npos);
+    std::ifstream svg(dir + "/" + name);
+    std::getline(svg, line);
+    CHECK(line.rfind("<svg", 0) == 0);
+  }
+  const auto& maps = j["maps"];
+  CHECK(maps["sensitivity_total_uL_per_N"]["valid_points"] == 30);
+  CHECK(maps["sensitivity_a_uL_per_N"]["best"].get<double>() > maps["sensitivity_a_uL_per_N"]["worst"].get<double>());
+  // One cavity cannot locate a press: (x, y, F) is not identifiable from one reading.
+  CHECK(maps["position_bound_mm"]["valid_points"] == 0);
+}
+
+TEST_CASE("meshing is reproducible: two runs write identical files", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const std::string a = scratch_dir() + "/first.msh", b = scratch_dir() + "/second.msh";
+  REQUIRE(run_cavsim("mesh " + layout + " --no-cache -o " + a).status == 0);
+  REQUIRE(run_cavsim("mesh " + layout + " --no-cache -o " + b).status == 0);
+  std::ifstream fa(a, std::ios::binary), fb(b, std::ios::binary);
+  const std::string ta((std::istreambuf_iterator<char>(fa)), {}), tb((std::istreambuf_iterator<char>(fb)), {});
+  CHECK(!ta.empty());
+  CHECK(ta == tb);
 }

@@ -1,0 +1,151 @@
+#include "sim/indentation_sweep.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include "layouts/errors.hpp"
+#include "layouts/layouts.hpp"
+#include "sim/parallel_for.hpp"
+
+namespace cavsim {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+void report(const SweepSettings& settings, const std::string& line) {
+  if (settings.progress) settings.progress(line);
+}
+
+}  // namespace
+
+void validate_sweep(const SweepProtocol& protocol, const SweepSettings& settings) {
+  if (settings.map_nx < 2 || settings.map_ny < 2) throw InputError("--map-grid: a map needs at least 2x2 points");
+  if (!(settings.map_force_N > 0) || !std::isfinite(settings.map_force_N)) throw InputError("--map-force: must be a finite number > 0 N");
+  if (!(settings.map_step_mm > 0)) throw InputError("sweep: the map's finite-difference step must be > 0 mm");
+  if (protocol.grids.empty()) throw InputError("sweep: the protocol has no grid");
+  for (const SweepGrid& grid : protocol.grids) {
+    if (grid.nx < 1 || grid.ny < 1) throw InputError("sweep: a grid needs at least 1 × 1 points");
+    if (grid.levels_N.empty()) throw InputError("sweep: a grid needs at least one force level");
+    for (double f : grid.levels_N)
+      if (!(f > 0) || !std::isfinite(f)) throw InputError("--levels: every force level must be a finite number > 0 N");
+  }
+}
+
+namespace {
+
+// Volume change per unit force (µL/N) at a punch position.
+Eigen::VectorXd volume_per_force(const PunchResponse& r) {
+  return Eigen::Map<const Eigen::VectorXd>(r.volume_change_uL_per_mm.data(), r.volume_change_uL_per_mm.size()) / r.force_N_per_mm;
+}
+
+}  // namespace
+
+SweepProtocol paper_protocol() {
+  return {"paper", {{"train", 11, 11, {0.5, 3, 9}}, {"train", 7, 7, {4, 10}}, {"test", 8, 8, {3, 10, 15}}}};
+}
+
+Vec2 lattice_point_mm(const Sampling& s, int nx, int ny, int i, int j) {
+  const auto along = [](double origin, double size, int n, int k) { return n == 1 ? origin + size / 2 : origin + size * k / (n - 1); };
+  return {along(s.origin_mm[0], s.size_mm[0], nx, i), along(s.origin_mm[1], s.size_mm[1], ny, j)};
+}
+
+SweepData run_linear_sweep(const Layout& layout, const LinearBody& body, const SweepProtocol& protocol, const SweepSettings& settings) {
+  validate_sweep(protocol, settings);
+  const double radius = layout.indenter.diameter_mm / 2;
+  const Sampling& region = layout.sampling;
+  SweepData data;
+  data.protocol = protocol;
+
+  report(settings, "sweep: factorising and condensing the touch surface");
+  const auto condense_start = Clock::now();
+  const TouchCompliance surface(body, touch_nodes_in_region(*body.mesh, region.origin_mm, region.size_mm, radius + settings.map_step_mm));
+  data.seconds.factorize_s = surface.factorization_seconds();
+  data.seconds.condense_s = since(condense_start) - data.seconds.factorize_s;
+  data.condensed_dofs = static_cast<int>(surface.nodes().size());
+
+  // Unit-depth responses per grid position; every level of a grid scales them.
+  const auto points_start = Clock::now();
+  for (size_t g = 0; g < protocol.grids.size(); ++g) {
+    const SweepGrid& grid = protocol.grids[g];
+    std::vector<Vec2> positions;
+    for (int j = 0; j < grid.ny; ++j)
+      for (int i = 0; i < grid.nx; ++i) {
+        const Vec2 at = lattice_point_mm(region, grid.nx, grid.ny, i, j);
+        if (on_touch_surface(layout, at)) positions.push_back(at);
+      }
+    if (positions.empty()) throw InputError("sweep: no point of the " + std::to_string(grid.nx) + "×" + std::to_string(grid.ny) + " grid lies on the touch surface");
+    std::vector<PunchResponse> responses(positions.size());
+    parallel_for(static_cast<int>(positions.size()), [&](int p) { responses[p] = surface.flat_punch(positions[p], radius); });
+    double mean_stiffness = 0;
+    for (const PunchResponse& r : responses) mean_stiffness += r.force_N_per_mm / responses.size();
+    for (size_t l = 0; l < grid.levels_N.size(); ++l) {
+      SweepLevel level{static_cast<int>(g), static_cast<int>(l), grid.levels_N[l], grid.levels_N[l] / mean_stiffness, 0, 1e300, 0, static_cast<int>(responses.size())};
+      for (const PunchResponse& r : responses) {
+        const IndentResult result = surface.indent(r, {IndentControl::Kind::depth, level.depth_mm}, false);
+        SweepPoint point{level.grid, level.level, r.center_mm, {0, 0}, result.depth_mm, result.force_N, result.contact_area_mm2, result.volume_change_uL};
+        for (int k = 0; k < 2; ++k) point.normalised[k] = region.size_mm[k] > 0 ? (r.center_mm[k] - region.origin_mm[k]) / region.size_mm[k] : 0.5;
+        level.mean_force_N += result.force_N / responses.size();
+        level.min_force_N = std::min(level.min_force_N, result.force_N);
+        level.max_force_N = std::max(level.max_force_N, result.force_N);
+        data.points.push_back(std::move(point));
+      }
+      data.levels.push_back(level);
+    }
+    report(settings, "sweep: grid " + std::to_string(g + 1) + "/" + std::to_string(protocol.grids.size()) + " done (" + std::to_string(positions.size()) + " points)");
+  }
+  data.seconds.points_s = since(points_start);
+
+  // Maps: sensitivity from the unit-force response, position derivatives by central
+  // differences (one-sided at the edge of the touch surface).
+  const auto maps_start = Clock::now();
+  SensingMap& map = data.map;
+  map.nx = settings.map_nx;
+  map.ny = settings.map_ny;
+  map.origin_mm = region.origin_mm;
+  map.size_mm = region.size_mm;
+  const int cells = map.nx * map.ny, n_cav = static_cast<int>(layout.cavities.size());
+  map.at_mm.resize(cells);
+  map.on_body.assign(cells, false);
+  map.identifiable.assign(cells, false);
+  map.compression_uL_per_N.assign(n_cav, std::vector<double>(cells, 0.0));
+  map.total_uL_per_N.assign(cells, 0.0);
+  map.min_detectable_force_N.assign(cells, 0.0);
+  map.position_bound_mm.assign(cells, 0.0);
+  map.force_bound_percent.assign(cells, 0.0);
+  const double h = settings.map_step_mm;
+  parallel_for(cells, [&](int cell) {
+    const Vec2 at = lattice_point_mm(region, map.nx, map.ny, cell % map.nx, cell / map.nx);
+    map.at_mm[cell] = at;
+    if (!on_touch_surface(layout, at)) return;
+    map.on_body[cell] = true;
+    const Eigen::VectorXd s = volume_per_force(surface.flat_punch(at, radius));
+    std::vector<double> sensitivity(s.data(), s.data() + s.size());
+    for (int c = 0; c < n_cav; ++c) map.compression_uL_per_N[c][cell] = -s[c];
+    map.total_uL_per_N[cell] = -s.sum();
+    map.min_detectable_force_N[cell] = min_detectable_force_N(sensitivity, settings.detection);
+    Eigen::MatrixXd jacobian(n_cav, 3);
+    for (int k = 0; k < 2; ++k) {
+      Vec2 lo = at, hi = at;
+      lo[k] -= h;
+      hi[k] += h;
+      const bool has_lo = on_touch_surface(layout, lo), has_hi = on_touch_surface(layout, hi);
+      const Eigen::VectorXd s_lo = has_lo ? volume_per_force(surface.flat_punch(lo, radius)) : s;
+      const Eigen::VectorXd s_hi = has_hi ? volume_per_force(surface.flat_punch(hi, radius)) : s;
+      const double span = (has_lo ? h : 0) + (has_hi ? h : 0);
+      jacobian.col(k) = span > 0 ? Eigen::VectorXd(settings.map_force_N * (s_hi - s_lo) / span) : Eigen::VectorXd::Zero(n_cav);
+    }
+    jacobian.col(2) = s;
+    const ErrorBound bound = cramer_rao_bound(jacobian, settings.map_force_N * s, settings.noise);
+    map.identifiable[cell] = bound.identifiable;
+    map.position_bound_mm[cell] = bound.position_mm;
+    map.force_bound_percent[cell] = 100 * bound.force_N / settings.map_force_N;
+  });
+  data.seconds.maps_s = since(maps_start);
+  report(settings, "sweep: maps done (" + std::to_string(cells) + " points)");
+  return data;
+}
+
+}  // namespace cavsim

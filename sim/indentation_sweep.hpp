@@ -1,0 +1,93 @@
+#pragma once
+// Virtual indentation sweeps: a rigid flat punch pressed over grids of a layout's touch
+// surface (the paper's protocol, Sec. V-A, or any grid), and the sensing maps derived from
+// them. The linear sweep runs on the condensed touch surface (TouchCompliance): one
+// factorisation per layout, then a small dense problem per point. Units: mm, N, µL.
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "layouts/layout.hpp"
+#include "sim/sensor_model.hpp"
+#include "sim/touch_compliance.hpp"
+
+namespace cavsim {
+
+// nx × ny points spanning the layout's sampling region (corners included), each pressed at
+// every level. A level is one depth shared by all points of the grid, chosen so that the
+// mean force over the grid is the nominal force.
+struct SweepGrid {
+  std::string set;                // "train", "test" or "grid"
+  int nx = 0, ny = 0;             // >= 1 (1: the centre line)
+  std::vector<double> levels_N;   // nominal mean forces, > 0
+};
+struct SweepProtocol {
+  std::string name;
+  std::vector<SweepGrid> grids;
+};
+// Paper Sec. V-A: training 11×11 at (0.5, 3, 9) N and 7×7 at (4, 10) N; test 8×8 at
+// (3, 10, 15) N. On the pad's 37 mm array the spacings are 3.7, 6.17 and 5.29 mm.
+SweepProtocol paper_protocol();
+
+struct SweepSettings {
+  int map_nx = 25, map_ny = 25;   // resolution of the sensing maps over the sampling region
+  double map_force_N = 3;         // force at which the error bounds are evaluated
+  double map_step_mm = 1.5;       // finite-difference step of dΔV/dx, dΔV/dy: about one surface element, so
+                                  // the footprint gaining or losing a node does not dominate
+  ContactDetection detection;
+  VolumeNoise noise;
+  std::function<void(const std::string&)> progress;  // optional: one line per stage
+};
+
+// One level of one grid.
+struct SweepLevel {
+  int grid = 0, level = 0;
+  double nominal_N = 0, depth_mm = 0;
+  double mean_force_N = 0, min_force_N = 0, max_force_N = 0;
+  int points = 0;
+};
+// One indentation.
+struct SweepPoint {
+  int grid = 0, level = 0;
+  Vec2 at_mm{0, 0};
+  Vec2 normalised{0, 0};                 // in the sampling region: (0, 0) origin, (1, 1) far corner
+  double depth_mm = 0, force_N = 0, contact_area_mm2 = 0;
+  std::vector<double> volume_change_uL;  // per cavity, negative when a cavity shrinks
+};
+// Maps on an nx × ny lattice over the sampling region (row-major, y outer). Values at
+// points off the touch surface, and error bounds where (x, y, F) is not identifiable, are
+// absent (valid = false).
+struct SensingMap {
+  int nx = 0, ny = 0;
+  Vec2 origin_mm{0, 0}, size_mm{0, 0};
+  std::vector<Vec2> at_mm;                              // nx·ny
+  std::vector<char> on_body, identifiable;              // nx·ny flags (char: written in parallel)
+  std::vector<std::vector<double>> compression_uL_per_N;  // per cavity: -dΔV_i/dF (> 0: the cavity shrinks)
+  std::vector<double> total_uL_per_N;                   // -Σ dΔV_i/dF
+  std::vector<double> min_detectable_force_N;
+  std::vector<double> position_bound_mm, force_bound_percent;  // Cramér–Rao at map_force_N
+};
+struct SweepTimings {
+  double factorize_s = 0, condense_s = 0, points_s = 0, maps_s = 0;
+};
+struct SweepData {
+  SweepProtocol protocol;
+  std::vector<SweepLevel> levels;
+  std::vector<SweepPoint> points;
+  SensingMap map;
+  SweepTimings seconds;
+  int condensed_dofs = 0;
+};
+
+// Throws InputError naming the option when a protocol or the map settings are unusable.
+void validate_sweep(const SweepProtocol& protocol, const SweepSettings& settings);
+
+// Point (i, j) of an nx × ny lattice spanning the sampling region.
+Vec2 lattice_point_mm(const Sampling& sampling, int nx, int ny, int i, int j);
+
+// The linear sweep on the condensed body. Points whose centre is off the touch surface are
+// skipped. Throws InputError when validate_sweep does or a grid has no point on the touch
+// surface, NumericalError when a solve fails.
+SweepData run_linear_sweep(const Layout& layout, const LinearBody& body, const SweepProtocol& protocol, const SweepSettings& settings);
+
+}  // namespace cavsim
