@@ -225,7 +225,7 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   const std::vector<MapLayer> layers = sensing_layers(layout, data.map);
   out["maps"] = nlohmann::json::object();
   for (const MapLayer& layer : layers) out["maps"][layer.key] = layer_statistics(layer);
-  out["map_settings"] = {{"nx", settings.map_nx}, {"ny", settings.map_ny}, {"force_N", settings.map_force_N}, {"step_mm", settings.map_step_mm},
+  out["map_settings"] = {{"nx", settings.map_nx}, {"ny", settings.map_ny}, {"force_N", settings.map_force_N},
                          {"threshold_uL_per_s", settings.detection.threshold_uL_per_s}, {"response_time_s", settings.detection.response_time_s},
                          {"noise_relative", settings.noise.relative}, {"noise_floor_uL", settings.noise.floor_uL}};
   const std::string dir = command.out_dir;

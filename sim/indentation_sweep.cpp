@@ -24,7 +24,6 @@ void report(const SweepSettings& settings, const std::string& line) {
 void validate_sweep(const SweepProtocol& protocol, const SweepSettings& settings) {
   if (settings.map_nx < 2 || settings.map_ny < 2) throw InputError("--map-grid: a map needs at least 2x2 points");
   if (!(settings.map_force_N > 0) || !std::isfinite(settings.map_force_N)) throw InputError("--map-force: must be a finite number > 0 N");
-  if (!(settings.map_step_mm > 0)) throw InputError("sweep: the map's finite-difference step must be > 0 mm");
   if (protocol.grids.empty()) throw InputError("sweep: the protocol has no grid");
   for (const SweepGrid& grid : protocol.grids) {
     if (grid.nx < 1 || grid.ny < 1) throw InputError("sweep: a grid needs at least 1 × 1 points");
@@ -61,7 +60,9 @@ SweepData run_linear_sweep(const Layout& layout, const LinearBody& body, const S
 
   report(settings, "sweep: factorising and condensing the touch surface");
   const auto condense_start = Clock::now();
-  const TouchCompliance surface(body, touch_nodes_in_region(*body.mesh, region.origin_mm, region.size_mm, radius + settings.map_step_mm));
+  // The maps' lattice reaches one spacing beyond the region (for derivatives at its edge).
+  const double map_reach = std::max(region.size_mm[0] / (settings.map_nx - 1), region.size_mm[1] / (settings.map_ny - 1));
+  const TouchCompliance surface(body, touch_nodes_in_region(*body.mesh, region.origin_mm, region.size_mm, radius + map_reach));
   data.seconds.factorize_s = surface.factorization_seconds();
   data.seconds.condense_s = since(condense_start) - data.seconds.factorize_s;
   data.condensed_dofs = static_cast<int>(surface.nodes().size());
@@ -98,8 +99,9 @@ SweepData run_linear_sweep(const Layout& layout, const LinearBody& body, const S
   }
   data.seconds.points_s = since(points_start);
 
-  // Maps: sensitivity from the unit-force response, position derivatives by central
-  // differences (one-sided at the edge of the touch surface).
+  // Maps: sensitivity from the unit-force response; position derivatives by central
+  // differences between lattice neighbours (one-sided where a neighbour is off the body),
+  // on a lattice grown by one spacing on every side.
   const auto maps_start = Clock::now();
   SensingMap& map = data.map;
   map.nx = settings.map_nx;
@@ -107,42 +109,44 @@ SweepData run_linear_sweep(const Layout& layout, const LinearBody& body, const S
   map.origin_mm = region.origin_mm;
   map.size_mm = region.size_mm;
   const int cells = map.nx * map.ny, n_cav = static_cast<int>(layout.cavities.size());
+  const int gx = map.nx + 2, gy = map.ny + 2;
+  const double step[2] = {region.size_mm[0] / (map.nx - 1), region.size_mm[1] / (map.ny - 1)};
+  std::vector<Eigen::VectorXd> grown(gx * gy);  // volume per force; empty when off the body
+  parallel_for(gx * gy, [&](int g) {
+    const Vec2 at{region.origin_mm[0] + step[0] * (g % gx - 1), region.origin_mm[1] + step[1] * (g / gx - 1)};
+    if (on_touch_surface(layout, at)) grown[g] = volume_per_force(surface.flat_punch(at, radius));
+  });
   map.at_mm.resize(cells);
-  map.on_body.assign(cells, false);
-  map.identifiable.assign(cells, false);
+  map.on_body.assign(cells, 0);
+  map.identifiable.assign(cells, 0);
   map.compression_uL_per_N.assign(n_cav, std::vector<double>(cells, 0.0));
   map.total_uL_per_N.assign(cells, 0.0);
   map.min_detectable_force_N.assign(cells, 0.0);
   map.position_bound_mm.assign(cells, 0.0);
   map.force_bound_percent.assign(cells, 0.0);
-  const double h = settings.map_step_mm;
-  parallel_for(cells, [&](int cell) {
-    const Vec2 at = lattice_point_mm(region, map.nx, map.ny, cell % map.nx, cell / map.nx);
-    map.at_mm[cell] = at;
-    if (!on_touch_surface(layout, at)) return;
-    map.on_body[cell] = true;
-    const Eigen::VectorXd s = volume_per_force(surface.flat_punch(at, radius));
-    std::vector<double> sensitivity(s.data(), s.data() + s.size());
+  for (int cell = 0; cell < cells; ++cell) {
+    const int i = cell % map.nx, j = cell / map.nx, g = (j + 1) * gx + (i + 1);
+    map.at_mm[cell] = lattice_point_mm(region, map.nx, map.ny, i, j);
+    const Eigen::VectorXd& s = grown[g];
+    if (s.size() == 0) continue;
+    map.on_body[cell] = 1;
     for (int c = 0; c < n_cav; ++c) map.compression_uL_per_N[c][cell] = -s[c];
     map.total_uL_per_N[cell] = -s.sum();
-    map.min_detectable_force_N[cell] = min_detectable_force_N(sensitivity, settings.detection);
+    map.min_detectable_force_N[cell] = min_detectable_force_N(std::vector<double>(s.data(), s.data() + s.size()), settings.detection);
     Eigen::MatrixXd jacobian(n_cav, 3);
+    const int neighbour[2] = {1, gx};
     for (int k = 0; k < 2; ++k) {
-      Vec2 lo = at, hi = at;
-      lo[k] -= h;
-      hi[k] += h;
-      const bool has_lo = on_touch_surface(layout, lo), has_hi = on_touch_surface(layout, hi);
-      const Eigen::VectorXd s_lo = has_lo ? volume_per_force(surface.flat_punch(lo, radius)) : s;
-      const Eigen::VectorXd s_hi = has_hi ? volume_per_force(surface.flat_punch(hi, radius)) : s;
-      const double span = (has_lo ? h : 0) + (has_hi ? h : 0);
-      jacobian.col(k) = span > 0 ? Eigen::VectorXd(settings.map_force_N * (s_hi - s_lo) / span) : Eigen::VectorXd::Zero(n_cav);
+      const Eigen::VectorXd& lo = grown[g - neighbour[k]].size() ? grown[g - neighbour[k]] : s;
+      const Eigen::VectorXd& hi = grown[g + neighbour[k]].size() ? grown[g + neighbour[k]] : s;
+      const double span = step[k] * ((grown[g - neighbour[k]].size() ? 1 : 0) + (grown[g + neighbour[k]].size() ? 1 : 0));
+      jacobian.col(k) = span > 0 ? Eigen::VectorXd(settings.map_force_N * (hi - lo) / span) : Eigen::VectorXd::Zero(n_cav);
     }
     jacobian.col(2) = s;
     const ErrorBound bound = cramer_rao_bound(jacobian, settings.map_force_N * s, settings.noise);
     map.identifiable[cell] = bound.identifiable;
     map.position_bound_mm[cell] = bound.position_mm;
     map.force_bound_percent[cell] = 100 * bound.force_N / settings.map_force_N;
-  });
+  }
   data.seconds.maps_s = since(maps_start);
   report(settings, "sweep: maps done (" + std::to_string(cells) + " points)");
   return data;

@@ -30,10 +30,11 @@ struct SweepProtocol {
 SweepProtocol paper_protocol();
 
 struct SweepSettings {
-  int map_nx = 25, map_ny = 25;   // resolution of the sensing maps over the sampling region
+  // Resolution of the sensing maps over the sampling region. Their lattice spacing is also
+  // the finite-difference step of dΔV/dx and dΔV/dy: at 25 × 25 on the pad (1.54 mm) it
+  // spans about one surface element, so the rim crossing single nodes does not dominate.
+  int map_nx = 25, map_ny = 25;
   double map_force_N = 3;         // force at which the error bounds are evaluated
-  double map_step_mm = 1.5;       // finite-difference step of dΔV/dx, dΔV/dy: about one surface element, so
-                                  // the footprint gaining or losing a node does not dominate
   ContactDetection detection;
   VolumeNoise noise;
   std::function<void(const std::string&)> progress;  // optional: one line per stage

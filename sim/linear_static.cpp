@@ -6,6 +6,7 @@
 
 #include "layouts/errors.hpp"
 #include "sim/cavity_volume.hpp"
+#include "sim/footprint_coupling.hpp"
 
 namespace cavsim {
 
@@ -154,6 +155,30 @@ IndentResult indent_flat_punch(const LinearBody& body, const Vec2& center, doubl
   result.volume_change_uL = cavity_volume_changes(body, result.displacement_mm);
   result.contact_nodes = static_cast<int>(contact.size());
   result.contact_area_mm2 = contact_area_mm2(mesh, contact);
+  return result;
+}
+
+IndentResult indent_flat_punch_weak(const LinearBody& body, const Vec2& center, double radius, const IndentControl& control) {
+  const TetMesh& mesh = *body.mesh;
+  const FootprintCoupling coupling = footprint_coupling(mesh, center, radius);
+  if (coupling.multiplier_nodes.empty()) throw InputError("indent: the punch does not touch the body");
+  const ConstrainedSystem system(body.stiffness, bottom_dofs(mesh));
+  const int n_dofs = static_cast<int>(body.stiffness.rows()), c = static_cast<int>(coupling.surface_nodes.size());
+  Eigen::MatrixXd unit_forces = Eigen::MatrixXd::Zero(n_dofs, c);
+  for (int j = 0; j < c; ++j) unit_forces(3 * coupling.surface_nodes[j] + 2, j) = 1;
+  const Eigen::MatrixXd responses = system.solve(unit_forces, Eigen::MatrixXd::Zero(n_dofs, c));
+  Eigen::MatrixXd compliance(c, c);
+  for (int i = 0; i < c; ++i) compliance.row(i) = responses.row(3 * coupling.surface_nodes[i] + 2);
+  const Eigen::VectorXd forces = weak_punch_forces(coupling, compliance);
+  const double force_per_mm = -forces.sum();
+  if (!(force_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + std::to_string(force_per_mm) + " N/mm)");
+  IndentResult result;
+  result.depth_mm = control.kind == IndentControl::Kind::depth ? control.value : control.value / force_per_mm;
+  result.force_N = result.depth_mm * force_per_mm;
+  result.displacement_mm = result.depth_mm * (responses * forces);
+  result.volume_change_uL = cavity_volume_changes(body, result.displacement_mm);
+  result.contact_nodes = c;
+  result.contact_area_mm2 = coupling.area_mm2;
   return result;
 }
 

@@ -87,4 +87,9 @@ struct IndentResult {
 // the depth, tangential motion is free), bottom fixed. Refactorises K: one solve per call.
 IndentResult indent_flat_punch(const LinearBody& body, const Vec2& center_mm, double radius_mm, const IndentControl& control);
 
+// The same punch coupled to the surface in the weak sense over its exact disk
+// (sim/footprint_coupling.hpp), for meshes that do not follow the rim: one factorisation
+// and one solve per surface node under the punch. The reference for TouchCompliance.
+IndentResult indent_flat_punch_weak(const LinearBody& body, const Vec2& center_mm, double radius_mm, const IndentControl& control);
+
 }  // namespace cavsim

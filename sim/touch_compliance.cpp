@@ -5,6 +5,7 @@
 #include <chrono>
 
 #include "layouts/errors.hpp"
+#include "sim/footprint_coupling.hpp"
 
 namespace cavsim {
 
@@ -17,23 +18,22 @@ std::vector<int> z_dofs(const std::vector<int>& nodes) {
 }  // namespace
 
 std::vector<int> touch_nodes_in_region(const TetMesh& mesh, const Vec2& origin, const Vec2& size, double margin) {
-  std::vector<bool> bottom(mesh.node_count(), false);
-  for (int v : mesh.bottom_nodes) bottom[v] = true;
+  std::vector<char> take(mesh.node_count(), 0);
   const auto& tris = mesh.touch_surface.triangles;
-  std::vector<int> nodes(tris.data(), tris.data() + tris.size());
-  std::sort(nodes.begin(), nodes.end());
-  nodes.erase(std::unique(nodes.begin(), nodes.end()), nodes.end());
-  const double tol = 1e-7 * (1 + margin);
-  nodes.erase(std::remove_if(nodes.begin(), nodes.end(),
-                             [&](int v) {
-                               if (bottom[v]) return true;
-                               for (int k = 0; k < 2; ++k) {
-                                 const double x = mesh.nodes_mm(k, v);
-                                 if (x < origin[k] - margin - tol || x > origin[k] + size[k] + margin + tol) return true;
-                               }
-                               return false;
-                             }),
-              nodes.end());
+  for (int t = 0; t < tris.cols(); ++t) {
+    bool overlaps = true;
+    for (int k = 0; k < 2; ++k) {
+      double lo = 1e300, hi = -1e300;
+      for (int c = 0; c < 3; ++c) lo = std::min(lo, mesh.nodes_mm(k, tris(c, t))), hi = std::max(hi, mesh.nodes_mm(k, tris(c, t)));
+      overlaps = overlaps && hi >= origin[k] - margin && lo <= origin[k] + size[k] + margin;
+    }
+    if (overlaps)
+      for (int c = 0; c < tris.rows(); ++c) take[tris(c, t)] = 1;
+  }
+  for (int v : mesh.bottom_nodes) take[v] = 0;
+  std::vector<int> nodes;
+  for (int v = 0; v < mesh.node_count(); ++v)
+    if (take[v]) nodes.push_back(v);
   return nodes;
 }
 
@@ -57,14 +57,11 @@ TouchCompliance::TouchCompliance(const LinearBody& body, std::vector<int> touch_
 }
 
 PunchResponse TouchCompliance::flat_punch(const Vec2& center, double radius) const {
-  const TetMesh& mesh = *body_->mesh;
   PunchResponse r;
   r.center_mm = center;
-  std::vector<int> bottom(mesh.node_count(), 0);
-  for (int v : mesh.bottom_nodes) bottom[v] = 1;
-  for (int v : nodes_under_punch(mesh, center, radius))
-    if (!bottom[v]) r.contact_nodes.push_back(v);
-  if (r.contact_nodes.empty()) throw InputError("indent: no touch-surface node lies under the punch");
+  const FootprintCoupling coupling = footprint_coupling(*body_->mesh, center, radius);
+  if (coupling.multiplier_nodes.empty()) throw InputError("indent: the punch does not touch the body");
+  r.contact_nodes = coupling.surface_nodes;
   const int c = static_cast<int>(r.contact_nodes.size());
   std::vector<int> local(c);
   for (int i = 0; i < c; ++i) {
@@ -74,16 +71,13 @@ PunchResponse TouchCompliance::flat_punch(const Vec2& center, double radius) con
   Eigen::MatrixXd contact_compliance(c, c);
   for (int j = 0; j < c; ++j)
     for (int i = 0; i < c; ++i) contact_compliance(i, j) = compliance_(local[i], local[j]);
-  // u_z = -1 mm on every contact node: C_cc λ = -1.
-  const Eigen::LLT<Eigen::MatrixXd> llt(contact_compliance);
-  if (llt.info() != Eigen::Success) throw NumericalError("touch compliance: the contact compliance is not positive definite");
-  r.contact_force_N_per_mm = llt.solve(Eigen::VectorXd::Constant(c, -1.0));
+  r.contact_force_N_per_mm = weak_punch_forces(coupling, contact_compliance);
   r.force_N_per_mm = -r.contact_force_N_per_mm.sum();
   if (!(r.force_N_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + std::to_string(r.force_N_per_mm) + " N/mm)");
   r.volume_change_uL_per_mm.assign(volume_per_force_.rows(), 0.0);
   for (int i = 0; i < c; ++i)
     for (int k = 0; k < volume_per_force_.rows(); ++k) r.volume_change_uL_per_mm[k] += volume_per_force_(k, local[i]) * r.contact_force_N_per_mm[i];
-  r.contact_area_mm2 = contact_area_mm2(mesh, r.contact_nodes);
+  r.contact_area_mm2 = coupling.area_mm2;
   return r;
 }
 

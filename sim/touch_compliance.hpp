@@ -12,13 +12,15 @@
 namespace cavsim {
 
 // The response of one flat-punch position per mm of depth (the linear model scales with it).
+// The punch face is coupled to the surface in the weak sense over its exact disk
+// (sim/footprint_coupling.hpp), so the mesh need not follow the rim.
 struct PunchResponse {
   Vec2 center_mm{0, 0};
-  std::vector<int> contact_nodes;              // mesh nodes under the punch
+  std::vector<int> contact_nodes;              // mesh nodes whose shape functions overlap the punch disk
   Eigen::VectorXd contact_force_N_per_mm;      // per contact node: z force of the punch on the body (< 0 presses)
   double force_N_per_mm = 0;                   // total pressing force per mm of depth (> 0)
   std::vector<double> volume_change_uL_per_mm; // per cavity
-  double contact_area_mm2 = 0;
+  double contact_area_mm2 = 0;                 // punch disk area on the touch surface
 };
 
 // Keeps the invariant "compliance, volume sensitivities and factor belong to one body".
@@ -33,8 +35,8 @@ class TouchCompliance {
   // InputError when no condensed node lies under it, NumericalError when the punch reaches
   // nodes that were not condensed or the contact stiffness is not positive.
   PunchResponse flat_punch(const Vec2& center_mm, double radius_mm) const;
-  // The same indentation as indent_flat_punch (depth or force control), without a solve
-  // unless with_displacement asks for the full field (one solve with the kept factor).
+  // The indentation of `response` driven by depth or force (as indent_flat_punch_weak),
+  // without a solve unless with_displacement asks for the full field (one solve).
   IndentResult indent(const PunchResponse& response, const IndentControl& control, bool with_displacement) const;
   // Displacement field (3n, mm) of `response` pressed to depth_mm: one solve.
   Eigen::VectorXd displacement_mm(const PunchResponse& response, double depth_mm) const;
@@ -57,9 +59,9 @@ class TouchCompliance {
   double condensation_seconds_ = 0;
 };
 
-// Touch-surface nodes (not on the bottom) whose xy position lies in the box
-// [origin - margin, origin + size + margin]: the nodes a punch of radius margin centred
-// anywhere in the box can reach.
+// Nodes (not on the bottom) of the touch-surface triangles that overlap the box
+// [origin - margin, origin + size + margin] in xy: every node a punch of radius margin
+// centred anywhere in the box can couple to.
 std::vector<int> touch_nodes_in_region(const TetMesh& mesh, const Vec2& origin_mm, const Vec2& size_mm, double margin_mm);
 
 }  // namespace cavsim

@@ -47,7 +47,7 @@ TEST_CASE("condensed punch equals the direct per-point solve, depth and force co
   for (const Vec2 at : {Vec2{15, 12}, Vec2{9.3, 7.1}, Vec2{25, 19}}) {
     const PunchResponse response = fast.flat_punch(at, radius);
     for (const IndentControl control : {IndentControl{IndentControl::Kind::depth, 0.4}, IndentControl{IndentControl::Kind::force, 0.2}}) {
-      const IndentResult direct = indent_flat_punch(body, at, radius, control);
+      const IndentResult direct = indent_flat_punch_weak(body, at, radius, control);
       const IndentResult condensed = fast.indent(response, control, true);
       INFO("at (" << at[0] << ", " << at[1] << "), force " << direct.force_N << " N, depth " << direct.depth_mm << " mm");
       CHECK(relative(condensed.force_N, direct.force_N) < 1e-8);
@@ -78,4 +78,27 @@ TEST_CASE("surface compliance is reciprocal and matches a direct unit-force solv
   CHECK((c.col(j) - column).norm() < 1e-9 * column.norm());
   // Maxwell–Betti: the volume change under that unit force.
   CHECK(relative(fast.volume_per_force_uL_per_N()(0, j), cavity_volume_changes(body, u)[0]) < 1e-9);
+}
+
+TEST_CASE("weak punch on a plain mesh agrees with the punch on a rim-conforming mesh", "[slow]") {
+  // The reference mesh follows the rim (imprinted, refined to a third of the surface size),
+  // where the nodal constraint is exact; the sweep's mesh does not, and its force carries an
+  // O(h/a) rim error (README, sweep accuracy: -2.7 % force, +0.9 % dV/F at a/h = 4 over
+  // the cavity, halving the error of a nodal constraint).
+  Layout layout = block_with_capsule();
+  layout.mesh.surface_size_mm = 1.0;
+  const double radius = 4;
+  const TetMesh plain = test::mesh_of(layout);
+  const LinearBody plain_body = make_linear_body(plain, layout.material, Volumetric::mean);
+  const TouchCompliance fast(plain_body, touch_nodes_in_region(plain, layout.sampling.origin_mm, layout.sampling.size_mm, radius));
+  for (const Vec2 at : {Vec2{15, 12}, Vec2{9.3, 7.1}, Vec2{21, 15}}) {
+    const TetMesh conforming = test::mesh_of(layout, {Footprint{at, radius, 0}});
+    const IndentResult reference = indent_flat_punch(make_linear_body(conforming, layout.material, Volumetric::mean), at, radius, {IndentControl::Kind::depth, 1});
+    const IndentResult weak = fast.indent(fast.flat_punch(at, radius), {IndentControl::Kind::depth, 1}, false);
+    const double ratio_weak = weak.volume_change_uL[0] / weak.force_N, ratio_reference = reference.volume_change_uL[0] / reference.force_N;
+    INFO("at (" << at[0] << ", " << at[1] << "): force " << weak.force_N << " vs " << reference.force_N << " N, dV/F " << ratio_weak << " vs " << ratio_reference);
+    CHECK(relative(weak.force_N, reference.force_N) < 0.04);
+    CHECK(relative(ratio_weak, ratio_reference) < 0.015);
+    CHECK(weak.contact_area_mm2 == Approx(test::kPi * radius * radius).epsilon(1e-3));
+  }
 }
