@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set-up and entry points for a fresh Debian 12 machine.
-#   cmake/dev.sh run    install what is missing, build (Release), run the main job on the pad
+#   cmake/dev.sh run    install what is missing, build (Release), sweep the pad (paper protocol)
 #   cmake/dev.sh test   install what is missing, build (Release), run the whole test suite
 #   cmake/dev.sh build  install and build only
 set -euo pipefail
@@ -32,9 +32,8 @@ install_missing
 build
 case "${1:-build}" in
   run)
-    out=out/pad-indent.json
-    ./build/cavsim indent layouts/pad.toml --at 8,26.5 --depth 1 --result "$out"
-    echo "output: $(pwd)/$out"
+    ./build/cavsim sweep layouts/pad.toml --out out/pad-sweep --result out/pad-sweep.json >/dev/null
+    echo "output: $(pwd)/out/pad-sweep/index.html"
     ;;
   test)
     cd build && ctest --output-on-failure

@@ -1,6 +1,6 @@
 file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.cpp)
-add_executable(cavsim_tests ${TEST_SOURCES})
-target_link_libraries(cavsim_tests PRIVATE cavsim::designer Catch2::Catch2WithMain)
+add_executable(cavsim_tests main.cpp ${TEST_SOURCES})
+target_link_libraries(cavsim_tests PRIVATE cavsim::designer Catch2::Catch2)
 target_compile_definitions(cavsim_tests PRIVATE
   CAVSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}" CAVSIM_BINARY="$<TARGET_FILE:cavsim>")
 set_target_properties(cavsim_tests PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

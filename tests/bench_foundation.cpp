@@ -150,8 +150,8 @@ void nonlinear_levels(double size_scale, const std::string& only_model) {
 }
 
 // Paper protocol on the default pad: the condensed fast path against the naive path that
-// refactorises per indentation (timed on `naive_points` positions of the protocol, every
-// level, and scaled to the protocol's indentation count).
+// refactorises per indentation and solves for the punch's surface nodes (same weak contact;
+// timed on `naive_points` indentations spread over the protocol and scaled to its count).
 void sweep_benchmark(int naive_points) {
   const Layout layout = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
   const MeshResult meshed = mesh_layout(MeshRequest{layout, {}});
@@ -169,7 +169,7 @@ void sweep_benchmark(int naive_points) {
   const int stride = std::max<int>(1, fast.points.size() / naive_points);
   for (size_t p = 0; p < fast.points.size() && naive_indentations < naive_points; p += stride, ++naive_indentations) {
     const SweepPoint& point = fast.points[p];
-    const IndentResult direct = indent_flat_punch(body, point.at_mm, radius, {IndentControl::Kind::depth, point.depth_mm});
+    const IndentResult direct = indent_flat_punch_weak(body, point.at_mm, radius, {IndentControl::Kind::depth, point.depth_mm});
     worst_difference = std::max(worst_difference, std::abs(direct.force_N / point.force_N - 1));
     for (size_t c = 0; c < direct.volume_change_uL.size(); ++c)
       worst_difference = std::max(worst_difference, std::abs(direct.volume_change_uL[c] - point.volume_change_uL[c]) / std::abs(direct.volume_change_uL[c]));
@@ -182,8 +182,8 @@ void sweep_benchmark(int naive_points) {
   std::printf("| assembly | %.2f |\n| one plain factorisation (bottom fixed) | %.2f |\n", assemble_s, plain_factor_s);
   std::printf("| fast path: factorisation with touch DOFs last | %.2f |\n| fast path: condensation (trailing inverse + %zu adjoint solves) | %.2f |\n",
               fast.seconds.factorize_s, layout.cavities.size(), fast.seconds.condense_s);
-  std::printf("| fast path: %zu indentations | %.3f |\n| fast path: maps (%d × %d, 5 punches each) | %.2f |\n", fast.points.size(), fast.seconds.points_s,
-              SweepSettings{}.map_nx, SweepSettings{}.map_ny, fast.seconds.maps_s);
+  std::printf("| fast path: %zu indentations | %.3f |\n| fast path: maps (%d × %d, on a lattice grown by one spacing) | %.2f |\n", fast.points.size(),
+              fast.seconds.points_s, SweepSettings{}.map_nx, SweepSettings{}.map_ny, fast.seconds.maps_s);
   std::printf("| fast path total (after assembly) | %.2f |\n| naive path per indentation (mean of %d) | %.2f |\n| naive path, %zu indentations (scaled) | %.0f |\n",
               fast_s, naive_indentations, naive_per_point_s, fast.points.size(), naive_total_s);
   std::printf("\nfast total / plain factorisation = %.2f; naive / fast = %.0f; worst relative difference fast vs naive on the timed points = %.1e\n",
