@@ -1,0 +1,160 @@
+#include "sim/inverse.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/QR>
+#include <algorithm>
+#include <cmath>
+
+#include "layouts/layouts.hpp"
+
+namespace cavsim {
+
+namespace {
+
+Eigen::VectorXd inverse_variance(const Eigen::VectorXd& volumes, const VolumeNoise& noise) {
+  const Eigen::ArrayXd sigma = noise.relative * volumes.array().abs() + noise.floor_uL;
+  return sigma.square().inverse().matrix();
+}
+
+// 99.9 % quantile of χ² with k degrees of freedom (Wilson–Hilferty).
+double chi2_limit(int k) {
+  const double dof = std::max(k, 1), z = 3.090232;
+  const double t = 1 - 2 / (9 * dof) + z * std::sqrt(2 / (9 * dof));
+  return dof * t * t * t;
+}
+
+double weighted_best_force(const Eigen::VectorXd& s, const Eigen::VectorXd& v, const Eigen::VectorXd& w) {
+  const double den = (s.array().square() * w.array()).sum();
+  return den > 0 ? std::max(0.0, (s.array() * v.array() * w.array()).sum() / den) : 0.0;
+}
+
+Inversion finish(const Vec2& at, double force, const Eigen::VectorXd& response, const Eigen::VectorXd& v, const Eigen::VectorXd& w, int unknowns) {
+  Inversion out;
+  out.at_mm = at;
+  out.force_N = force;
+  out.predicted_uL = force * response;
+  const Eigen::VectorXd r = v - out.predicted_uL;
+  out.residual_uL = r.norm();
+  out.chi2 = (r.array().square() * w.array()).sum();
+  out.degrees_of_freedom = static_cast<int>(v.size()) - unknowns;
+  out.consistent = out.chi2 <= chi2_limit(out.degrees_of_freedom);
+  return out;
+}
+
+}  // namespace
+
+Eigen::VectorXd nonnegative_least_squares(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) {
+  const int n = static_cast<int>(a.cols());
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(n);
+  std::vector<bool> passive(n, false);
+  const double tolerance = 1e-12 * std::max(1.0, (a.transpose() * b).cwiseAbs().maxCoeff());
+  const auto solve_passive = [&](Eigen::VectorXd& z) {
+    std::vector<int> p;
+    for (int j = 0; j < n; ++j)
+      if (passive[j]) p.push_back(j);
+    Eigen::MatrixXd ap(a.rows(), p.size());
+    for (size_t k = 0; k < p.size(); ++k) ap.col(k) = a.col(p[k]);
+    const Eigen::VectorXd zp = ap.colPivHouseholderQr().solve(b);
+    z = Eigen::VectorXd::Zero(n);
+    for (size_t k = 0; k < p.size(); ++k) z[p[k]] = zp[k];
+  };
+  for (int outer = 0; outer < 3 * n + 10; ++outer) {
+    const Eigen::VectorXd gradient = a.transpose() * (b - a * x);
+    int enter = -1;
+    for (int j = 0; j < n; ++j)
+      if (!passive[j] && gradient[j] > tolerance && (enter < 0 || gradient[j] > gradient[enter])) enter = j;
+    if (enter < 0) break;
+    passive[enter] = true;
+    for (int inner = 0; inner < 3 * n + 10; ++inner) {
+      Eigen::VectorXd z;
+      solve_passive(z);
+      bool feasible = true;
+      for (int j = 0; j < n; ++j) feasible = feasible && (!passive[j] || z[j] > 0);
+      if (feasible) {
+        x = z;
+        break;
+      }
+      // Step from x towards z until the first passive variable reaches zero.
+      double alpha = 1;
+      for (int j = 0; j < n; ++j)
+        if (passive[j] && z[j] <= 0) alpha = std::min(alpha, x[j] / (x[j] - z[j]));
+      x += alpha * (z - x);
+      for (int j = 0; j < n; ++j)
+        if (passive[j] && x[j] <= 1e-15 * std::max(1.0, x.cwiseAbs().maxCoeff())) passive[j] = false, x[j] = 0;
+    }
+  }
+  return x;
+}
+
+double force_from_total_N(const Eigen::VectorXd& s, const Eigen::VectorXd& v) {
+  const double total = s.sum();
+  return total != 0 ? std::max(0.0, v.sum() / total) : 0.0;
+}
+
+Inversion force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& v, const VolumeNoise& noise) {
+  const Eigen::VectorXd w = inverse_variance(v, noise);
+  const Eigen::VectorXd s = interpolate(table, at).value;
+  return finish(at, weighted_best_force(s, v, w), s, v, w, 1);
+}
+
+Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& at, const Eigen::VectorXd& v, const VolumeNoise& noise) {
+  const Eigen::VectorXd root_w = inverse_variance(v, noise).cwiseSqrt();
+  Eigen::MatrixXd a(v.size(), at.size());
+  for (size_t k = 0; k < at.size(); ++k) a.col(k) = root_w.cwiseProduct(interpolate(table, at[k]).value);
+  return nonnegative_least_squares(a, root_w.cwiseProduct(v));
+}
+
+Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::VectorXd& v, const VolumeNoise& noise) {
+  const Eigen::VectorXd w = inverse_variance(v, noise);
+  const auto misfit = [&](const Eigen::VectorXd& s, double f) { return ((v - f * s).array().square() * w.array()).sum(); };
+  // Global search over the lattice: the optimal force at each point is closed-form.
+  int best_i = -1, best_j = -1;
+  double best = 1e300;
+  for (int j = 0; j < table.ny; ++j)
+    for (int i = 0; i < table.nx; ++i) {
+      if (!table.on_body[j * table.nx + i]) continue;
+      const Eigen::VectorXd s = table.at(i, j);
+      const double m = misfit(s, weighted_best_force(s, v, w));
+      if (m < best) best = m, best_i = i, best_j = j;
+    }
+  Vec2 at = table.point_mm(best_i, best_j);
+  double force = weighted_best_force(table.at(best_i, best_j), v, w);
+  // Levenberg–Marquardt on (x, y, F) with the C¹ interpolant; a step is taken only if it
+  // lowers the misfit and stays on the surface and in the region.
+  double damping = 1e-3;
+  const Eigen::ArrayXd root_w = w.array().sqrt();
+  for (int it = 0; it < 50; ++it) {
+    const InterpolatedResponse r = interpolate(table, at);
+    Eigen::MatrixXd j(v.size(), 3);
+    j.col(0) = (root_w * (force * r.d_dx).array()).matrix();
+    j.col(1) = (root_w * (force * r.d_dy).array()).matrix();
+    j.col(2) = (root_w * r.value.array()).matrix();
+    const Eigen::VectorXd residual = (root_w * (v - force * r.value).array()).matrix();
+    const double current = residual.squaredNorm();
+    const Eigen::Matrix3d normal = j.transpose() * j;
+    const Eigen::Vector3d g = j.transpose() * residual;
+    bool improved = false;
+    for (int attempt = 0; attempt < 12 && !improved; ++attempt) {
+      Eigen::Matrix3d damped = normal;
+      damped.diagonal() *= 1 + damping;
+      const Eigen::Vector3d step = damped.ldlt().solve(g);
+      Vec2 next{at[0] + step[0], at[1] + step[1]};
+      for (int k = 0; k < 2; ++k) next[k] = std::clamp(next[k], table.origin_mm[k], table.origin_mm[k] + table.size_mm[k]);
+      const double next_force = std::max(0.0, force + step[2]);
+      if (on_touch_surface(layout, next) && misfit(interpolate(table, next).value, next_force) < current) {
+        const double moved = std::hypot(next[0] - at[0], next[1] - at[1]);
+        at = next;
+        force = next_force;
+        damping = std::max(1e-9, damping / 3);
+        improved = true;
+        if (moved < 1e-7 && std::abs(step[2]) < 1e-10 * std::max(1.0, force)) it = 50;
+      } else {
+        damping *= 10;
+      }
+    }
+    if (!improved) break;
+  }
+  return finish(at, force, interpolate(table, at).value, v, w, 3);
+}
+
+}  // namespace cavsim

@@ -1,0 +1,43 @@
+#pragma once
+// The inverse-solve core: the contact force, and its location, that best explain measured
+// cavity volume changes under the linear model (paper Sec. IV-B, Eq. 5, and its stated next
+// step: the location as an unknown). Units: mm, N, µL.
+#include <Eigen/Core>
+#include <vector>
+
+#include "layouts/layout.hpp"
+#include "sim/response_table.hpp"
+#include "sim/sensor_model.hpp"
+
+namespace cavsim {
+
+// min ‖A x − b‖₂ subject to x >= 0 (Lawson–Hanson active set); A is m × n.
+Eigen::VectorXd nonnegative_least_squares(const Eigen::MatrixXd& a, const Eigen::VectorXd& b);
+
+// Paper Eq. 5: the force F >= 0 whose predicted total volume change F·Σs_i best matches
+// the measured total Σv_i. response: µL/N per cavity.
+double force_from_total_N(const Eigen::VectorXd& response_uL_per_N, const Eigen::VectorXd& volumes_uL);
+
+struct Inversion {
+  Vec2 at_mm{0, 0};
+  double force_N = 0;
+  Eigen::VectorXd predicted_uL;  // per cavity: F·s(x, y)
+  double residual_uL = 0;        // ‖measured − predicted‖₂
+  double chi2 = 0;               // Σ ((measured − predicted)/σ)² with the noise model
+  int degrees_of_freedom = 0;    // cavities − unknowns
+  bool consistent = false;       // chi2 within the 99.9 % quantile of its distribution
+};
+
+// Per-cavity force estimate at a known contact point (the paper's Opti scenario): the
+// noise-weighted least squares F >= 0 over every cavity's reading.
+Inversion force_at(const ResponseTable& table, const Vec2& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
+
+// Several simultaneous contacts at known points: one force each (>= 0), by weighted NNLS.
+Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
+
+// Model-based location and force: the best lattice point of the table (with its optimal
+// force), refined by damped Gauss–Newton on the interpolated response over (x, y, F),
+// staying on the touch surface and in the sampling region.
+Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
+
+}  // namespace cavsim

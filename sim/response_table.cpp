@@ -1,0 +1,136 @@
+#include "sim/response_table.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+
+#include "layouts/errors.hpp"
+#include "layouts/layouts.hpp"
+#include "sim/parallel_for.hpp"
+
+namespace cavsim {
+
+Vec2 ResponseTable::point_mm(int i, int j) const { return {origin_mm[0] + spacing_mm(0) * i, origin_mm[1] + spacing_mm(1) * j}; }
+
+ResponseTable build_response_table(const Layout& layout, const TouchCompliance& surface, int nx, int ny) {
+  if (nx < 4 || ny < 4) throw InputError("response table: needs at least 4 × 4 lattice points");
+  ResponseTable table;
+  table.nx = nx;
+  table.ny = ny;
+  table.cavities = static_cast<int>(layout.cavities.size());
+  table.origin_mm = layout.sampling.origin_mm;
+  table.size_mm = layout.sampling.size_mm;
+  table.youngs_modulus_MPa = layout.material.youngs_modulus_MPa;
+  table.uL_per_N.assign(nx * ny * table.cavities, 0.0);
+  table.on_body.assign(nx * ny, 0);
+  const double radius = layout.indenter.diameter_mm / 2;
+  parallel_for(nx * ny, [&](int cell) {
+    const Vec2 at = table.point_mm(cell % nx, cell / nx);
+    if (!on_touch_surface(layout, at)) return;
+    const PunchResponse r = surface.flat_punch(at, radius);
+    for (int c = 0; c < table.cavities; ++c) table.uL_per_N[cell * table.cavities + c] = r.volume_change_uL_per_mm[c] / r.force_N_per_mm;
+    table.on_body[cell] = 1;
+  });
+  if (std::find(table.on_body.begin(), table.on_body.end(), 1) == table.on_body.end())
+    throw InputError("response table: no lattice point lies on the touch surface");
+  // Off-body points take the nearest on-body value (the interpolant's stencil reaches them).
+  std::vector<double> filled = table.uL_per_N;
+  for (int cell = 0; cell < nx * ny; ++cell) {
+    if (table.on_body[cell]) continue;
+    int best = -1;
+    double best_d = 1e300;
+    for (int other = 0; other < nx * ny; ++other) {
+      if (!table.on_body[other]) continue;
+      const double d = std::hypot((cell % nx - other % nx) * table.spacing_mm(0), (cell / nx - other / nx) * table.spacing_mm(1));
+      if (d < best_d) best_d = d, best = other;
+    }
+    std::copy_n(table.uL_per_N.begin() + best * table.cavities, table.cavities, filled.begin() + cell * table.cavities);
+  }
+  table.uL_per_N = std::move(filled);
+  return table;
+}
+
+ResponseTable scaled_to_modulus(ResponseTable table, double e) {
+  const double factor = table.youngs_modulus_MPa / e;
+  for (double& v : table.uL_per_N) v *= factor;
+  table.youngs_modulus_MPa = e;
+  return table;
+}
+
+namespace {
+// Catmull–Rom weights and their derivatives for t in [0, 1] over points -1, 0, 1, 2.
+void catmull_rom(double t, double w[4], double dw[4]) {
+  const double t2 = t * t, t3 = t2 * t;
+  w[0] = 0.5 * (-t3 + 2 * t2 - t);
+  w[1] = 0.5 * (3 * t3 - 5 * t2 + 2);
+  w[2] = 0.5 * (-3 * t3 + 4 * t2 + t);
+  w[3] = 0.5 * (t3 - t2);
+  dw[0] = 0.5 * (-3 * t2 + 4 * t - 1);
+  dw[1] = 0.5 * (9 * t2 - 10 * t);
+  dw[2] = 0.5 * (-9 * t2 + 8 * t + 1);
+  dw[3] = 0.5 * (3 * t2 - 2 * t);
+}
+}  // namespace
+
+InterpolatedResponse interpolate(const ResponseTable& table, const Vec2& at) {
+  double w[2][4], dw[2][4];
+  int base[2];
+  const int n[2] = {table.nx, table.ny};
+  for (int k = 0; k < 2; ++k) {
+    const double s = std::clamp((at[k] - table.origin_mm[k]) / table.spacing_mm(k), 0.0, n[k] - 1.0);
+    base[k] = std::min(static_cast<int>(s), n[k] - 2);
+    catmull_rom(s - base[k], w[k], dw[k]);
+  }
+  InterpolatedResponse out{Eigen::VectorXd::Zero(table.cavities), Eigen::VectorXd::Zero(table.cavities), Eigen::VectorXd::Zero(table.cavities)};
+  for (int b = 0; b < 4; ++b)
+    for (int a = 0; a < 4; ++a) {
+      // At the lattice edge the stencil repeats the edge point.
+      const int i = std::clamp(base[0] - 1 + a, 0, table.nx - 1), j = std::clamp(base[1] - 1 + b, 0, table.ny - 1);
+      const auto v = table.at(i, j);
+      out.value += w[0][a] * w[1][b] * v;
+      out.d_dx += dw[0][a] * w[1][b] * v / table.spacing_mm(0);
+      out.d_dy += w[0][a] * dw[1][b] * v / table.spacing_mm(1);
+    }
+  return out;
+}
+
+namespace {
+constexpr char kMagic[16] = "cavsim-resp-v1";
+template <class T>
+void put(std::string& out, const T& v) {
+  out.append(reinterpret_cast<const char*>(&v), sizeof v);
+}
+template <class T>
+bool take(const std::string& in, size_t& pos, T& v) {
+  if (pos + sizeof v > in.size()) return false;
+  std::memcpy(&v, in.data() + pos, sizeof v);
+  pos += sizeof v;
+  return true;
+}
+}  // namespace
+
+std::string serialize(const ResponseTable& t) {
+  std::string out(kMagic, sizeof kMagic);
+  put(out, t.nx), put(out, t.ny), put(out, t.cavities);
+  put(out, t.origin_mm), put(out, t.size_mm), put(out, t.youngs_modulus_MPa);
+  out.append(reinterpret_cast<const char*>(t.uL_per_N.data()), t.uL_per_N.size() * sizeof(double));
+  out.append(t.on_body.data(), t.on_body.size());
+  return out;
+}
+
+bool deserialize(const std::string& in, ResponseTable& t) {
+  if (in.size() < sizeof kMagic || std::memcmp(in.data(), kMagic, sizeof kMagic) != 0) return false;
+  size_t pos = sizeof kMagic;
+  if (!take(in, pos, t.nx) || !take(in, pos, t.ny) || !take(in, pos, t.cavities) || !take(in, pos, t.origin_mm) || !take(in, pos, t.size_mm) ||
+      !take(in, pos, t.youngs_modulus_MPa))
+    return false;
+  if (t.nx < 4 || t.ny < 4 || t.cavities < 0) return false;
+  const size_t values = static_cast<size_t>(t.nx) * t.ny * t.cavities, cells = static_cast<size_t>(t.nx) * t.ny;
+  if (in.size() != pos + values * sizeof(double) + cells) return false;
+  t.uL_per_N.resize(values);
+  std::memcpy(t.uL_per_N.data(), in.data() + pos, values * sizeof(double));
+  t.on_body.assign(in.begin() + pos + values * sizeof(double), in.end());
+  return true;
+}
+
+}  // namespace cavsim

@@ -1,0 +1,117 @@
+// The inverse-solve core: NNLS against its optimality conditions and brute force, the
+// response interpolant against finite differences, and inversion of forward-model volumes.
+#include <catch2/catch.hpp>
+#include <random>
+
+#include "sim/inverse.hpp"
+#include "test_support.hpp"
+
+using namespace cavsim;
+
+TEST_CASE("NNLS meets the KKT conditions and matches brute force over active sets") {
+  std::mt19937 random(3);
+  std::normal_distribution<double> gauss;
+  for (int trial = 0; trial < 20; ++trial) {
+    Eigen::MatrixXd a(6, 4);
+    Eigen::VectorXd b(6);
+    for (int i = 0; i < 6; ++i) {
+      b[i] = gauss(random);
+      for (int j = 0; j < 4; ++j) a(i, j) = gauss(random);
+    }
+    const Eigen::VectorXd x = nonnegative_least_squares(a, b);
+    const Eigen::VectorXd g = a.transpose() * (b - a * x);
+    for (int j = 0; j < 4; ++j) {
+      CHECK(x[j] >= 0);
+      if (x[j] > 0) CHECK(std::abs(g[j]) < 1e-10);
+      else CHECK(g[j] < 1e-10);
+    }
+    // Brute force: the best feasible unconstrained solution over all 16 supports.
+    double best = (b).squaredNorm();
+    for (int mask = 1; mask < 16; ++mask) {
+      std::vector<int> cols;
+      for (int j = 0; j < 4; ++j)
+        if (mask & (1 << j)) cols.push_back(j);
+      Eigen::MatrixXd sub(6, cols.size());
+      for (size_t k = 0; k < cols.size(); ++k) sub.col(k) = a.col(cols[k]);
+      const Eigen::VectorXd z = sub.householderQr().solve(b);
+      if ((z.array() >= 0).all()) best = std::min(best, (sub * z - b).squaredNorm());
+    }
+    CHECK((a * x - b).squaredNorm() == Approx(best).epsilon(1e-10));
+  }
+}
+
+namespace {
+struct PadFixture {
+  Layout layout = load_layout(test::source_path("layouts/pad.toml"));
+  TetMesh mesh;
+  LinearBody body;
+  std::unique_ptr<TouchCompliance> surface;
+  ResponseTable table;
+  PadFixture() {
+    layout.mesh.size_mm *= 1.6, layout.mesh.cavity_size_mm *= 1.6, layout.mesh.surface_size_mm *= 1.6;
+    mesh = test::mesh_of(layout);
+    body = make_linear_body(mesh, layout.material, Volumetric::mean);
+    surface = std::make_unique<TouchCompliance>(body, touch_nodes_in_region(mesh, layout.sampling.origin_mm, layout.sampling.size_mm, layout.indenter.diameter_mm / 2));
+    table = build_response_table(layout, *surface, 49, 49);
+  }
+  // The forward model's volumes for a press of force_N at `at` (µL).
+  Eigen::VectorXd volumes(const Vec2& at, double force_N) const {
+    const IndentResult r = surface->indent(surface->flat_punch(at, layout.indenter.diameter_mm / 2), {IndentControl::Kind::force, force_N}, false);
+    return Eigen::Map<const Eigen::VectorXd>(r.volume_change_uL.data(), r.volume_change_uL.size());
+  }
+};
+const PadFixture& pad() {
+  static const PadFixture fixture;
+  return fixture;
+}
+}  // namespace
+
+TEST_CASE("response interpolant: exact at lattice points, derivatives match finite differences") {
+  const ResponseTable& t = pad().table;
+  CHECK((interpolate(t, t.point_mm(7, 11)).value - t.at(7, 11)).norm() < 1e-12 * t.at(7, 11).norm());
+  const Vec2 p{20.3, 17.9};
+  const double h = 1e-5;
+  const InterpolatedResponse r = interpolate(t, p);
+  const Eigen::VectorXd fd_x = (interpolate(t, {p[0] + h, p[1]}).value - interpolate(t, {p[0] - h, p[1]}).value) / (2 * h);
+  const Eigen::VectorXd fd_y = (interpolate(t, {p[0], p[1] + h}).value - interpolate(t, {p[0], p[1] - h}).value) / (2 * h);
+  CHECK((r.d_dx - fd_x).norm() < 1e-6 * (1 + fd_x.norm()));
+  CHECK((r.d_dy - fd_y).norm() < 1e-6 * (1 + fd_y.norm()));
+  // E scaling: a stiffer material, the same response over E.
+  const ResponseTable stiffer = scaled_to_modulus(t, 2 * t.youngs_modulus_MPa);
+  CHECK(stiffer.at(3, 4)[0] == Approx(0.5 * t.at(3, 4)[0]));
+  ResponseTable back;
+  REQUIRE(deserialize(serialize(t), back));
+  CHECK(back.uL_per_N == t.uL_per_N);
+  CHECK(back.on_body == t.on_body);
+}
+
+TEST_CASE("inversion recovers the press that produced forward-model volumes") {
+  const PadFixture& f = pad();
+  const VolumeNoise noise;
+  // Off-lattice points: what remains is the interpolant's error and the forward model's own
+  // roughness (its response steps by up to ~1 % where the rim crosses a node).
+  for (const Vec2 at : {Vec2{14.1, 30.2}, Vec2{26.5, 26.5}, Vec2{40.3, 12.7}, Vec2{10.2, 41.0}}) {
+    const Eigen::VectorXd v = f.volumes(at, 3.0);
+    const Inversion located = locate(f.table, f.layout, v, noise);
+    INFO("at (" << at[0] << ", " << at[1] << ") -> (" << located.at_mm[0] << ", " << located.at_mm[1] << "), " << located.force_N << " N, chi2 " << located.chi2);
+    CHECK(std::hypot(located.at_mm[0] - at[0], located.at_mm[1] - at[1]) < 0.2);
+    CHECK(located.force_N == Approx(3.0).epsilon(0.02));
+    CHECK(located.consistent);
+    // Paper Eq. 5 at the true point: the summed form, exact for noise-free data.
+    CHECK(force_from_total_N(f.volumes(at, 1.0), v) == Approx(3.0).epsilon(1e-9));
+  }
+  // At a lattice point the interpolant is exact: the Opti force is the true one.
+  const Vec2 node = f.table.point_mm(10, 14);
+  const Inversion opti = force_at(f.table, node, f.volumes(node, 7.5), noise);
+  CHECK(opti.force_N == Approx(7.5).epsilon(1e-9));
+  CHECK(opti.residual_uL < 1e-9);
+  // Two simultaneous presses at lattice points (linear superposition).
+  const Vec2 other = f.table.point_mm(20, 5);
+  const Eigen::VectorXd forces = forces_at(f.table, {node, other}, f.volumes(node, 2.0) + f.volumes(other, 4.0), noise);
+  CHECK(forces[0] == Approx(2.0).epsilon(1e-8));
+  CHECK(forces[1] == Approx(4.0).epsilon(1e-8));
+  // Volumes no single press can explain are reported as inconsistent.
+  Eigen::VectorXd corrupted = f.volumes({26.5, 26.5}, 3.0);
+  corrupted[0] *= 3;
+  CHECK_FALSE(locate(f.table, f.layout, corrupted, noise).consistent);
+}
