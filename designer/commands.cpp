@@ -3,9 +3,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <sstream>
 #include <sys/personality.h>
 #include <unistd.h>
 
+#include "designer/response_cache.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "reports/deformed_output.hpp"
@@ -13,6 +15,7 @@
 #include "reports/sweep_report.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/indentation_sweep.hpp"
+#include "sim/inverse.hpp"
 #include "sim/linear_static.hpp"
 #include "sim/nonlinear_static.hpp"
 
@@ -45,6 +48,32 @@ std::pair<int, int> parse_grid(const std::string& text, const std::string& key) 
   if (std::sscanf(text.c_str(), "%d%c%d%c", &nx, &x, &ny, &extra) != 3 || (x != 'x' && x != 'X') || nx < 1 || ny < 1 || nx > 1000 || ny > 1000)
     throw InputError(key + ": expected NxM with 1 <= N, M <= 1000, got \"" + text + "\"");
   return {nx, ny};
+}
+
+// "NAME=UL,..." -> one finite value per cavity of the layout, in layout order.
+Eigen::VectorXd parse_volumes(const Layout& layout, const std::string& text) {
+  const int n = static_cast<int>(layout.cavities.size());
+  Eigen::VectorXd volumes(n);
+  std::vector<bool> seen(n, false);
+  std::stringstream items(text);
+  for (std::string item; std::getline(items, item, ',');) {
+    const size_t eq = item.find('=');
+    if (eq == std::string::npos) throw InputError("--volumes: expected NAME=UL, got \"" + item + "\"");
+    const std::string name = item.substr(0, eq), value = item.substr(eq + 1);
+    int c = -1;
+    for (int k = 0; k < n; ++k)
+      if (layout.cavities[k].name == name) c = k;
+    if (c < 0) throw InputError("--volumes: " + layout.source + " has no cavity named \"" + name + "\"");
+    if (seen[c]) throw InputError("--volumes: cavity \"" + name + "\" given twice");
+    char* end = nullptr;
+    const double v = std::strtod(value.c_str(), &end);
+    if (value.empty() || *end != '\0' || !std::isfinite(v)) throw InputError("--volumes: " + name + ": expected a finite number of uL, got \"" + value + "\"");
+    volumes[c] = v;
+    seen[c] = true;
+  }
+  for (int k = 0; k < n; ++k)
+    if (!seen[k]) throw InputError("--volumes: missing cavity \"" + layout.cavities[k].name + "\"");
+  return volumes;
 }
 
 }  // namespace
@@ -242,6 +271,37 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   files.emplace_back("index.html", sweep_index_html(layout, out, layers));
   files.emplace_back("summary.json", json_text(out));
   for (const auto& [name, text] : files) write_file_atomically(dir + "/" + name, text);
+  return out;
+}
+
+nlohmann::json run_invert(const InvertCommand& command) {
+  const auto start = Clock::now();
+  const Layout layout = load_layout_with(command.layout_path, command.mesh);
+  const Eigen::VectorXd volumes = parse_volumes(layout, command.volumes);
+  if (command.method != "model" && command.method != "opti") throw InputError("--method: expected model or opti, got \"" + command.method + "\"");
+  if (command.method == "opti" && !command.at_mm) throw InputError("--method opti: needs the contact point --at X,Y");
+  if (command.at_mm) check_indent_point(layout, *command.at_mm, "--at");
+  if (command.lattice < 4 || command.lattice > 400) throw InputError("--lattice: expected 4 to 400 points per axis");
+  const CachedResponse response = response_for(layout, command.lattice, command.mesh.use_cache);
+  const VolumeNoise noise;
+  const auto invert_start = Clock::now();
+  const Inversion result = command.at_mm ? force_at(response.table, *command.at_mm, volumes, noise) : locate(response.table, layout, volumes, noise);
+  const double invert_s = seconds_since(invert_start);
+  nlohmann::json out;
+  out["layout"] = layout.name;
+  out["model"] = "linear";
+  out["method"] = command.at_mm ? "opti" : "model";
+  out["x_mm"] = result.at_mm[0];
+  out["y_mm"] = result.at_mm[1];
+  out["force_N"] = result.force_N;
+  out["residual_uL"] = result.residual_uL;
+  out["predicted_uL"] = per_cavity(layout, std::vector<double>(result.predicted_uL.data(), result.predicted_uL.data() + result.predicted_uL.size()));
+  out["chi2"] = result.chi2;
+  out["degrees_of_freedom"] = result.degrees_of_freedom;
+  out["consistent"] = result.consistent;
+  out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}};
+  out["response"] = {{"from_cache", response.from_cache}, {"lattice", command.lattice}, {"seconds", response.seconds}};
+  out["seconds"] = {{"invert", invert_s}, {"total", seconds_since(start)}};
   return out;
 }
 

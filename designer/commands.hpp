@@ -72,4 +72,16 @@ struct SweepCommand {
 // computation has succeeded). JSON: the summary (also summary.json), with "index_html".
 nlohmann::json run_sweep(const SweepCommand& command);
 
+struct InvertCommand {
+  std::string layout_path;
+  MeshOverrides mesh;
+  std::string volumes;              // "NAME=UL,NAME=UL,...": every cavity once, µL
+  std::optional<Vec2> at_mm;        // known contact point: only the force is solved
+  std::string method = "model";     // model | opti (needs at_mm)
+  int lattice = 49;                 // response table points per axis
+};
+// JSON: method, x_mm, y_mm, force_N, residual_uL, predicted_uL {name: value}, chi2,
+// degrees_of_freedom, consistent, noise, response {from_cache, lattice, seconds}, seconds.
+nlohmann::json run_invert(const InvertCommand& command);
+
 }  // namespace cavsim

@@ -89,7 +89,17 @@ int main(int argc, char** argv) {
   sweep_cmd->add_option("--map-force", sweep.map_force_N, "force (N) at which the error bounds are evaluated (default 3)");
   add_mesh_options(sweep_cmd, sweep.mesh);
 
-  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd}) {
+  cavsim::InvertCommand invert;
+  std::string invert_at;
+  CLI::App* invert_cmd = app.add_subcommand("invert", "cavity volume changes -> contact point and force (linear model, precomputed response)");
+  invert_cmd->add_option("layout", invert.layout_path, "layout TOML file")->required();
+  invert_cmd->add_option("--volumes", invert.volumes, "measured volume changes NAME=UL,... for every cavity (negative: shrunk)")->required();
+  invert_cmd->add_option("--at", invert_at, "known contact point X,Y (mm): solve the force only");
+  invert_cmd->add_option("--method", invert.method, "model (default: locate and force) or opti (force at --at)");
+  invert_cmd->add_option("--lattice", invert.lattice, "response table points per axis over the sampling region (default 49)");
+  add_mesh_options(invert_cmd, invert.mesh);
+
+  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd}) {
     sub->add_flag("--json", json, "print one JSON object on stdout and nothing else");
     sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
   }
@@ -110,6 +120,10 @@ int main(int argc, char** argv) {
       indent.at_mm = parse_point(at_text, "--at");
       if (!*depth && !*force) throw InputError("indent: give one of --depth MM or --force N");
       result = cavsim::run_indent(indent);
+    }
+    if (*invert_cmd) {
+      if (!invert_at.empty()) invert.at_mm = parse_point(invert_at, "--at");
+      result = cavsim::run_invert(invert);
     }
     if (*sweep_cmd) {
       sweep.progress = !json;

@@ -97,10 +97,14 @@ std::string mesh_request_text(const MeshRequest& request) {
 }
 
 std::string mesh_cache_key(const MeshRequest& request) {
-  // FNV-1a over the canonical text; the text itself is stored in the cache file and
-  // compared on load, so a hash collision cannot return a wrong mesh.
-  std::uint64_t hash = 1469598103934665603ull;
-  for (unsigned char c : mesh_request_text(request)) {
+  // The text itself is stored in the cache file and compared on load, so a hash collision
+  // cannot return a wrong mesh.
+  return hex_digest(mesh_request_text(request));
+}
+
+std::string hex_digest(const std::string& text) {
+  std::uint64_t hash = 1469598103934665603ull;  // FNV-1a
+  for (unsigned char c : text) {
     hash ^= c;
     hash *= 1099511628211ull;
   }

@@ -143,6 +143,14 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"sweep " + good + " --map-grid 1x9 --out " + scratch_dir() + "/no-sweep", "--map-grid"},
       {"sweep " + good + " --protocol spiral --out " + scratch_dir() + "/no-sweep", "--protocol"},
       {"sweep " + good, "--out"},
+      {"invert " + good + " --volumes b=-1", "no cavity named \"b\""},
+      {"invert " + good + " --volumes a=-1,a=-2", "given twice"},
+      {"invert " + good + " --volumes a=nan", "finite number"},
+      {"invert " + good + " --volumes a=inf", "finite number"},
+      {"invert " + good + " --volumes a=lots", "finite number"},
+      {"invert " + good + " --volumes a=-1 --at 30,10", "off the touch surface"},
+      {"invert " + good + " --volumes a=-1 --method opti", "--at"},
+      {"invert " + good + " --volumes a=-1 --method guess", "--method"},
       {"frobnicate", ""},
   };
   std::filesystem::remove_all(scratch_dir() + "/no-sweep");
@@ -222,4 +230,25 @@ TEST_CASE("meshing is reproducible: two runs write identical files", "[cli]") {
   const std::string ta((std::istreambuf_iterator<char>(fa)), {}), tb((std::istreambuf_iterator<char>(fb)), {});
   CHECK(!ta.empty());
   CHECK(ta == tb);
+}
+
+TEST_CASE("cavsim invert recovers the force of an indentation at a known point", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const Run indent = run_cavsim("indent " + layout + " --at 10,10 --force 0.4 --json");
+  REQUIRE(indent.status == 0);
+  const double dv = nlohmann::json::parse(indent.out)["volume_change_uL"]["a"];
+  const Run run = run_cavsim("invert " + layout + " --volumes a=" + std::to_string(dv) + " --at 10,10 --lattice 11 --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  CHECK(j["method"] == "opti");
+  // The indent mesh follows the rim, the response table's does not: a few per cent apart.
+  CHECK(j["force_N"].get<double>() == Approx(0.4).epsilon(0.05));
+  CHECK(j["predicted_uL"]["a"].get<double>() == Approx(dv).epsilon(1e-6));
+  CHECK(j["consistent"] == true);
+  // Missing cavities are an error for a layout with more than the one given.
+  const std::string two = write_layout("two.toml", kSmallLayout + "[[cavity]]\nname = \"b\"\nshape = \"sphere\"\ncenter_mm = [5, 5, 4]\nradius_mm = 1\n");
+  const Run missing = run_cavsim("invert " + two + " --volumes a=-1");
+  CHECK(missing.status == 2);
+  CHECK(missing.err.find("missing cavity \"b\"") != std::string::npos);
 }
