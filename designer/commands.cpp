@@ -229,7 +229,7 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   const auto assemble_start = Clock::now();
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
   const double assemble_s = seconds_since(assemble_start);
-  const SweepData data = run_linear_sweep(layout, body, protocol, settings);
+  const SweepData data = run_linear_sweep(layout, condense_for_sweep(layout, body, settings), protocol, settings);
 
   const auto report_start = Clock::now();
   nlohmann::json out;

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "designer/commands.hpp"
+#include "designer/evaluate.hpp"
 #include "layouts/errors.hpp"
 #include "reports/output_files.hpp"
 
@@ -99,7 +100,16 @@ int main(int argc, char** argv) {
   invert_cmd->add_option("--lattice", invert.lattice, "response table points per axis over the sampling region (default 49)");
   add_mesh_options(invert_cmd, invert.mesh);
 
-  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd}) {
+  cavsim::EvaluateCommand evaluate;
+  CLI::App* evaluate_cmd = app.add_subcommand("evaluate", "the paper's scenarios (R-ANN, Opti, Transfer, Model) on virtual data -> Tables III/IV");
+  evaluate_cmd->add_option("layout", evaluate.layout_path, "layout TOML file")->required();
+  evaluate_cmd->add_option("--out", evaluate.out_dir, "output directory")->required();
+  evaluate_cmd->add_option("--truth-scale", evaluate.truth_scale, "element sizes of the measured model relative to the inverting one (default 0.7)");
+  evaluate_cmd->add_option("--seed", evaluate.seed, "seed of the sensor noise and the networks (default 1)");
+  evaluate_cmd->add_option("--epochs", evaluate.epochs, "network training epochs (default 2000)");
+  add_mesh_options(evaluate_cmd, evaluate.mesh);
+
+  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd}) {
     sub->add_flag("--json", json, "print one JSON object on stdout and nothing else");
     sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
   }
@@ -124,6 +134,10 @@ int main(int argc, char** argv) {
     if (*invert_cmd) {
       if (!invert_at.empty()) invert.at_mm = parse_point(invert_at, "--at");
       result = cavsim::run_invert(invert);
+    }
+    if (*evaluate_cmd) {
+      evaluate.progress = !json;
+      result = cavsim::run_evaluate(evaluate);
     }
     if (*sweep_cmd) {
       sweep.progress = !json;

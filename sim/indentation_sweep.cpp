@@ -51,20 +51,22 @@ Vec2 lattice_point_mm(const Sampling& s, int nx, int ny, int i, int j) {
   return {along(s.origin_mm[0], s.size_mm[0], nx, i), along(s.origin_mm[1], s.size_mm[1], ny, j)};
 }
 
-SweepData run_linear_sweep(const Layout& layout, const LinearBody& body, const SweepProtocol& protocol, const SweepSettings& settings) {
+TouchCompliance condense_for_sweep(const Layout& layout, const LinearBody& body, const SweepSettings& settings) {
+  report(settings, "sweep: factorising and condensing the touch surface");
+  const Sampling& region = layout.sampling;
+  // The maps' lattice reaches one spacing beyond the region (for derivatives at its edge).
+  const double map_reach = std::max(region.size_mm[0] / (settings.map_nx - 1), region.size_mm[1] / (settings.map_ny - 1));
+  return TouchCompliance(body, touch_nodes_in_region(*body.mesh, region.origin_mm, region.size_mm, layout.indenter.diameter_mm / 2 + map_reach));
+}
+
+SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface, const SweepProtocol& protocol, const SweepSettings& settings) {
   validate_sweep(protocol, settings);
   const double radius = layout.indenter.diameter_mm / 2;
   const Sampling& region = layout.sampling;
   SweepData data;
   data.protocol = protocol;
-
-  report(settings, "sweep: factorising and condensing the touch surface");
-  const auto condense_start = Clock::now();
-  // The maps' lattice reaches one spacing beyond the region (for derivatives at its edge).
-  const double map_reach = std::max(region.size_mm[0] / (settings.map_nx - 1), region.size_mm[1] / (settings.map_ny - 1));
-  const TouchCompliance surface(body, touch_nodes_in_region(*body.mesh, region.origin_mm, region.size_mm, radius + map_reach));
   data.seconds.factorize_s = surface.factorization_seconds();
-  data.seconds.condense_s = since(condense_start) - data.seconds.factorize_s;
+  data.seconds.condense_s = surface.condensation_seconds();
   data.condensed_dofs = static_cast<int>(surface.nodes().size());
 
   // Unit-depth responses per grid position; every level of a grid scales them.

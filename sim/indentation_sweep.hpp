@@ -86,9 +86,13 @@ void validate_sweep(const SweepProtocol& protocol, const SweepSettings& settings
 // Point (i, j) of an nx × ny lattice spanning the sampling region.
 Vec2 lattice_point_mm(const Sampling& sampling, int nx, int ny, int i, int j);
 
+// The touch-surface condensation a sweep of `layout` needs: the sampling region grown by
+// the punch radius and one map spacing (one factorisation).
+TouchCompliance condense_for_sweep(const Layout& layout, const LinearBody& body, const SweepSettings& settings);
+
 // The linear sweep on the condensed body. Points whose centre is off the touch surface are
 // skipped. Throws InputError when validate_sweep does or a grid has no point on the touch
 // surface, NumericalError when a solve fails.
-SweepData run_linear_sweep(const Layout& layout, const LinearBody& body, const SweepProtocol& protocol, const SweepSettings& settings);
+SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface, const SweepProtocol& protocol, const SweepSettings& settings);
 
 }  // namespace cavsim

@@ -160,7 +160,7 @@ void sweep_benchmark(int naive_points) {
   const double assemble_s = since(t);
   const double plain_factor_s = ConstrainedSystem(body.stiffness, bottom_dofs(meshed.mesh)).factorization_seconds();
   t = Clock::now();
-  const SweepData fast = run_linear_sweep(layout, body, paper_protocol(), SweepSettings{});
+  const SweepData fast = run_linear_sweep(layout, condense_for_sweep(layout, body, SweepSettings{}), paper_protocol(), SweepSettings{});
   const double fast_s = since(t);
   const double radius = layout.indenter.diameter_mm / 2;
   t = Clock::now();

@@ -252,3 +252,20 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   CHECK(missing.status == 2);
   CHECK(missing.err.find("missing cavity \"b\"") != std::string::npos);
 }
+
+TEST_CASE("cavsim evaluate scores the four scenarios and says which model made which data", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const std::string dir = scratch_dir() + "/evaluate";
+  std::filesystem::remove_all(dir);
+  const Run run = run_cavsim("evaluate " + layout + " --out " + dir + " --epochs 20 --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  CHECK(j["scenarios"].size() == 12);
+  CHECK(j["test_points"] == 192);
+  CHECK(j["models"]["measured"]["nodes"].get<int>() > j["models"]["inverting"]["nodes"].get<int>());
+  CHECK(j["data"].contains("Model"));
+  for (const char* file : {"evaluation.json", "table.md", "index.html", "predictions.csv"}) CHECK(std::filesystem::exists(dir + "/" + file));
+  // Subsets partition the test set.
+  CHECK(j["scenarios"][1]["points"].get<int>() + j["scenarios"][2]["points"].get<int>() == 192);
+}

@@ -1,0 +1,235 @@
+#include "designer/evaluate.hpp"
+
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <sstream>
+
+#include "layouts/errors.hpp"
+#include "layouts/layouts.hpp"
+#include "mesher/mesher.hpp"
+#include "reports/output_files.hpp"
+#include "sim/indentation_sweep.hpp"
+#include "sim/inverse.hpp"
+#include "sim/neural_network.hpp"
+
+namespace cavsim {
+
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// One virtual press: where, how hard, and what the cavities read.
+struct Sample {
+  Vec2 at_mm;
+  double force_N;
+  Eigen::VectorXd volumes_uL;
+};
+
+struct ModelRun {
+  SweepData sweep;
+  ResponseTable table;
+  int nodes = 0;
+};
+
+ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, bool with_table, bool use_cache) {
+  const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, use_cache);
+  const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
+  const SweepSettings settings;
+  const TouchCompliance surface = condense_for_sweep(layout, body, settings);
+  ModelRun run;
+  run.nodes = meshed.mesh.node_count();
+  run.sweep = run_linear_sweep(layout, surface, protocol, settings);
+  if (with_table) run.table = build_response_table(layout, surface, 49, 49);
+  return run;
+}
+
+std::vector<Sample> samples(const SweepData& data, const std::string& set, std::mt19937* noise_random, const VolumeNoise& noise) {
+  std::normal_distribution<double> gauss;
+  std::vector<Sample> out;
+  for (const SweepPoint& p : data.points) {
+    if (data.protocol.grids[p.grid].set != set) continue;
+    Sample s{p.at_mm, p.force_N, Eigen::Map<const Eigen::VectorXd>(p.volume_change_uL.data(), p.volume_change_uL.size())};
+    if (noise_random)
+      for (int c = 0; c < s.volumes_uL.size(); ++c) s.volumes_uL[c] += (noise.relative * std::abs(s.volumes_uL[c]) + noise.floor_uL) * gauss(*noise_random);
+    out.push_back(s);
+  }
+  return out;
+}
+
+NeuralNetwork train_network(const std::vector<Sample>& data, const NetworkSettings& settings) {
+  Eigen::MatrixXd x(data.size(), data.front().volumes_uL.size()), y(data.size(), 3);
+  for (size_t i = 0; i < data.size(); ++i) {
+    x.row(i) = data[i].volumes_uL.transpose();
+    y.row(i) << data[i].at_mm[0], data[i].at_mm[1], data[i].force_N;
+  }
+  return NeuralNetwork::train(x, y, settings);
+}
+
+struct Estimate {
+  Vec2 at_mm;
+  double force_N;
+};
+
+Vec2 inside(const Layout& layout, Vec2 p) {
+  for (int k = 0; k < 2; ++k) p[k] = std::clamp(p[k], layout.sampling.origin_mm[k], layout.sampling.origin_mm[k] + layout.sampling.size_mm[k]);
+  return p;
+}
+
+nlohmann::json score(const std::string& name, const std::string& subset, const std::vector<Sample>& truth, const std::vector<Estimate>& estimates,
+                     double lo_N, double hi_N) {
+  std::vector<double> position, force_abs, force_rel;
+  for (size_t i = 0; i < truth.size(); ++i) {
+    if (truth[i].force_N < lo_N || truth[i].force_N >= hi_N) continue;
+    position.push_back(std::hypot(estimates[i].at_mm[0] - truth[i].at_mm[0], estimates[i].at_mm[1] - truth[i].at_mm[1]));
+    force_abs.push_back(std::abs(estimates[i].force_N - truth[i].force_N));
+    force_rel.push_back(100 * force_abs.back() / truth[i].force_N);
+  }
+  const auto mean = [](const std::vector<double>& v) { double s = 0; for (double x : v) s += x; return v.empty() ? 0.0 : s / v.size(); };
+  const auto stdev = [&](const std::vector<double>& v) {
+    const double m = mean(v);
+    double s = 0;
+    for (double x : v) s += (x - m) * (x - m);
+    return v.size() > 1 ? std::sqrt(s / (v.size() - 1)) : 0.0;
+  };
+  return {{"name", name}, {"subset", subset}, {"points", position.size()}, {"position_error_mm", {{"mean", mean(position)}, {"std", stdev(position)}}},
+          {"force_error_percent", mean(force_rel)}, {"force_error_N", {{"mean", mean(force_abs)}, {"std", stdev(force_abs)}}}};
+}
+
+// The paper's Tables III (pad) and IV (kidney): name, position mean/std mm, F % , F mean/std N.
+nlohmann::json paper_table(const std::string& layout) {
+  struct Row { const char* name; double p, ps, f, fm, fs; };
+  std::vector<Row> rows;
+  if (layout == "pad")
+    rows = {{"R-ANN (All)", 0.79, 0.74, 11.46, 1.46, 1.85}, {"R-ANN < 11N", 0.62, 0.60, 3.52, 0.21, 0.20}, {"Opti (All)", 0.79, 0.74, 7.72, 0.68, 0.66},
+            {"Opti > 11N", 1.12, 0.86, 7.95, 1.15, 0.82}, {"Transfer (All)", 2.88, 2.03, 8.34, 0.74, 0.74}};
+  else if (layout == "kidney")
+    rows = {{"R-ANN (All)", 0.64, 0.45, 10.27, 1.20, 1.42}, {"R-ANN < 11N", 0.56, 0.39, 4.00, 0.24, 0.23}, {"Opti (All)", 0.64, 0.45, 7.66, 0.72, 0.77},
+            {"Opti > 11N", 0.80, 0.53, 10.19, 1.38, 0.88}, {"Transfer (All)", 1.94, 0.94, 6.98, 0.64, 0.65}};
+  nlohmann::json out = nlohmann::json::array();
+  for (const Row& r : rows)
+    out.push_back({{"scenario", r.name}, {"position_error_mm", {{"mean", r.p}, {"std", r.ps}}}, {"force_error_percent", r.f}, {"force_error_N", {{"mean", r.fm}, {"std", r.fs}}}});
+  return out;
+}
+
+std::string fixed(double v, int digits = 2) {
+  char text[32];
+  std::snprintf(text, sizeof text, "%.*f", digits, v);
+  return text;
+}
+
+}  // namespace
+
+nlohmann::json run_evaluate(const EvaluateCommand& command) {
+  const auto start = Clock::now();
+  const Layout layout = load_layout_with(command.layout_path, command.mesh);
+  if (command.out_dir.empty()) throw InputError("--out: a directory for the evaluation report is required");
+  if (!(command.truth_scale > 0 && command.truth_scale < 1)) throw InputError("--truth-scale: must lie in (0, 1): the measured model is the finer one");
+  if (command.epochs < 1) throw InputError("--epochs: must be >= 1");
+  const auto say = [&](const std::string& line) {
+    if (command.progress) std::fprintf(stderr, "evaluate: %s\n", line.c_str());
+  };
+  Layout fine = layout;
+  fine.mesh.size_mm *= command.truth_scale;
+  fine.mesh.cavity_size_mm *= command.truth_scale;
+  fine.mesh.surface_size_mm *= command.truth_scale;
+  const SweepProtocol protocol = paper_protocol();
+  SweepProtocol training{"paper training set", {}};
+  for (const SweepGrid& g : protocol.grids)
+    if (g.set == "train") training.grids.push_back(g);
+
+  say("inverting model: sweep of the training set and response table");
+  const ModelRun inverting = run_model(layout, training, true, command.mesh.use_cache);
+  say("measured model: the protocol on the finer mesh");
+  const ModelRun measured = run_model(fine, protocol, false, command.mesh.use_cache);
+
+  const VolumeNoise noise;
+  std::mt19937 random(command.seed);
+  const std::vector<Sample> measured_train = samples(measured.sweep, "train", &random, noise);
+  const std::vector<Sample> measured_test = samples(measured.sweep, "test", &random, noise);
+  const std::vector<Sample> virtual_train = samples(inverting.sweep, "train", &random, noise);
+  NetworkSettings net_settings;
+  net_settings.epochs = command.epochs;
+  net_settings.seed = command.seed;
+  say("training the networks (R-ANN on measured, Transfer on virtual data)");
+  const NeuralNetwork r_ann = train_network(measured_train, net_settings);
+  const NeuralNetwork transfer_ann = train_network(virtual_train, net_settings);
+
+  std::vector<Estimate> est_r, est_opti, est_transfer, est_model;
+  double model_seconds = 0;
+  int inconsistent = 0;
+  for (const Sample& s : measured_test) {
+    const Eigen::VectorXd r = r_ann.predict(s.volumes_uL), t = transfer_ann.predict(s.volumes_uL);
+    est_r.push_back({{r[0], r[1]}, r[2]});
+    const Vec2 r_at = inside(layout, {r[0], r[1]}), t_at = inside(layout, {t[0], t[1]});
+    est_opti.push_back({{r[0], r[1]}, force_at(inverting.table, r_at, s.volumes_uL, noise).force_N});
+    est_transfer.push_back({{t[0], t[1]}, force_at(inverting.table, t_at, s.volumes_uL, noise).force_N});
+    const auto t0 = Clock::now();
+    const Inversion m = locate(inverting.table, layout, s.volumes_uL, noise);
+    model_seconds += since(t0);
+    inconsistent += m.consistent ? 0 : 1;
+    est_model.push_back({m.at_mm, m.force_N});
+  }
+  nlohmann::json scenarios = nlohmann::json::array();
+  const double inf = 1e300;
+  for (const auto& [name, estimates] : std::vector<std::pair<std::string, const std::vector<Estimate>*>>{
+           {"R-ANN", &est_r}, {"Opti", &est_opti}, {"Transfer", &est_transfer}, {"Model", &est_model}}) {
+    scenarios.push_back(score(name, "All", measured_test, *estimates, 0, inf));
+    scenarios.push_back(score(name, "< 11N", measured_test, *estimates, 0, 11));
+    scenarios.push_back(score(name, "> 11N", measured_test, *estimates, 11, inf));
+  }
+
+  nlohmann::json out;
+  out["layout"] = layout.name;
+  out["models"] = {{"inverting", {{"model", "linear"}, {"nodes", inverting.nodes}, {"mesh_size_scale", 1.0}, {"contact", "weak flat punch"}, {"response_lattice", 49}}},
+                   {"measured", {{"model", "linear"}, {"nodes", measured.nodes}, {"mesh_size_scale", command.truth_scale}, {"contact", "weak flat punch"}}}};
+  out["data"] = {{"R-ANN", "trained on the measured training set (noisy), predicts position and force"},
+                 {"Opti", "position from R-ANN, force by the inverting model at that position"},
+                 {"Transfer", "network trained on the inverting model's training set (noisy) for the position, force by the inverting model"},
+                 {"Model", "position and force by the inverting model alone (response-table search and Gauss-Newton)"},
+                 {"test", "the measured model's test set (8x8 at 3, 10, 15 N) with sensor noise"}};
+  out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}, {"seed", command.seed}};
+  out["test_points"] = measured_test.size();
+  out["model_inconsistent_points"] = inconsistent;
+  out["scenarios"] = scenarios;
+  out["paper"] = paper_table(layout.name);
+  out["seconds"] = {{"model_inversion_mean", model_seconds / std::max<size_t>(1, measured_test.size())}, {"total", since(start)}};
+
+  std::ostringstream md;
+  md << "| scenario | subset | points | pos. err. mean mm | std | F err. % | F err. mean N | std |\n|---|---|---|---|---|---|---|---|\n";
+  for (const auto& s : scenarios)
+    md << "| " << s["name"].get<std::string>() << " | " << s["subset"].get<std::string>() << " | " << s["points"].get<size_t>() << " | "
+       << fixed(s["position_error_mm"]["mean"]) << " | " << fixed(s["position_error_mm"]["std"]) << " | " << fixed(s["force_error_percent"]) << " | "
+       << fixed(s["force_error_N"]["mean"]) << " | " << fixed(s["force_error_N"]["std"]) << " |\n";
+  if (!out["paper"].empty()) {
+    md << "\nPaper (measured on the real sensor):\n\n| scenario | pos. err. mean mm | std | F err. % | F err. mean N | std |\n|---|---|---|---|---|---|\n";
+    for (const auto& p : out["paper"])
+      md << "| " << p["scenario"].get<std::string>() << " | " << fixed(p["position_error_mm"]["mean"]) << " | " << fixed(p["position_error_mm"]["std"]) << " | "
+         << fixed(p["force_error_percent"]) << " | " << fixed(p["force_error_N"]["mean"]) << " | " << fixed(p["force_error_N"]["std"]) << " |\n";
+  }
+  std::ostringstream csv;
+  csv << "x_mm,y_mm,force_N";
+  for (const char* name : {"r_ann", "opti", "transfer", "model"}) csv << ',' << name << "_x_mm," << name << "_y_mm," << name << "_force_N";
+  csv << '\n';
+  for (size_t i = 0; i < measured_test.size(); ++i) {
+    csv << measured_test[i].at_mm[0] << ',' << measured_test[i].at_mm[1] << ',' << measured_test[i].force_N;
+    for (const auto* e : {&est_r, &est_opti, &est_transfer, &est_model}) csv << ',' << (*e)[i].at_mm[0] << ',' << (*e)[i].at_mm[1] << ',' << (*e)[i].force_N;
+    csv << '\n';
+  }
+  const std::string html = "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim evaluate: " + layout.name +
+                           "</title></head><body style=\"font-family:sans-serif\"><h1>cavsim evaluate: " + layout.name + "</h1><pre>" + md.str() +
+                           "</pre><p>Which model produced which data: <code>" + out["data"].dump() + "</code></p><p>Models: <code>" + out["models"].dump() +
+                           "</code></p></body></html>\n";
+  const std::string dir = command.out_dir;
+  out["out_dir"] = dir;
+  const std::string json = json_text(out);
+  write_file_atomically(dir + "/predictions.csv", csv.str());
+  write_file_atomically(dir + "/table.md", md.str());
+  write_file_atomically(dir + "/index.html", html);
+  write_file_atomically(dir + "/evaluation.json", json);
+  return out;
+}
+
+}  // namespace cavsim

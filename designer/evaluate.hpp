@@ -1,0 +1,27 @@
+#pragma once
+// `cavsim evaluate`: the paper's evaluation (Sec. V) on virtual data. "Measured" volumes
+// come from a higher-fidelity forward model than the one that inverts them, plus seeded
+// sensor noise; the scenarios R-ANN, Opti, Transfer and Model are scored on the protocol's
+// test set as in Tables III/IV.
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "designer/commands.hpp"
+
+namespace cavsim {
+
+struct EvaluateCommand {
+  std::string layout_path;
+  MeshOverrides mesh;
+  std::string out_dir;        // evaluation.json, table.md, index.html, predictions.csv
+  double truth_scale = 0.7;   // element sizes of the "measured" model relative to the inverting one
+  unsigned seed = 1;          // sensor noise and network initialisation
+  int epochs = 2000;          // network training
+  bool progress = true;
+};
+// JSON: layout, models {inverting, measured}, noise, scenarios [{name, subset, points,
+// position_error_mm {mean, std}, force_error_percent, force_error_N {mean, std}}], paper
+// (the paper's table for the pad or the kidney, when the layout is one of them), seconds.
+nlohmann::json run_evaluate(const EvaluateCommand& command);
+
+}  // namespace cavsim

@@ -1,0 +1,126 @@
+#include "sim/neural_network.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <random>
+
+#include "layouts/errors.hpp"
+
+namespace cavsim {
+
+NeuralNetwork::NeuralNetwork(const std::vector<int>& sizes, unsigned seed) {
+  std::mt19937 random(seed);
+  for (size_t l = 0; l + 1 < sizes.size(); ++l) {
+    const double limit = std::sqrt(6.0 / (sizes[l] + sizes[l + 1]));
+    std::uniform_real_distribution<double> uniform(-limit, limit);
+    Eigen::MatrixXd w(sizes[l + 1], sizes[l]);
+    for (int k = 0; k < w.size(); ++k) w.data()[k] = uniform(random);
+    weights_.push_back(w);
+    biases_.push_back(Eigen::VectorXd::Zero(sizes[l + 1]));
+  }
+}
+
+Eigen::VectorXd NeuralNetwork::parameters() const {
+  std::vector<double> p;
+  for (size_t l = 0; l < weights_.size(); ++l) {
+    p.insert(p.end(), weights_[l].data(), weights_[l].data() + weights_[l].size());
+    p.insert(p.end(), biases_[l].data(), biases_[l].data() + biases_[l].size());
+  }
+  return Eigen::Map<Eigen::VectorXd>(p.data(), p.size());
+}
+
+void NeuralNetwork::set_parameters(const Eigen::VectorXd& p) {
+  int at = 0;
+  for (size_t l = 0; l < weights_.size(); ++l) {
+    std::copy_n(p.data() + at, weights_[l].size(), weights_[l].data());
+    at += static_cast<int>(weights_[l].size());
+    std::copy_n(p.data() + at, biases_[l].size(), biases_[l].data());
+    at += static_cast<int>(biases_[l].size());
+  }
+}
+
+double NeuralNetwork::loss(const Eigen::MatrixXd& x, const Eigen::MatrixXd& y, Eigen::VectorXd* gradient) const {
+  // Samples as columns internally: activations a_l (size_l × n).
+  const int layers = static_cast<int>(weights_.size()), n = static_cast<int>(x.rows());
+  std::vector<Eigen::MatrixXd> a(layers + 1);
+  a[0] = x.transpose();
+  for (int l = 0; l < layers; ++l) {
+    Eigen::MatrixXd z = weights_[l] * a[l];
+    z.colwise() += biases_[l];
+    a[l + 1] = l + 1 < layers ? Eigen::MatrixXd(z.array().tanh()) : z;
+  }
+  const Eigen::MatrixXd error = a[layers] - y.transpose();
+  const double value = error.squaredNorm() / n;
+  if (!gradient) return value;
+  std::vector<Eigen::MatrixXd> grad_w(layers);
+  std::vector<Eigen::VectorXd> grad_b(layers);
+  Eigen::MatrixXd delta = 2.0 / n * error;  // dL/dz of the output layer
+  for (int l = layers - 1; l >= 0; --l) {
+    grad_w[l] = delta * a[l].transpose();
+    grad_b[l] = delta.rowwise().sum();
+    if (l > 0) delta = (weights_[l].transpose() * delta).array() * (1 - a[l].array().square());
+  }
+  std::vector<double> g;
+  for (int l = 0; l < layers; ++l) {
+    g.insert(g.end(), grad_w[l].data(), grad_w[l].data() + grad_w[l].size());
+    g.insert(g.end(), grad_b[l].data(), grad_b[l].data() + grad_b[l].size());
+  }
+  *gradient = Eigen::Map<Eigen::VectorXd>(g.data(), g.size());
+  return value;
+}
+
+NeuralNetwork NeuralNetwork::train(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& targets, const NetworkSettings& s) {
+  const int n = static_cast<int>(inputs.rows());
+  if (n < 2 || targets.rows() != n) throw InputError("network: needs at least two training samples with one target row each");
+  if (!inputs.allFinite() || !targets.allFinite()) throw InputError("network: training data must be finite");
+  std::vector<int> sizes{static_cast<int>(inputs.cols())};
+  sizes.insert(sizes.end(), s.hidden.begin(), s.hidden.end());
+  sizes.push_back(static_cast<int>(targets.cols()));
+  NeuralNetwork net(sizes, s.seed);
+  const auto standardise = [](const Eigen::MatrixXd& m, Eigen::VectorXd& mean, Eigen::VectorXd& scale) {
+    mean = m.colwise().mean().transpose();
+    scale = ((m.rowwise() - mean.transpose()).colwise().squaredNorm() / m.rows()).cwiseSqrt().transpose();
+    for (int k = 0; k < scale.size(); ++k)
+      if (!(scale[k] > 0)) scale[k] = 1;
+    return Eigen::MatrixXd((m.rowwise() - mean.transpose()).array().rowwise() / scale.transpose().array());
+  };
+  const Eigen::MatrixXd x = standardise(inputs, net.in_mean_, net.in_scale_);
+  const Eigen::MatrixXd y = standardise(targets, net.out_mean_, net.out_scale_);
+  // Adam (Kingma & Ba 2015) with the usual constants.
+  Eigen::VectorXd p = net.parameters(), m = Eigen::VectorXd::Zero(p.size()), v = Eigen::VectorXd::Zero(p.size()), g;
+  const double beta1 = 0.9, beta2 = 0.999, eps = 1e-8;
+  std::mt19937 random(s.seed + 1);
+  std::vector<int> order(n);
+  std::iota(order.begin(), order.end(), 0);
+  long step = 0;
+  const int batch = std::clamp(s.batch, 1, n);
+  for (int epoch = 0; epoch < s.epochs; ++epoch) {
+    std::shuffle(order.begin(), order.end(), random);
+    for (int start = 0; start < n; start += batch) {
+      const int count = std::min(batch, n - start);
+      Eigen::MatrixXd bx(count, x.cols()), by(count, y.cols());
+      for (int k = 0; k < count; ++k) bx.row(k) = x.row(order[start + k]), by.row(k) = y.row(order[start + k]);
+      net.set_parameters(p);
+      net.loss(bx, by, &g);
+      ++step;
+      m = beta1 * m + (1 - beta1) * g;
+      v = beta2 * v + (1 - beta2) * g.cwiseProduct(g);
+      const double correction = std::sqrt(1 - std::pow(beta2, step)) / (1 - std::pow(beta1, step));
+      p -= s.learning_rate * correction * (m.array() / (v.array().sqrt() + eps)).matrix();
+    }
+  }
+  net.set_parameters(p);
+  return net;
+}
+
+Eigen::VectorXd NeuralNetwork::predict(const Eigen::VectorXd& input) const {
+  Eigen::VectorXd a = (input - in_mean_).cwiseQuotient(in_scale_);
+  for (size_t l = 0; l < weights_.size(); ++l) {
+    const Eigen::VectorXd z = weights_[l] * a + biases_[l];
+    a = l + 1 < weights_.size() ? Eigen::VectorXd(z.array().tanh()) : z;
+  }
+  return a.cwiseProduct(out_scale_) + out_mean_;
+}
+
+}  // namespace cavsim
