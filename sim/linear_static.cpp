@@ -80,6 +80,33 @@ Eigen::MatrixXd ConstrainedSystem::solve(const Eigen::MatrixXd& f, const Eigen::
   return u;
 }
 
+ConstrainedSystem::Spectrum ConstrainedSystem::spectrum(int iterations) const {
+  const SparseMatrix& k = *stiffness_;
+  const int n = static_cast<int>(k.rows()), n_free = static_cast<int>(free_dofs_.size());
+  const auto multiply = [&](const Eigen::VectorXd& x) {
+    Eigen::VectorXd full = Eigen::VectorXd::Zero(n);
+    for (int i = 0; i < n_free; ++i) full[free_dofs_[i]] = x[i];
+    const Eigen::VectorXd y = k * full;
+    Eigen::VectorXd out(n_free);
+    for (int i = 0; i < n_free; ++i) out[i] = y[free_dofs_[i]];
+    return out;
+  };
+  // A fixed pseudo-random start (reproducible) that is not orthogonal to any mode in practice.
+  Eigen::VectorXd start(n_free);
+  for (int i = 0; i < n_free; ++i) start[i] = std::sin(1.0 + 12.9898 * i) + 0.5;
+  Spectrum s;
+  Eigen::VectorXd x = start.normalized();
+  for (int it = 0; it < iterations; ++it) {
+    const Eigen::VectorXd y = multiply(x);
+    s.lambda_max = x.dot(y);
+    x = y.normalized();
+  }
+  x = start.normalized();
+  for (int it = 0; it < iterations; ++it) x = solver_.solve(x).normalized();
+  s.lambda_min = x.dot(multiply(x));  // Rayleigh quotient: error quadratic in the vector's
+  return s;
+}
+
 std::vector<int> bottom_dofs(const TetMesh& mesh) {
   std::vector<int> dofs;
   for (int node : mesh.bottom_nodes)

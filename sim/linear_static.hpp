@@ -38,6 +38,15 @@ class ConstrainedSystem {
   Eigen::MatrixXd condensed_compliance() const { return solver_.trailing_inverse(); }
   double factorization_seconds() const { return factor_seconds_; }
 
+  // Extreme eigenvalues (N/mm) of the free system by power iteration on K_ff and inverse
+  // iteration with the factor (each `iterations` steps, seeded start): the spectral
+  // condition number λmax/λmin that the solver faces.
+  struct Spectrum {
+    double lambda_min = 0, lambda_max = 0;
+    double condition() const { return lambda_max / lambda_min; }
+  };
+  Spectrum spectrum(int iterations = 100) const;
+
  private:
   const SparseMatrix* stiffness_;
   std::vector<int> free_index_;  // 3n: index among free DOFs, or -1 when constrained

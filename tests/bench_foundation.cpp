@@ -1,5 +1,5 @@
 // Benchmarks of the foundation (not a test): prints Markdown tables for the README.
-//   build/cavsim_bench [pad|sphere|indent|sweep [naive points]|nonlinear [size scale [model]]|all]
+//   build/cavsim_bench [pad|sphere|indent|conditioning|sweep [naive points]|nonlinear [size scale [model]]|all]
 // Times are wall-clock seconds on this machine; errors are against closed forms or the
 // finest mesh of the series.
 #include <chrono>
@@ -149,6 +149,29 @@ void nonlinear_levels(double size_scale, const std::string& only_model) {
   }
 }
 
+// Spectral condition number of the free stiffness of the default pad, against ν (at the
+// pad's mesh) and against mesh size (at the pad's ν), for both P2 elements.
+void conditioning_series() {
+  const Layout base = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
+  std::printf("\n### Conditioning of the pad's stiffness (bottom fixed; power and inverse iteration, 100 steps each)\n\n");
+  std::printf("| size scale | nu | element | free DOFs | lambda_min N/mm | lambda_max N/mm | condition | factor s |\n|---|---|---|---|---|---|---|---|\n");
+  const auto row = [&](double scale, double nu, Volumetric volumetric) {
+    Layout layout = base;
+    layout.material.poisson_ratio = nu;
+    layout.mesh.size_mm *= scale, layout.mesh.cavity_size_mm *= scale, layout.mesh.surface_size_mm *= scale;
+    const MeshResult meshed = mesh_layout(MeshRequest{layout, {}});
+    const LinearBody body = make_linear_body(meshed.mesh, layout.material, volumetric);
+    const ConstrainedSystem system(body.stiffness, bottom_dofs(meshed.mesh));
+    const ConstrainedSystem::Spectrum s = system.spectrum(100);
+    std::printf("| %.2f | %.4f | %s | %d | %.3e | %.3e | %.2e | %.2f |\n", scale, nu, volumetric == Volumetric::mean ? "P2 mean" : "P2 full",
+                static_cast<int>(body.stiffness.rows() - bottom_dofs(meshed.mesh).size()), s.lambda_min, s.lambda_max, s.condition(), system.factorization_seconds());
+    std::fflush(stdout);
+  };
+  for (Volumetric v : {Volumetric::mean, Volumetric::full})
+    for (double nu : {0.3, 0.45, 0.48, 0.49, 0.499, 0.4999}) row(1.5, nu, v);
+  for (double scale : {2.0, 1.5, 1.0, 0.75}) row(scale, 0.48, Volumetric::mean);
+}
+
 // Paper protocol on the default pad: the condensed fast path against the naive path that
 // refactorises per indentation and solves for the punch's surface nodes (same weak contact;
 // timed on `naive_points` indentations spread over the protocol and scaled to its count).
@@ -198,6 +221,7 @@ int main(int argc, char** argv) {
   if (which == "pad" || which == "all") pad_series();
   if (which == "sphere" || which == "all") sphere_series();
   if (which == "indent" || which == "all") indent_end_to_end();
+  if (which == "conditioning" || which == "all") conditioning_series();
   if (which == "sweep" || which == "all") sweep_benchmark(argc > 2 ? std::atoi(argv[2]) : 20);
   if (which == "nonlinear" || which == "all") nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0, argc > 3 ? argv[3] : "");
   return 0;
