@@ -6,6 +6,7 @@
 
 #include "designer/commands.hpp"
 #include "designer/evaluate.hpp"
+#include "designer/traces.hpp"
 #include "layouts/errors.hpp"
 #include "reports/output_files.hpp"
 
@@ -109,7 +110,25 @@ int main(int argc, char** argv) {
   evaluate_cmd->add_option("--epochs", evaluate.epochs, "network training epochs (default 2000)");
   add_mesh_options(evaluate_cmd, evaluate.mesh);
 
-  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd}) {
+  cavsim::TraceCommand trace;
+  CLI::App* trace_cmd = app.add_subcommand("trace", "a bench trace (CSV) -> presses with cavity volumes, inverted when a layout is given");
+  trace_cmd->add_option("file", trace.trace_path, "trace CSV file")->required();
+  trace_cmd->add_option("--layout", trace.layout_path, "layout TOML file: names the cavities and estimates each press");
+  trace_cmd->add_option("--mean-filter", trace.mean_filter, "extra moving-mean window in samples (default 0: none)");
+  trace_cmd->add_option("--max-gap", trace.max_gap_s, "largest allowed time step between samples, s (default 0.1)");
+  add_mesh_options(trace_cmd, trace.mesh);
+
+  cavsim::BenchCommand bench;
+  std::string bench_at;
+  CLI::App* bench_cmd = app.add_subcommand("bench", "the virtual test bench: presses at X,Y through the flow-sensor model -> a trace CSV");
+  bench_cmd->add_option("layout", bench.layout_path, "layout TOML file")->required();
+  bench_cmd->add_option("--at", bench_at, "press point X,Y (mm)")->required();
+  bench_cmd->add_option("--levels", bench.levels_N, "force levels in N, comma separated, one press each")->required()->delimiter(',');
+  bench_cmd->add_option("--out", bench.out_path, "trace CSV file to write")->required();
+  bench_cmd->add_option("--seed", bench.seed, "seed of the sensor noise (default 1)");
+  add_mesh_options(bench_cmd, bench.mesh);
+
+  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd, trace_cmd, bench_cmd}) {
     sub->add_flag("--json", json, "print one JSON object on stdout and nothing else");
     sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
   }
@@ -134,6 +153,11 @@ int main(int argc, char** argv) {
     if (*invert_cmd) {
       if (!invert_at.empty()) invert.at_mm = parse_point(invert_at, "--at");
       result = cavsim::run_invert(invert);
+    }
+    if (*trace_cmd) result = cavsim::run_trace(trace);
+    if (*bench_cmd) {
+      bench.at_mm = parse_point(bench_at, "--at");
+      result = cavsim::run_bench(bench);
     }
     if (*evaluate_cmd) {
       evaluate.progress = !json;

@@ -16,7 +16,7 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache) {
   const MeshRequest request{layout, {}};
   std::ostringstream key;
   key.precision(17);
-  key << "cavsim-response-v1 mesh " << mesh_cache_key(request) << " nu " << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric
+  key << "cavsim-response-v2 mesh " << mesh_cache_key(request) << " nu " << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric
       << " diameter " << layout.indenter.diameter_mm << " lattice " << lattice << " sampling " << layout.sampling.origin_mm[0] << ' '
       << layout.sampling.origin_mm[1] << ' ' << layout.sampling.size_mm[0] << ' ' << layout.sampling.size_mm[1] << '\n';
   CachedResponse out;

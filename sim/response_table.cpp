@@ -23,12 +23,14 @@ ResponseTable build_response_table(const Layout& layout, const TouchCompliance& 
   table.youngs_modulus_MPa = layout.material.youngs_modulus_MPa;
   table.uL_per_N.assign(nx * ny * table.cavities, 0.0);
   table.on_body.assign(nx * ny, 0);
+  table.stiffness_N_per_mm.assign(nx * ny, 0.0);
   const double radius = layout.indenter.diameter_mm / 2;
   parallel_for(nx * ny, [&](int cell) {
     const Vec2 at = table.point_mm(cell % nx, cell / nx);
     if (!on_touch_surface(layout, at)) return;
     const PunchResponse r = surface.flat_punch(at, radius);
     for (int c = 0; c < table.cavities; ++c) table.uL_per_N[cell * table.cavities + c] = r.volume_change_uL_per_mm[c] / r.force_N_per_mm;
+    table.stiffness_N_per_mm[cell] = r.force_N_per_mm;
     table.on_body[cell] = 1;
   });
   if (std::find(table.on_body.begin(), table.on_body.end(), 1) == table.on_body.end())
@@ -45,6 +47,7 @@ ResponseTable build_response_table(const Layout& layout, const TouchCompliance& 
       if (d < best_d) best_d = d, best = other;
     }
     std::copy_n(table.uL_per_N.begin() + best * table.cavities, table.cavities, filled.begin() + cell * table.cavities);
+    table.stiffness_N_per_mm[cell] = table.stiffness_N_per_mm[best];
   }
   table.uL_per_N = std::move(filled);
   return table;
@@ -53,6 +56,7 @@ ResponseTable build_response_table(const Layout& layout, const TouchCompliance& 
 ResponseTable scaled_to_modulus(ResponseTable table, double e) {
   const double factor = table.youngs_modulus_MPa / e;
   for (double& v : table.uL_per_N) v *= factor;
+  for (double& k : table.stiffness_N_per_mm) k /= factor;
   table.youngs_modulus_MPa = e;
   return table;
 }
@@ -72,30 +76,49 @@ void catmull_rom(double t, double w[4], double dw[4]) {
 }
 }  // namespace
 
-InterpolatedResponse interpolate(const ResponseTable& table, const Vec2& at) {
+namespace {
+// The 4 × 4 Catmull–Rom stencil at a point: lattice indices and weights (value, d/dx, d/dy).
+struct Stencil {
+  int i[4], j[4];
   double w[2][4], dw[2][4];
-  int base[2];
+};
+Stencil stencil(const ResponseTable& table, const Vec2& at) {
+  Stencil s;
   const int n[2] = {table.nx, table.ny};
   for (int k = 0; k < 2; ++k) {
-    const double s = std::clamp((at[k] - table.origin_mm[k]) / table.spacing_mm(k), 0.0, n[k] - 1.0);
-    base[k] = std::min(static_cast<int>(s), n[k] - 2);
-    catmull_rom(s - base[k], w[k], dw[k]);
+    const double x = std::clamp((at[k] - table.origin_mm[k]) / table.spacing_mm(k), 0.0, n[k] - 1.0);
+    const int base = std::min(static_cast<int>(x), n[k] - 2);
+    catmull_rom(x - base, s.w[k], s.dw[k]);
+    // At the lattice edge the stencil repeats the edge point.
+    for (int a = 0; a < 4; ++a) (k == 0 ? s.i : s.j)[a] = std::clamp(base - 1 + a, 0, n[k] - 1);
   }
+  return s;
+}
+}  // namespace
+
+InterpolatedResponse interpolate(const ResponseTable& table, const Vec2& at) {
+  const Stencil st = stencil(table, at);
   InterpolatedResponse out{Eigen::VectorXd::Zero(table.cavities), Eigen::VectorXd::Zero(table.cavities), Eigen::VectorXd::Zero(table.cavities)};
   for (int b = 0; b < 4; ++b)
     for (int a = 0; a < 4; ++a) {
-      // At the lattice edge the stencil repeats the edge point.
-      const int i = std::clamp(base[0] - 1 + a, 0, table.nx - 1), j = std::clamp(base[1] - 1 + b, 0, table.ny - 1);
-      const auto v = table.at(i, j);
-      out.value += w[0][a] * w[1][b] * v;
-      out.d_dx += dw[0][a] * w[1][b] * v / table.spacing_mm(0);
-      out.d_dy += w[0][a] * dw[1][b] * v / table.spacing_mm(1);
+      const auto v = table.at(st.i[a], st.j[b]);
+      out.value += st.w[0][a] * st.w[1][b] * v;
+      out.d_dx += st.dw[0][a] * st.w[1][b] * v / table.spacing_mm(0);
+      out.d_dy += st.w[0][a] * st.dw[1][b] * v / table.spacing_mm(1);
     }
   return out;
 }
 
+double stiffness_at(const ResponseTable& table, const Vec2& at) {
+  const Stencil st = stencil(table, at);
+  double k = 0;
+  for (int b = 0; b < 4; ++b)
+    for (int a = 0; a < 4; ++a) k += st.w[0][a] * st.w[1][b] * table.stiffness_N_per_mm[st.j[b] * table.nx + st.i[a]];
+  return k;
+}
+
 namespace {
-constexpr char kMagic[16] = "cavsim-resp-v1";
+constexpr char kMagic[16] = "cavsim-resp-v2";
 template <class T>
 void put(std::string& out, const T& v) {
   out.append(reinterpret_cast<const char*>(&v), sizeof v);
@@ -114,6 +137,7 @@ std::string serialize(const ResponseTable& t) {
   put(out, t.nx), put(out, t.ny), put(out, t.cavities);
   put(out, t.origin_mm), put(out, t.size_mm), put(out, t.youngs_modulus_MPa);
   out.append(reinterpret_cast<const char*>(t.uL_per_N.data()), t.uL_per_N.size() * sizeof(double));
+  out.append(reinterpret_cast<const char*>(t.stiffness_N_per_mm.data()), t.stiffness_N_per_mm.size() * sizeof(double));
   out.append(t.on_body.data(), t.on_body.size());
   return out;
 }
@@ -126,10 +150,13 @@ bool deserialize(const std::string& in, ResponseTable& t) {
     return false;
   if (t.nx < 4 || t.ny < 4 || t.cavities < 0) return false;
   const size_t values = static_cast<size_t>(t.nx) * t.ny * t.cavities, cells = static_cast<size_t>(t.nx) * t.ny;
-  if (in.size() != pos + values * sizeof(double) + cells) return false;
+  if (in.size() != pos + (values + cells) * sizeof(double) + cells) return false;
   t.uL_per_N.resize(values);
   std::memcpy(t.uL_per_N.data(), in.data() + pos, values * sizeof(double));
-  t.on_body.assign(in.begin() + pos + values * sizeof(double), in.end());
+  pos += values * sizeof(double);
+  t.stiffness_N_per_mm.resize(cells);
+  std::memcpy(t.stiffness_N_per_mm.data(), in.data() + pos, cells * sizeof(double));
+  t.on_body.assign(in.begin() + pos + cells * sizeof(double), in.end());
   return true;
 }
 

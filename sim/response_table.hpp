@@ -17,6 +17,7 @@ struct ResponseTable {
   double youngs_modulus_MPa = 0;    // of the material computed with: responses scale with 1/E
   std::vector<double> uL_per_N;     // (nx·ny) × cavities, lattice point major: [(j·nx + i)·cavities + c]
   std::vector<char> on_body;        // nx·ny: the punch centre lies on the touch surface
+  std::vector<double> stiffness_N_per_mm;  // nx·ny: punch force per mm of depth
 
   Vec2 point_mm(int i, int j) const;
   double spacing_mm(int axis) const { return size_mm[axis] / ((axis == 0 ? nx : ny) - 1); }
@@ -37,6 +38,8 @@ struct InterpolatedResponse {
   Eigen::VectorXd value, d_dx, d_dy;
 };
 InterpolatedResponse interpolate(const ResponseTable& table, const Vec2& at_mm);
+// Punch stiffness (N/mm) at a point, interpolated the same way.
+double stiffness_at(const ResponseTable& table, const Vec2& at_mm);
 
 // Binary form for the response cache (a header guards the format).
 std::string serialize(const ResponseTable& table);

@@ -151,6 +151,10 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"invert " + good + " --volumes a=-1 --at 30,10", "off the touch surface"},
       {"invert " + good + " --volumes a=-1 --method opti", "--at"},
       {"invert " + good + " --volumes a=-1 --method guess", "--method"},
+      {"trace " + scratch_dir() + "/missing.csv", "missing.csv: cannot read"},
+      {"trace " + write_layout("bad-trace.csv", "time_s,flow_a_uL_per_s\n0,1\n0,2\n") + " --layout " + good, "bad-trace.csv:3: time_s 0 does not increase"},
+      {"bench " + good + " --at 30,10 --levels 1 --out " + scratch_dir() + "/never.csv", "off the touch surface"},
+      {"bench " + good + " --at 10,10 --levels 1,-1 --out " + scratch_dir() + "/never.csv", "--levels"},
       {"frobnicate", ""},
   };
   std::filesystem::remove_all(scratch_dir() + "/no-sweep");
@@ -268,4 +272,29 @@ TEST_CASE("cavsim evaluate scores the four scenarios and says which model made w
   for (const char* file : {"evaluation.json", "table.md", "index.html", "predictions.csv"}) CHECK(std::filesystem::exists(dir + "/" + file));
   // Subsets partition the test set.
   CHECK(j["scenarios"][1]["points"].get<int>() + j["scenarios"][2]["points"].get<int>() == 192);
+}
+
+TEST_CASE("cavsim bench writes a trace that cavsim trace turns back into the presses", "[cli]") {
+  // A larger cavity, so that the presses' flows pass the 5 µL/s contact threshold.
+  const std::string layout = write_layout("big-cavity.toml", std::string(kSmallLayout).replace(kSmallLayout.find("radius_mm = 1.5"), 15, "radius_mm = 3.0"));
+  const std::string file = scratch_dir() + "/bench.csv";
+  const Run bench = run_cavsim("bench " + layout + " --at 10,10 --levels 1,2 --out " + file + " --json");
+  INFO(bench.err);
+  REQUIRE(bench.status == 0);
+  const auto truth = nlohmann::json::parse(bench.out)["presses"];
+  const Run trace = run_cavsim("trace " + file + " --layout " + layout + " --json");
+  INFO(trace.err);
+  REQUIRE(trace.status == 0);
+  const auto presses = nlohmann::json::parse(trace.out)["presses"];
+  REQUIRE(presses.size() == 2);
+  for (int i = 0; i < 2; ++i) {
+    const double expected = truth[i]["volume_change_uL"]["a"], got = presses[i]["volume_change_uL"]["a"];
+    CHECK(std::abs(got - expected) <= 0.05 * std::abs(expected) + 0.2);  // the sensor's stated accuracy
+    CHECK(presses[i]["force_N"].get<double>() == Approx(truth[i]["force_N"].get<double>()).epsilon(0.02));
+    CHECK(presses[i]["estimate"]["force_N"].get<double>() > 0);
+  }
+  // Without a layout the cavities come from the header.
+  const Run bare = run_cavsim("trace " + file + " --json");
+  REQUIRE(bare.status == 0);
+  CHECK(nlohmann::json::parse(bare.out)["cavities"][0] == "a");
 }

@@ -83,6 +83,8 @@ TEST_CASE("response interpolant: exact at lattice points, derivatives match fini
   REQUIRE(deserialize(serialize(t), back));
   CHECK(back.uL_per_N == t.uL_per_N);
   CHECK(back.on_body == t.on_body);
+  CHECK(back.stiffness_N_per_mm == t.stiffness_N_per_mm);
+  CHECK(stiffer.stiffness_N_per_mm[7] == Approx(2 * t.stiffness_N_per_mm[7]));
 }
 
 TEST_CASE("inversion recovers the press that produced forward-model volumes") {

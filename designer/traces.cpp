@@ -1,0 +1,158 @@
+#include "designer/traces.hpp"
+
+#include <cmath>
+#include <fstream>
+#include <random>
+#include <sstream>
+
+#include "designer/response_cache.hpp"
+#include "layouts/errors.hpp"
+#include "layouts/layouts.hpp"
+#include "reports/output_files.hpp"
+#include "sim/inverse.hpp"
+#include "sim/trace.hpp"
+
+namespace cavsim {
+
+namespace {
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) throw InputError(path + ": cannot read the trace file");
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
+// Cavity names from the header's flow_<name>_uL_per_s / volt_<name> columns (no layout given).
+std::vector<std::string> cavities_in_header(const std::string& text, const std::string& path) {
+  std::stringstream in(text);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.empty() || line[0] == '#' || line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    std::vector<std::string> names;
+    std::stringstream cells(line);
+    for (std::string cell; std::getline(cells, cell, ',');) {
+      while (!cell.empty() && (cell.back() == '\r' || cell.back() == ' ')) cell.pop_back();
+      const std::string flow = "flow_", suffix = "_uL_per_s";
+      if (cell.rfind(flow, 0) == 0 && cell.size() > flow.size() + suffix.size() && cell.compare(cell.size() - suffix.size(), suffix.size(), suffix) == 0)
+        names.push_back(cell.substr(flow.size(), cell.size() - flow.size() - suffix.size()));
+      else if (cell.rfind("volt_", 0) == 0 && cell.size() > 5)
+        names.push_back(cell.substr(5));
+    }
+    if (names.empty()) throw InputError(path + ": the header names no flow_<cavity>_uL_per_s or volt_<cavity> column");
+    return names;
+  }
+  throw InputError(path + ": empty trace (no header row)");
+}
+
+}  // namespace
+
+nlohmann::json run_trace(const TraceCommand& command) {
+  const std::string text = read_text(command.trace_path);
+  std::optional<Layout> layout;
+  std::vector<std::string> cavities;
+  if (!command.layout_path.empty()) {
+    layout = load_layout_with(command.layout_path, command.mesh);
+    for (const Cavity& c : layout->cavities) cavities.push_back(c.name);
+  } else {
+    cavities = cavities_in_header(text, command.trace_path);
+  }
+  if (!(command.max_gap_s > 0)) throw InputError("--max-gap: must be > 0 s");
+  if (command.mean_filter < 0) throw InputError("--mean-filter: must be >= 0 samples");
+  const Trace trace = parse_trace(text, command.trace_path, cavities, command.max_gap_s);
+  IngestSettings settings;
+  settings.mean_filter = command.mean_filter;
+  const IngestResult ingested = ingest(trace, settings);
+  std::optional<CachedResponse> response;
+  if (layout) response = response_for(*layout, 49, command.mesh.use_cache);
+  nlohmann::json out;
+  out["file"] = command.trace_path;
+  out["samples"] = trace.time_s.size();
+  out["duration_s"] = trace.time_s.back() - trace.time_s.front();
+  out["cavities"] = cavities;
+  out["offset_uL_per_s"] = ingested.offset_uL_per_s;
+  out["drift_uL_per_s2"] = ingested.drift_uL_per_s2;
+  out["presses"] = nlohmann::json::array();
+  for (const Press& p : ingested.presses) {
+    nlohmann::json press = {{"start_s", p.start_s}, {"end_s", p.end_s}, {"hold_s", p.hold_s}};
+    press["volume_change_uL"] = nlohmann::json::object();
+    for (size_t c = 0; c < cavities.size(); ++c) press["volume_change_uL"][cavities[c]] = p.volume_change_uL[c];
+    if (p.has_force) press["force_N"] = p.force_N;
+    if (response) {
+      const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(p.volume_change_uL.data(), p.volume_change_uL.size());
+      const Inversion e = locate(response->table, *layout, v, VolumeNoise{});
+      press["estimate"] = {{"x_mm", e.at_mm[0]}, {"y_mm", e.at_mm[1]}, {"force_N", e.force_N}, {"consistent", e.consistent}};
+    }
+    out["presses"].push_back(press);
+  }
+  return out;
+}
+
+nlohmann::json run_bench(const BenchCommand& command) {
+  const Layout layout = load_layout_with(command.layout_path, command.mesh);
+  check_indent_point(layout, command.at_mm, "--at");
+  if (command.levels_N.empty()) throw InputError("--levels: give at least one force level in N");
+  for (double f : command.levels_N)
+    if (!(f > 0) || !std::isfinite(f)) throw InputError("--levels: every level must be a finite number > 0 N");
+  if (command.out_path.empty()) throw InputError("--out: a trace file name is required");
+  const CachedResponse response = response_for(layout, 49, command.mesh.use_cache);
+  const InterpolatedResponse s = interpolate(response.table, command.at_mm);
+  const double stiffness = stiffness_at(response.table, command.at_mm);
+  // Carriage depth δ(t): steps of step_mm, each a quick ramp (a fifth of the period), to
+  // the level's depth; a hold; a release at 10 mm/s; a rest. Linear model: F = kδ, V = s F.
+  const FlowSensorModel sensor;
+  const double dt = 1.0 / (10 * sensor.sampling_hz);
+  std::vector<double> depth;
+  const auto hold = [&](double seconds, double d) {
+    for (int k = 0; k < std::lround(seconds / dt); ++k) depth.push_back(d);
+  };
+  hold(command.rest_s, 0);
+  nlohmann::json presses = nlohmann::json::array();
+  for (double level : command.levels_N) {
+    const double target = level / stiffness;
+    double d = 0;
+    while (d < target - 1e-12) {
+      const double next = std::min(target, d + command.step_mm);
+      const int ramp = std::max(1L, std::lround(0.2 * command.step_period_s / dt));
+      for (int k = 1; k <= ramp; ++k) depth.push_back(d + (next - d) * k / ramp);
+      d = next;
+      hold(command.step_period_s * 0.8, d);
+    }
+    hold(command.hold_s, d);
+    nlohmann::json volumes = nlohmann::json::object();
+    for (size_t c = 0; c < layout.cavities.size(); ++c) volumes[layout.cavities[c].name] = s.value[c] * stiffness * d;
+    presses.push_back({{"level_N", level}, {"depth_mm", d}, {"force_N", stiffness * d}, {"volume_change_uL", volumes}});
+    for (double z = d; z > 0; z -= 10 * dt) depth.push_back(z);
+    hold(command.rest_s, 0);
+  }
+  std::vector<std::vector<double>> volume(layout.cavities.size(), std::vector<double>(depth.size()));
+  std::vector<std::string> names;
+  for (size_t c = 0; c < layout.cavities.size(); ++c) {
+    names.push_back(layout.cavities[c].name);
+    for (size_t k = 0; k < depth.size(); ++k) volume[c][k] = s.value[c] * stiffness * depth[k];
+  }
+  Trace trace = record_flows(volume, dt, names, sensor, command.seed);
+  // The load cell (±0.03 % FS repeatability of its 20 N range) and the carriage, at the
+  // sample times; z is the carriage height relative to first contact.
+  std::mt19937 random(command.seed + 7);
+  std::normal_distribution<double> gauss;
+  for (double t : trace.time_s) {
+    const size_t k = std::min(depth.size() - 1, static_cast<size_t>(std::lround(t / dt)));
+    trace.force_N.push_back(stiffness * depth[k] + 0.0002 * 20 * gauss(random));
+    trace.z_mm.push_back(-depth[k]);
+  }
+  trace.metadata = {{"layout", layout.name}, {"x_mm", std::to_string(command.at_mm[0])}, {"y_mm", std::to_string(command.at_mm[1])},
+                    {"sensor", "D6F-P0001A1 (virtual, cavsim sensor model)"}, {"sampling_hz", std::to_string(sensor.sampling_hz)},
+                    {"seed", std::to_string(command.seed)}, {"model", "linear"}};
+  write_file_atomically(command.out_path, trace_csv(trace));
+  nlohmann::json out;
+  out["file"] = command.out_path;
+  out["samples"] = trace.time_s.size();
+  out["presses"] = presses;
+  out["seed"] = command.seed;
+  out["sensor"] = {{"full_scale_uL_per_s", sensor.full_scale_uL_per_s}, {"accuracy_fs", sensor.accuracy_fs}, {"repeatability_fs", sensor.repeatability_fs},
+                   {"white_noise_uL_per_s", sensor.white_noise_uL_per_s}, {"drift_max_uL_per_s", sensor.drift_max_uL_per_s},
+                   {"thermal_lag_s", sensor.thermal_lag_s}, {"sampling_hz", sensor.sampling_hz}, {"mean_filter", sensor.mean_filter}};
+  return out;
+}
+
+}  // namespace cavsim

@@ -1,0 +1,41 @@
+#pragma once
+// `cavsim trace` (a recorded or synthesised trace -> presses with volumes, inverted when a
+// layout is given) and `cavsim bench` (the virtual test bench: forward model + carriage
+// motion + flow-sensor model -> a trace file).
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "designer/commands.hpp"
+
+namespace cavsim {
+
+struct TraceCommand {
+  std::string trace_path;
+  std::string layout_path;   // optional: names the cavities and enables the estimates
+  MeshOverrides mesh;
+  int mean_filter = 0;       // extra moving mean (samples)
+  double max_gap_s = 0.1;
+};
+// JSON: file, samples, duration_s, cavities, offset_uL_per_s, drift_uL_per_s2, presses
+// [{start_s, end_s, hold_s, volume_change_uL {name: value}, force_N (recorded peak, when
+// present), estimate {x_mm, y_mm, force_N, consistent} (with a layout)}].
+nlohmann::json run_trace(const TraceCommand& command);
+
+struct BenchCommand {
+  std::string layout_path;
+  MeshOverrides mesh;
+  Vec2 at_mm{0, 0};
+  std::vector<double> levels_N;  // one press per level, in order
+  std::string out_path;          // the trace CSV
+  unsigned seed = 1;
+  double step_mm = 0.04;         // paper: the printer's full step
+  double step_period_s = 0.1;    // ASSUMPTION: one step every 0.1 s
+  double hold_s = 1.0, rest_s = 0.8;
+};
+// JSON: file, samples, presses [{level_N, depth_mm, force_N, volume_change_uL}] (the true
+// values of the forward model at each hold), sensor (the model's figures), seed.
+nlohmann::json run_bench(const BenchCommand& command);
+
+}  // namespace cavsim

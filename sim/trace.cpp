@@ -1,0 +1,291 @@
+#include "sim/trace.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <random>
+#include <sstream>
+
+#include "layouts/errors.hpp"
+
+namespace cavsim {
+
+namespace {
+
+std::string trim(const std::string& s) {
+  const size_t a = s.find_first_not_of(" \t\r"), b = s.find_last_not_of(" \t\r");
+  return a == std::string::npos ? "" : s.substr(a, b - a + 1);
+}
+
+std::vector<std::string> split(const std::string& line) {
+  std::vector<std::string> cells;
+  std::stringstream in(line);
+  for (std::string cell; std::getline(in, cell, ',');) cells.push_back(trim(cell));
+  if (!line.empty() && line.back() == ',') cells.push_back("");
+  return cells;
+}
+
+double metadata_number(const std::map<std::string, std::string>& meta, const std::string& key, double fallback, const std::string& path) {
+  const auto it = meta.find(key);
+  if (it == meta.end()) return fallback;
+  char* end = nullptr;
+  const double v = std::strtod(it->second.c_str(), &end);
+  if (it->second.empty() || *end != '\0' || !std::isfinite(v)) throw InputError(path + ": metadata " + key + ": expected a number, got \"" + it->second + "\"");
+  return v;
+}
+
+}  // namespace
+
+Trace parse_trace(const std::string& text, const std::string& path, const std::vector<std::string>& cavities, double max_gap_s) {
+  Trace trace;
+  trace.cavities = cavities;
+  std::stringstream in(text);
+  std::string line;
+  int line_number = 0;
+  std::vector<std::string> header;
+  // Metadata, then the header.
+  while (std::getline(in, line)) {
+    ++line_number;
+    const std::string t = trim(line);
+    if (t.empty()) continue;
+    if (t[0] == '#') {
+      const size_t colon = t.find(':');
+      if (colon == std::string::npos) throw InputError(path + ":" + std::to_string(line_number) + ": metadata lines read \"# key: value\"");
+      trace.metadata[trim(t.substr(1, colon - 1))] = trim(t.substr(colon + 1));
+      continue;
+    }
+    header = split(t);
+    break;
+  }
+  if (header.empty()) throw InputError(path + ": empty trace (no header row)");
+  const int header_line = line_number;
+  VoltageTransfer volts;
+  volts.zero_V = metadata_number(trace.metadata, "volt_zero_V", volts.zero_V, path);
+  volts.full_V = metadata_number(trace.metadata, "volt_full_V", volts.full_V, path);
+  volts.full_scale_uL_per_s = metadata_number(trace.metadata, "full_scale_uL_per_s", volts.full_scale_uL_per_s, path);
+  if (!(volts.full_V != volts.zero_V)) throw InputError(path + ": metadata volt_full_V must differ from volt_zero_V");
+  // Column roles.
+  int time_col = -1, force_col = -1, z_col = -1;
+  std::vector<int> flow_col(cavities.size(), -1);
+  std::vector<bool> is_volt(cavities.size(), false);
+  for (size_t c = 0; c < header.size(); ++c) {
+    const std::string& h = header[c];
+    const auto cavity_of = [&](const std::string& prefix, const std::string& suffix) {
+      if (h.rfind(prefix, 0) != 0 || h.size() < prefix.size() + suffix.size() || h.compare(h.size() - suffix.size(), suffix.size(), suffix) != 0) return -2;
+      const std::string name = h.substr(prefix.size(), h.size() - prefix.size() - suffix.size());
+      for (size_t k = 0; k < cavities.size(); ++k)
+        if (cavities[k] == name) return static_cast<int>(k);
+      return -1;
+    };
+    int k = -2;
+    if (h == "time_s") time_col = static_cast<int>(c);
+    else if (h == "force_N") force_col = static_cast<int>(c);
+    else if (h == "z_mm") z_col = static_cast<int>(c);
+    else if ((k = cavity_of("flow_", "_uL_per_s")) != -2 || (k = cavity_of("volt_", "")) != -2) {
+      if (k < 0) throw InputError(path + ":" + std::to_string(header_line) + ": column \"" + h + "\" names no cavity of the layout");
+      if (flow_col[k] >= 0) throw InputError(path + ":" + std::to_string(header_line) + ": cavity " + cavities[k] + " has two columns");
+      flow_col[k] = static_cast<int>(c);
+      is_volt[k] = h.rfind("volt_", 0) == 0;
+    } else {
+      throw InputError(path + ":" + std::to_string(header_line) + ": unknown column \"" + h + "\"");
+    }
+  }
+  if (time_col < 0) throw InputError(path + ":" + std::to_string(header_line) + ": no time_s column");
+  for (size_t k = 0; k < cavities.size(); ++k)
+    if (flow_col[k] < 0) throw InputError(path + ":" + std::to_string(header_line) + ": no column flow_" + cavities[k] + "_uL_per_s (or volt_" + cavities[k] + ")");
+  trace.flow_uL_per_s.assign(cavities.size(), {});
+  while (std::getline(in, line)) {
+    ++line_number;
+    const std::string t = trim(line);
+    if (t.empty()) continue;
+    const std::vector<std::string> cells = split(t);
+    const std::string where = path + ":" + std::to_string(line_number) + ": ";
+    if (cells.size() != header.size())
+      throw InputError(where + "expected " + std::to_string(header.size()) + " cells, found " + std::to_string(cells.size()));
+    std::vector<double> v(cells.size());
+    for (size_t c = 0; c < cells.size(); ++c) {
+      char* end = nullptr;
+      v[c] = std::strtod(cells[c].c_str(), &end);
+      if (cells[c].empty() || *end != '\0') throw InputError(where + header[c] + ": not a number: \"" + cells[c] + "\"");
+      if (!std::isfinite(v[c])) throw InputError(where + header[c] + ": not finite: \"" + cells[c] + "\"");
+    }
+    const double time = v[time_col];
+    if (!trace.time_s.empty()) {
+      if (!(time > trace.time_s.back())) throw InputError(where + "time_s " + cells[time_col] + " does not increase (repeated or going back)");
+      if (time - trace.time_s.back() > max_gap_s)
+        throw InputError(where + "gap of " + std::to_string(time - trace.time_s.back()) + " s before this sample exceeds " + std::to_string(max_gap_s) + " s");
+    }
+    trace.time_s.push_back(time);
+    for (size_t k = 0; k < cavities.size(); ++k) {
+      const double raw = v[flow_col[k]];
+      trace.flow_uL_per_s[k].push_back(is_volt[k] ? (raw - volts.zero_V) / (volts.full_V - volts.zero_V) * volts.full_scale_uL_per_s : raw);
+    }
+    if (force_col >= 0) trace.force_N.push_back(v[force_col]);
+    if (z_col >= 0) trace.z_mm.push_back(v[z_col]);
+  }
+  if (trace.time_s.empty()) throw InputError(path + ": the trace has a header but no samples");
+  return trace;
+}
+
+std::string trace_csv(const Trace& trace) {
+  std::ostringstream out;
+  for (const auto& [key, value] : trace.metadata) out << "# " << key << ": " << value << '\n';
+  out << "time_s";
+  for (const std::string& c : trace.cavities) out << ",flow_" << c << "_uL_per_s";
+  if (!trace.force_N.empty()) out << ",force_N";
+  if (!trace.z_mm.empty()) out << ",z_mm";
+  out << '\n';
+  char cell[32];
+  for (size_t i = 0; i < trace.time_s.size(); ++i) {
+    std::snprintf(cell, sizeof cell, "%.6f", trace.time_s[i]);
+    out << cell;
+    for (const auto& flow : trace.flow_uL_per_s) {
+      std::snprintf(cell, sizeof cell, ",%.4f", flow[i]);
+      out << cell;
+    }
+    if (!trace.force_N.empty()) std::snprintf(cell, sizeof cell, ",%.5f", trace.force_N[i]), out << cell;
+    if (!trace.z_mm.empty()) std::snprintf(cell, sizeof cell, ",%.4f", trace.z_mm[i]), out << cell;
+    out << '\n';
+  }
+  return out.str();
+}
+
+IngestResult ingest(const Trace& trace, const IngestSettings& s) {
+  const int n = static_cast<int>(trace.time_s.size()), cavities = static_cast<int>(trace.cavities.size());
+  std::vector<std::vector<double>> flow = trace.flow_uL_per_s;
+  if (s.mean_filter > 1)
+    for (auto& f : flow) {
+      std::vector<double> smooth(n);
+      double sum = 0;
+      for (int i = 0; i < n; ++i) {
+        sum += f[i];
+        if (i >= s.mean_filter) sum -= f[i - s.mean_filter];
+        smooth[i] = sum / std::min(i + 1, s.mean_filter);
+      }
+      f = smooth;
+    }
+  // Rest: every cavity quiet (|flow| below the threshold) for at least rest_min_s. The
+  // offset of each cavity is the least-squares line through its rest samples.
+  std::vector<char> quiet(n);
+  for (int i = 0; i < n; ++i) {
+    quiet[i] = 1;
+    for (int c = 0; c < cavities; ++c) quiet[i] = quiet[i] && std::abs(flow[c][i]) < s.contact_threshold_uL_per_s;
+  }
+  std::vector<char> rest(n, 0);
+  for (int i = 0; i < n;) {
+    int j = i;
+    while (j < n && quiet[j]) ++j;
+    if (j > i && trace.time_s[j - 1] - trace.time_s[i] >= s.rest_min_s) std::fill(rest.begin() + i, rest.begin() + j, 1);
+    i = j == i ? i + 1 : j;
+  }
+  IngestResult result;
+  const double t0 = trace.time_s.front();
+  for (int c = 0; c < cavities; ++c) {
+    double sw = 0, st = 0, sf = 0, stt = 0, stf = 0;
+    for (int i = 0; i < n; ++i)
+      if (rest[i]) {
+        const double t = trace.time_s[i] - t0;
+        sw += 1, st += t, sf += flow[c][i], stt += t * t, stf += t * flow[c][i];
+      }
+    double slope = 0, offset = 0;
+    if (sw >= 2 && sw * stt - st * st > 0) {
+      slope = (sw * stf - st * sf) / (sw * stt - st * st);
+      offset = (sf - slope * st) / sw;
+    } else if (sw >= 1) {
+      offset = sf / sw;
+    }
+    result.offset_uL_per_s.push_back(offset);
+    result.drift_uL_per_s2.push_back(slope);
+    for (int i = 0; i < n; ++i) flow[c][i] -= offset + slope * (trace.time_s[i] - t0);
+  }
+  // Presses: contact when any cavity passes the threshold; volume = −∫flow (trapezoid);
+  // the release starts at the first strongly negative flow, and the press ends when the
+  // cavities are quiet again; the volume is re-zeroed there.
+  int i = 0;
+  while (i < n) {
+    bool contact = false;
+    for (int c = 0; c < cavities; ++c) contact = contact || flow[c][i] > s.contact_threshold_uL_per_s;
+    if (!contact) {
+      ++i;
+      continue;
+    }
+    Press press;
+    press.start_s = trace.time_s[i];
+    // Integrate from the sample before the crossing: the flow there is already rising.
+    // The volumes are read at the last quiet sample before the release, so that the
+    // release's onset (lagged and filtered) is not counted.
+    std::vector<double> volume(cavities, 0.0), at_quiet(cavities, 0.0);
+    int k = std::max(i - 1, 0), quiet_k = k, release = -1;
+    for (; k + 1 < n; ++k) {
+      bool releasing = false;
+      for (int c = 0; c < cavities; ++c) releasing = releasing || flow[c][k + 1] < -s.release_threshold_uL_per_s;
+      if (releasing) {
+        release = k;
+        break;
+      }
+      const double dt = trace.time_s[k + 1] - trace.time_s[k];
+      for (int c = 0; c < cavities; ++c) volume[c] -= 0.5 * dt * (flow[c][k] + flow[c][k + 1]);
+      if (quiet[k + 1]) at_quiet = volume, quiet_k = k + 1;
+    }
+    press.hold_s = trace.time_s[quiet_k];
+    press.volume_change_uL = at_quiet;
+    int end = release < 0 ? n - 1 : release + 1;
+    while (end + 1 < n && !quiet[end]) ++end;
+    press.end_s = trace.time_s[end];
+    if (!trace.force_N.empty()) {
+      press.has_force = true;
+      for (int j = i; j <= end; ++j) press.force_N = std::max(press.force_N, trace.force_N[j]);
+    }
+    result.presses.push_back(press);
+    i = end + 1;
+  }
+  return result;
+}
+
+Trace record_flows(const std::vector<std::vector<double>>& volume, double dt, const std::vector<std::string>& cavities, const FlowSensorModel& m,
+                   unsigned seed) {
+  std::mt19937 random(seed);
+  std::normal_distribution<double> gauss;
+  const int cav = static_cast<int>(cavities.size()), steps = static_cast<int>(volume.front().size());
+  const double fs = m.full_scale_uL_per_s;
+  Trace trace;
+  trace.cavities = cavities;
+  trace.flow_uL_per_s.assign(cav, {});
+  const double sample_dt = 1.0 / m.sampling_hz;
+  for (int c = 0; c < cav; ++c) {
+    // Per cavity: a gain error (repeatability, 3σ = repeatability_fs) and a linear offset
+    // drift ending within ±drift_max over the trace.
+    const double gain = 1 + m.repeatability_fs / 3 * gauss(random);
+    const double drift_end = std::clamp(m.drift_max_uL_per_s * gauss(random) / 2, -m.drift_max_uL_per_s, m.drift_max_uL_per_s);
+    const double duration = dt * (steps - 1);
+    double lagged = 0, next_sample = 0;
+    std::vector<double> raw;
+    for (int k = 0; k + 1 < steps; ++k) {
+      const double t = k * dt;
+      const double flow = -(volume[c][k + 1] - volume[c][k]) / dt;  // positive when air leaves
+      lagged += dt / (m.thermal_lag_s + dt) * (flow - lagged);     // first-order thermal lag
+      // Accuracy: a bowed error within ±accuracy_fs·FS, larger for negative flow.
+      const double x = std::clamp(lagged / fs, -1.0, 1.0);
+      const double bow = m.accuracy_fs * fs * x * x * (x >= 0 ? 0.6 : -1.0);
+      double reading = gain * lagged + bow + drift_end * t / std::max(duration, dt);
+      if (t + 1e-12 >= next_sample) {
+        reading += m.white_noise_uL_per_s * gauss(random);
+        raw.push_back(std::clamp(reading, -fs, fs));
+        if (c == 0) trace.time_s.push_back(t);
+        next_sample += sample_dt;
+      }
+    }
+    // The microcontroller's moving mean over the last mean_filter frames.
+    std::vector<double>& out = trace.flow_uL_per_s[c];
+    double sum = 0;
+    for (size_t i = 0; i < raw.size(); ++i) {
+      sum += raw[i];
+      if (static_cast<int>(i) >= m.mean_filter) sum -= raw[i - m.mean_filter];
+      out.push_back(sum / std::min<int>(i + 1, m.mean_filter));
+    }
+  }
+  return trace;
+}
+
+}  // namespace cavsim

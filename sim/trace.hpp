@@ -1,0 +1,80 @@
+#pragma once
+// Bench traces: the CSV format (README, "Trace files"), ingestion into presses with
+// volumes, and the air-flow sensor model that synthesises traces from the forward model.
+// Units: s, µL, µL/s, N, mm. A flow is positive when air leaves the cavity (a press); a
+// volume change is negative when the cavity shrinks.
+#include <map>
+#include <string>
+#include <vector>
+
+namespace cavsim {
+
+struct Trace {
+  std::map<std::string, std::string> metadata;     // "# key: value" lines before the header
+  std::vector<std::string> cavities;               // in column order
+  std::vector<double> time_s;
+  std::vector<std::vector<double>> flow_uL_per_s;  // per cavity, per sample
+  std::vector<double> force_N, z_mm;               // per sample, or empty when not recorded
+};
+
+// Omron D6F-P0001A1 read through the bench's ADC: flow = (V − zero_V)/(full_V − zero_V) ·
+// full scale, in both directions (ASSUMPTION: the paper shows negative flow on release;
+// the data sheet's 0.5-2.5 V span for 0-0.1 L/min is kept for positive flow).
+struct VoltageTransfer {
+  double zero_V = 0.5, full_V = 2.5, full_scale_uL_per_s = 1666.7;
+};
+
+// Reads a trace. cavities: the layout's names (every one must have a flow_ or volt_ column;
+// extra columns are an error). Throws InputError "<path>:<line>: <reason>" for a missing
+// header, unknown or missing columns, non-numeric or non-finite cells, time that does not
+// increase, gaps longer than max_gap_s, or no samples.
+Trace parse_trace(const std::string& text, const std::string& path, const std::vector<std::string>& cavities, double max_gap_s = 0.1);
+
+// The CSV text of a trace (metadata, header, one row per sample).
+std::string trace_csv(const Trace& trace);
+
+struct IngestSettings {
+  double contact_threshold_uL_per_s = 5;   // paper: contact detection
+  double release_threshold_uL_per_s = 50;  // ASSUMPTION: "strong negative flow" of a release
+  double rest_min_s = 0.2;                 // quiet stretch long enough to estimate the offset
+  int mean_filter = 0;                     // extra moving-mean window (samples); 0: none
+};
+
+struct Press {
+  double start_s = 0, end_s = 0;            // contact detected; release over
+  double hold_s = 0;                        // where the volumes were read (before the release)
+  std::vector<double> volume_change_uL;     // per cavity at the hold
+  double force_N = 0;                       // peak recorded force (when recorded)
+  bool has_force = false;
+};
+struct IngestResult {
+  std::vector<Press> presses;
+  std::vector<double> offset_uL_per_s;      // per cavity at the first sample
+  std::vector<double> drift_uL_per_s2;      // per cavity: slope of the offset
+};
+
+// Offset and drift from the rest periods (least-squares line per cavity), optional mean
+// filter, contact by the flow threshold, flow integrated to volume, a release detected from
+// the strong negative flow and the volume re-zeroed there; one Press per contact.
+IngestResult ingest(const Trace& trace, const IngestSettings& settings);
+
+// The flow sensor between the true flow and the recorded samples.
+struct FlowSensorModel {
+  double full_scale_uL_per_s = 1666.7;  // 0.1 L/min (data sheet)
+  double accuracy_fs = 0.05;            // ±5 % FS, non-linear: bowed, larger for negative flow
+  double repeatability_fs = 0.01;       // ±1 % FS (3σ) of a reading's gain, per press
+  double white_noise_uL_per_s = 0.5;    // ASSUMPTION: sample noise well under the 5 µL/s threshold
+  double drift_max_uL_per_s = 2.5;      // paper Sec. III-E: offset drift up to 2.5 µL/s
+  double thermal_lag_s = 0.05;          // paper Sec. III-F: the reading trails the flow by ~0.05 s
+  double sampling_hz = 230;             // paper: about 230 frames per second
+  int mean_filter = 5;                  // paper: 5-frame mean on the microcontroller
+};
+
+// Synthesises the recorded flows from true cavity volumes v_c(t) (µL) given at a fine time
+// step dt_s (volume_uL[c][k] at t = k·dt_s): thermal lag, non-linear accuracy, per-press
+// gain repeatability, offset drift and white noise (seeded), saturation at full scale,
+// sampling and the mean filter. Returns samples at sampling_hz with their times.
+Trace record_flows(const std::vector<std::vector<double>>& volume_uL, double dt_s, const std::vector<std::string>& cavities,
+                   const FlowSensorModel& sensor, unsigned seed);
+
+}  // namespace cavsim

@@ -1,0 +1,101 @@
+// Numerical stability under stress: material, depth, wall and mesh extremes. Every case
+// either converges (finite results, residual within tolerance) or fails with a
+// NumericalError that says what did not converge; nothing non-finite comes out.
+#include <catch2/catch.hpp>
+#include <chrono>
+
+#include "layouts/errors.hpp"
+#include "sim/nonlinear_static.hpp"
+#include "test_support.hpp"
+
+using namespace cavsim;
+
+namespace {
+
+// A 16 × 16 × 6 mm block with a spherical cavity (radius 1.5 mm) whose top wall is
+// wall_mm thick, under a 6 mm punch; coarse P2 mesh.
+Layout stress_block(double e, double nu, double wall_mm, double size_scale = 1) {
+  Layout layout = test::block_with_sphere(16, 1.5, e, nu);
+  layout.body.size_mm[2] = 6;
+  layout.cavities[0].from_mm = layout.cavities[0].to_mm = {8, 8, 6 - wall_mm - 1.5};
+  layout.indenter.diameter_mm = 6;
+  layout.min_wall_mm = std::min(layout.min_wall_mm, wall_mm);
+  layout.mesh = default_mesh_settings(layout);
+  layout.mesh.size_mm = 3 * size_scale;
+  layout.mesh.surface_size_mm = 1.5 * size_scale;
+  layout.mesh.cavity_size_mm = 0.6 * size_scale;
+  validate_layout(layout);
+  return layout;
+}
+
+struct Outcome {
+  bool converged = false;
+  std::string failure;
+  IndentResult result;
+};
+
+// A step budget keeps every case within about a minute: past it the solver must stop and
+// say how far it got.
+Outcome press(const Layout& layout, Model model, double depth_mm, int max_depth_steps = 60) {
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{8, 8}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, model);
+  NewtonSettings settings;
+  settings.max_depth_steps = max_depth_steps;
+  settings.max_contact_updates = 10;
+  Outcome out;
+  const auto start = std::chrono::steady_clock::now();
+  try {
+    out.result = indent_flat_punch_nonlinear(body, {8, 8}, 3, {IndentControl::Kind::depth, depth_mm}, settings);
+    out.converged = true;
+  } catch (const NumericalError& e) {
+    out.failure = e.what();
+  }
+  std::fprintf(stderr, "press %s E %g nu %g depth %g nodes %d: %.1f s %s\n", model_name(model).c_str(), layout.material.youngs_modulus_MPa,
+               layout.material.poisson_ratio, depth_mm, mesh.node_count(), std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
+               out.converged ? "ok" : out.failure.c_str());
+  return out;
+}
+
+void check_sound(const Outcome& o, const std::string& label) {
+  INFO(label << (o.converged ? ": converged" : ": failed: " + o.failure));
+  if (o.converged) {
+    CHECK(std::isfinite(o.result.force_N));
+    CHECK(o.result.force_N > 0);
+    CHECK(o.result.displacement_mm.allFinite());
+    for (double v : o.result.volume_change_uL) CHECK(std::isfinite(v));
+    CHECK(o.result.residual_N <= 1e-8 * o.result.force_N);
+  } else {
+    // The message names what failed.
+    const bool named = o.failure.find("no convergence") != std::string::npos || o.failure.find("collapses") != std::string::npos ||
+                       o.failure.find("not positive definite") != std::string::npos || o.failure.find("inverted") != std::string::npos;
+    CHECK(named);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("stability: Poisson ratio from 0.3 to 0.4999, both models", "[slow][stability]") {
+  for (Model model : {Model::neohookean, Model::corotational})
+    for (double nu : {0.3, 0.45, 0.49, 0.499, 0.4999}) {
+      const Outcome o = press(stress_block(0.5, nu, 2.0, 1.5), model, 0.6);  // 10 % of the thickness
+      check_sound(o, model_name(model) + " nu " + std::to_string(nu));
+      if (nu <= 0.49) CHECK(o.converged);  // the working range must converge
+    }
+}
+
+TEST_CASE("stability: Young's modulus over five decades scales the force exactly", "[slow][stability]") {
+  // Depth control: the displacement field does not depend on E, the force is proportional.
+  const Outcome soft = press(stress_block(1e-3, 0.45, 2.0, 1.5), Model::neohookean, 0.6);
+  const Outcome stiff = press(stress_block(1e2, 0.45, 2.0, 1.5), Model::neohookean, 0.6);
+  REQUIRE(soft.converged);
+  REQUIRE(stiff.converged);
+  CHECK(stiff.result.force_N / soft.result.force_N == Approx(1e5).epsilon(1e-6));
+  CHECK(stiff.result.volume_change_uL[0] == Approx(soft.result.volume_change_uL[0]).epsilon(1e-6));
+}
+
+TEST_CASE("stability: depths to 30 % of the thickness, walls down to 0.5 mm, coarse meshes", "[slow][stability]") {
+  for (Model model : {Model::neohookean, Model::corotational})
+    check_sound(press(stress_block(0.5, 0.45, 2.0, 1.5), model, 0.3 * 6, 12), model_name(model) + " depth 30 %");
+  for (double wall : {1.0, 0.5}) check_sound(press(stress_block(0.5, 0.45, wall), Model::neohookean, 0.6, 20), "wall " + std::to_string(wall));
+  check_sound(press(stress_block(0.5, 0.45, 2.0, 2.0), Model::corotational, 0.6, 20), "coarse mesh");
+}

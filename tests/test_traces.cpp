@@ -1,0 +1,99 @@
+// Trace files: parsing errors with line numbers, ingestion against exact integrals, and the
+// sensor-model round trip.
+#include <catch2/catch.hpp>
+
+#include "layouts/errors.hpp"
+#include "sim/trace.hpp"
+
+using namespace cavsim;
+
+namespace {
+std::string failure(const std::string& text) {
+  try {
+    parse_trace(text, "t.csv", {"a", "b"});
+  } catch (const InputError& e) {
+    return e.what();
+  }
+  return "";
+}
+}  // namespace
+
+TEST_CASE("trace parsing: bad files name the line and the reason") {
+  const std::string header = "# layout: x\ntime_s,flow_a_uL_per_s,flow_b_uL_per_s\n";
+  CHECK(failure("").find("empty trace") != std::string::npos);
+  CHECK(failure(header).find("no samples") != std::string::npos);
+  CHECK(failure(header + "0,1,2\n0.01,1,2\n0.01,1,2\n").find("t.csv:5: time_s 0.01 does not increase") != std::string::npos);
+  CHECK(failure(header + "0,1,2\n0.02,1,2\n0.01,1,2\n").find("t.csv:5:") != std::string::npos);
+  CHECK(failure(header + "0,1,2\n0.01,nan,2\n").find("t.csv:4: flow_a_uL_per_s: not finite") != std::string::npos);
+  CHECK(failure(header + "0,1,2\n0.01,x,2\n").find("t.csv:4: flow_a_uL_per_s: not a number") != std::string::npos);
+  CHECK(failure(header + "0,1,2\n0.01,1\n").find("t.csv:4: expected 3 cells") != std::string::npos);
+  CHECK(failure(header + "0,1,2\n0.5,1,2\n").find("t.csv:4: gap of") != std::string::npos);
+  CHECK(failure("time_s,flow_a_uL_per_s\n0,1\n").find("t.csv:1: no column flow_b_uL_per_s") != std::string::npos);
+  CHECK(failure("time_s,flow_a_uL_per_s,flow_b_uL_per_s,flow_c_uL_per_s\n").find("names no cavity") != std::string::npos);
+  CHECK(failure("time_s,flow_a_uL_per_s,flow_b_uL_per_s,pressure\n").find("unknown column \"pressure\"") != std::string::npos);
+  CHECK(failure("# nonsense\ntime_s\n").find("t.csv:1: metadata") != std::string::npos);
+}
+
+TEST_CASE("trace parsing: sensor voltages are converted with the stated transfer") {
+  const Trace t = parse_trace("# volt_zero_V: 0.5\n# volt_full_V: 2.5\ntime_s,volt_a,flow_b_uL_per_s\n0,1.5,3\n0.01,0.25,4\n", "v.csv", {"a", "b"});
+  CHECK(t.flow_uL_per_s[0][0] == Approx(0.5 * 1666.7));
+  CHECK(t.flow_uL_per_s[0][1] == Approx(-0.125 * 1666.7));
+  CHECK(t.flow_uL_per_s[1][1] == 4);
+}
+
+TEST_CASE("ingestion removes offset and drift and integrates each press exactly") {
+  // 230 Hz; offset 1 µL/s plus drift 0.1 µL/s² on cavity a; two presses: a flow plateau
+  // of 40 µL/s for 0.5 s (a press of -20 µL), a hold, then a release at -200 µL/s.
+  Trace t;
+  t.cavities = {"a"};
+  t.flow_uL_per_s.assign(1, {});
+  const double dt = 1.0 / 230;
+  for (int k = 0; k < 230 * 8; ++k) {
+    const double time = k * dt;
+    double flow = 0;
+    for (double start : {1.0, 4.5}) {
+      if (time >= start && time < start + 0.5) flow = 40;
+      if (time >= start + 1.5 && time < start + 1.6) flow = -200;
+    }
+    t.time_s.push_back(time);
+    t.flow_uL_per_s[0].push_back(flow + 1 + 0.1 * time);
+  }
+  const IngestResult r = ingest(t, IngestSettings{});
+  REQUIRE(r.presses.size() == 2);
+  CHECK(r.offset_uL_per_s[0] == Approx(1).epsilon(1e-9));
+  CHECK(r.drift_uL_per_s2[0] == Approx(0.1).epsilon(1e-9));
+  for (const Press& p : r.presses) {
+    // Sampled plateau of 115 samples at 40 µL/s, trapezoid edges: 115·dt·40 exactly.
+    CHECK(p.volume_change_uL[0] == Approx(-115 * dt * 40).epsilon(1e-9));
+    CHECK(p.hold_s < p.end_s);
+  }
+}
+
+TEST_CASE("sensor round trip: ingestion recovers the true volumes within the sensor's accuracy") {
+  // Two cavities pressed in 0.04 mm-like staircases to -30 and -1.5 µL, held, released.
+  const double dt = 1.0 / 2300;
+  std::vector<std::vector<double>> v(2);
+  const std::vector<double> target = {-30, -1.5};
+  const auto push = [&](double fa, double fb) { v[0].push_back(fa * target[0]), v[1].push_back(fb * target[1]); };
+  for (int rep = 0; rep < 2; ++rep) {
+    for (int k = 0; k < 2300; ++k) push(0, 0);
+    for (int step = 1; step <= 10; ++step)
+      for (int k = 0; k < 230; ++k) push(std::min(1.0 * step, step - 1 + k / 46.0) / 10, std::min(1.0 * step, step - 1 + k / 46.0) / 10);
+    for (int k = 0; k < 2300; ++k) push(1, 1);
+    for (int k = 0; k < 230; ++k) push(1 - k / 230.0, 1 - k / 230.0);
+  }
+  for (int k = 0; k < 2300; ++k) push(0, 0);
+  const FlowSensorModel sensor;
+  const Trace a = record_flows(v, dt, {"a", "b"}, sensor, 4), b = record_flows(v, dt, {"a", "b"}, sensor, 4), c = record_flows(v, dt, {"a", "b"}, sensor, 5);
+  CHECK(a.flow_uL_per_s == b.flow_uL_per_s);  // seeded: reproducible
+  CHECK(a.flow_uL_per_s != c.flow_uL_per_s);
+  const IngestResult r = ingest(a, IngestSettings{});
+  REQUIRE(r.presses.size() == 2);
+  for (const Press& p : r.presses)
+    for (int cav = 0; cav < 2; ++cav) {
+      INFO("cavity " << cav << ": " << p.volume_change_uL[cav] << " vs " << target[cav]);
+      // Stated accuracy ±5 % of the reading, plus the offset drift over a press (≤ 2.5 µL/s
+      // drift, removed to its fitted line) bounded by 0.2 µL.
+      CHECK(std::abs(p.volume_change_uL[cav] - target[cav]) <= 0.05 * std::abs(target[cav]) + 0.2);
+    }
+}
