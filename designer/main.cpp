@@ -128,7 +128,13 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--seed", bench.seed, "seed of the sensor noise (default 1)");
   add_mesh_options(bench_cmd, bench.mesh);
 
-  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd, trace_cmd, bench_cmd}) {
+  cavsim::CalibrateCommand calibrate;
+  CLI::App* calibrate_cmd = app.add_subcommand("calibrate", "fit the Young's modulus that explains recorded presses (linear model)");
+  calibrate_cmd->add_option("layout", calibrate.layout_path, "layout TOML file")->required();
+  calibrate_cmd->add_option("--presses", calibrate.presses_path, "recorded presses CSV (see layouts/recorded/pad_table1.csv)")->required();
+  add_mesh_options(calibrate_cmd, calibrate.mesh);
+
+  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd, trace_cmd, bench_cmd, calibrate_cmd}) {
     sub->add_flag("--json", json, "print one JSON object on stdout and nothing else");
     sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
   }
@@ -155,6 +161,7 @@ int main(int argc, char** argv) {
       result = cavsim::run_invert(invert);
     }
     if (*trace_cmd) result = cavsim::run_trace(trace);
+    if (*calibrate_cmd) result = cavsim::run_calibrate(calibrate);
     if (*bench_cmd) {
       bench.at_mm = parse_point(bench_at, "--at");
       result = cavsim::run_bench(bench);

@@ -155,4 +155,41 @@ nlohmann::json run_bench(const BenchCommand& command) {
   return out;
 }
 
+nlohmann::json run_calibrate(const CalibrateCommand& command) {
+  const Layout layout = load_layout_with(command.layout_path, command.mesh);
+  std::vector<std::string> names;
+  for (const Cavity& c : layout.cavities) names.push_back(c.name);
+  const std::vector<RecordedPress> recorded = parse_recorded_presses(read_text(command.presses_path), command.presses_path, names);
+  std::vector<PressReading> readings;
+  for (const RecordedPress& p : recorded) {
+    check_indent_point(layout, {p.x_mm, p.y_mm}, command.presses_path + ": press point");
+    readings.push_back({{p.x_mm, p.y_mm}, p.force_N, p.volume_uL, p.volume_std_uL});
+  }
+  const CachedResponse response = response_for(layout, 49, command.mesh.use_cache);
+  const ModulusFit fit = fit_modulus(response.table, readings, VolumeNoise{});
+  if (!(fit.youngs_modulus_MPa > 0))
+    throw NumericalError("calibrate: no modulus explains the presses (no measured volume, or volumes that grow where the model shrinks the cavity)");
+  const ResponseTable calibrated = scaled_to_modulus(response.table, fit.youngs_modulus_MPa);
+  nlohmann::json out;
+  out["layout"] = layout.name;
+  out["model"] = "linear";
+  out["layout_youngs_modulus_MPa"] = layout.material.youngs_modulus_MPa;
+  out["youngs_modulus_MPa"] = fit.youngs_modulus_MPa;
+  out["standard_error_MPa"] = fit.standard_error_MPa;
+  out["interval_95_MPa"] = {fit.youngs_modulus_MPa - 1.96 * fit.standard_error_MPa, fit.youngs_modulus_MPa + 1.96 * fit.standard_error_MPa};
+  out["chi2"] = fit.chi2;
+  out["readings"] = fit.readings;
+  out["presses"] = nlohmann::json::array();
+  for (const PressReading& p : readings) {
+    const Eigen::VectorXd predicted = p.force_N * interpolate(calibrated, p.at_mm).value;
+    nlohmann::json measured = nlohmann::json::object(), model = nlohmann::json::object();
+    for (size_t c = 0; c < names.size(); ++c) {
+      model[names[c]] = predicted[c];
+      if (std::isfinite(p.volume_uL[c])) measured[names[c]] = p.volume_uL[c];
+    }
+    out["presses"].push_back({{"x_mm", p.at_mm[0]}, {"y_mm", p.at_mm[1]}, {"force_N", p.force_N}, {"measured_uL", measured}, {"predicted_uL", model}});
+  }
+  return out;
+}
+
 }  // namespace cavsim

@@ -38,4 +38,14 @@ struct BenchCommand {
 // values of the forward model at each hold), sensor (the model's figures), seed.
 nlohmann::json run_bench(const BenchCommand& command);
 
+struct CalibrateCommand {
+  std::string layout_path;
+  MeshOverrides mesh;
+  std::string presses_path;  // recorded presses (layouts/recorded/pad_table1.csv format)
+};
+// JSON: youngs_modulus_MPa, standard_error_MPa, interval_95_MPa [lo, hi], chi2, readings,
+// layout_youngs_modulus_MPa, presses [{x_mm, y_mm, force_N, measured_uL, predicted_uL}]
+// (predictions of the calibrated linear model).
+nlohmann::json run_calibrate(const CalibrateCommand& command);
+
 }  // namespace cavsim

@@ -157,4 +157,32 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
   return finish(at, force, interpolate(table, at).value, v, w, 3);
 }
 
+ModulusFit fit_modulus(const ResponseTable& table, const std::vector<PressReading>& presses, const VolumeNoise& noise) {
+  // Each reading v = m·a with m = F·s (the table's prediction) and a = E_table/E.
+  std::vector<double> model, measured, weight;
+  for (const PressReading& p : presses) {
+    const Eigen::VectorXd s = interpolate(table, p.at_mm).value;
+    for (size_t c = 0; c < p.volume_uL.size(); ++c) {
+      if (!std::isfinite(p.volume_uL[c])) continue;
+      const double sigma = p.volume_std_uL[c] > 0 ? p.volume_std_uL[c] : noise.relative * std::abs(p.volume_uL[c]) + noise.floor_uL;
+      model.push_back(p.force_N * s[c]);
+      measured.push_back(p.volume_uL[c]);
+      weight.push_back(1 / (sigma * sigma));
+    }
+  }
+  ModulusFit fit;
+  fit.readings = static_cast<int>(model.size());
+  double wmv = 0, wmm = 0;
+  for (int k = 0; k < fit.readings; ++k) wmv += weight[k] * model[k] * measured[k], wmm += weight[k] * model[k] * model[k];
+  if (!(wmm > 0) || !(wmv > 0)) return fit;  // no usable reading, or volumes of the wrong sign
+  const double a = wmv / wmm;
+  for (int k = 0; k < fit.readings; ++k) fit.chi2 += weight[k] * std::pow(measured[k] - a * model[k], 2);
+  // Standard error of a, inflated by the observed scatter when it exceeds the stated stds.
+  const double scatter = fit.readings > 1 ? std::max(1.0, fit.chi2 / (fit.readings - 1)) : 1.0;
+  const double a_error = std::sqrt(scatter / wmm);
+  fit.youngs_modulus_MPa = table.youngs_modulus_MPa / a;
+  fit.standard_error_MPa = fit.youngs_modulus_MPa * a_error / a;
+  return fit;
+}
+
 }  // namespace cavsim

@@ -40,4 +40,21 @@ Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& a
 // staying on the touch surface and in the sampling region.
 Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
 
+// Young's modulus that makes the linear model explain recorded presses at known points:
+// each reading v = F·s(x, y)·E_table/E, so 1/E is a weighted linear least-squares fit in
+// closed form. Readings are weighted by their stated std (or the noise model where none).
+struct ModulusFit {
+  double youngs_modulus_MPa = 0;
+  double standard_error_MPa = 0;  // from the fit's residual scatter (χ²/dof) and the weights
+  double chi2 = 0;
+  int readings = 0;
+};
+// presses: per press x, y (mm), force (N), and volumes per cavity (NaN: not measured) with stds.
+struct PressReading {
+  Vec2 at_mm{0, 0};
+  double force_N = 0;
+  std::vector<double> volume_uL, volume_std_uL;
+};
+ModulusFit fit_modulus(const ResponseTable& table, const std::vector<PressReading>& presses, const VolumeNoise& noise);
+
 }  // namespace cavsim

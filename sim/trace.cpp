@@ -288,4 +288,66 @@ Trace record_flows(const std::vector<std::vector<double>>& volume, double dt, co
   return trace;
 }
 
+std::vector<RecordedPress> parse_recorded_presses(const std::string& text, const std::string& path, const std::vector<std::string>& cavities) {
+  std::stringstream in(text);
+  std::string line;
+  int line_number = 0;
+  std::vector<std::string> header;
+  while (std::getline(in, line)) {
+    ++line_number;
+    const std::string t = trim(line);
+    if (t.empty() || t[0] == '#') continue;
+    header = split(t);
+    break;
+  }
+  if (header.empty()) throw InputError(path + ": no header row");
+  const std::string at_header = path + ":" + std::to_string(line_number) + ": ";
+  const int n_cav = static_cast<int>(cavities.size());
+  // Column role: 0 x, 1 y, 2 force, 3 force std, 10 + c volume of cavity c, 10 + n + c its std.
+  std::vector<int> role(header.size(), -1);
+  for (size_t k = 0; k < header.size(); ++k) {
+    const std::string& h = header[k];
+    if (h == "x_mm") role[k] = 0;
+    else if (h == "y_mm") role[k] = 1;
+    else if (h == "force_N") role[k] = 2;
+    else if (h == "force_std_N") role[k] = 3;
+    for (int c = 0; c < n_cav; ++c) {
+      if (h == "dV_" + cavities[c] + "_uL") role[k] = 10 + c;
+      if (h == "dV_" + cavities[c] + "_std_uL") role[k] = 10 + n_cav + c;
+    }
+    if (role[k] < 0) throw InputError(at_header + "unknown column \"" + h + "\" (cavities are named by the layout)");
+  }
+  for (int required : {0, 1, 2})
+    if (std::find(role.begin(), role.end(), required) == role.end())
+      throw InputError(at_header + "missing column " + std::string(required == 0 ? "x_mm" : required == 1 ? "y_mm" : "force_N"));
+  std::vector<RecordedPress> presses;
+  while (std::getline(in, line)) {
+    ++line_number;
+    const std::string t = trim(line);
+    if (t.empty() || t[0] == '#') continue;
+    const std::vector<std::string> cells = split(t);
+    const std::string where = path + ":" + std::to_string(line_number) + ": ";
+    if (cells.size() != header.size()) throw InputError(where + "expected " + std::to_string(header.size()) + " cells, found " + std::to_string(cells.size()));
+    RecordedPress p;
+    p.volume_uL.assign(n_cav, std::nan(""));
+    p.volume_std_uL.assign(n_cav, 0.0);
+    for (size_t k = 0; k < cells.size(); ++k) {
+      char* end = nullptr;
+      const double v = std::strtod(cells[k].c_str(), &end);
+      if (cells[k].empty() || *end != '\0' || !std::isfinite(v)) throw InputError(where + header[k] + ": not a finite number: \"" + cells[k] + "\"");
+      const int r = role[k];
+      if (r == 0) p.x_mm = v;
+      else if (r == 1) p.y_mm = v;
+      else if (r == 2) p.force_N = v;
+      else if (r == 3) p.force_std_N = v;
+      else if (r < 10 + n_cav) p.volume_uL[r - 10] = v;
+      else p.volume_std_uL[r - 10 - n_cav] = v;
+    }
+    if (!(p.force_N > 0)) throw InputError(where + "force_N must be > 0");
+    presses.push_back(p);
+  }
+  if (presses.empty()) throw InputError(path + ": no presses after the header");
+  return presses;
+}
+
 }  // namespace cavsim

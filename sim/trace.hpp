@@ -77,4 +77,16 @@ struct FlowSensorModel {
 Trace record_flows(const std::vector<std::vector<double>>& volume_uL, double dt_s, const std::vector<std::string>& cavities,
                    const FlowSensorModel& sensor, unsigned seed);
 
+// Recorded presses (position, force, volumes of some or all cavities), e.g. the paper's
+// Table I in layouts/recorded/: CSV with `# key: value` metadata, then a header with
+// x_mm, y_mm, force_N, optional force_std_N, and per measured cavity dV_<cavity>_uL with an
+// optional dV_<cavity>_std_uL. Cavities without a column were not measured.
+struct RecordedPress {
+  double x_mm = 0, y_mm = 0, force_N = 0, force_std_N = 0;
+  std::vector<double> volume_uL, volume_std_uL;  // per layout cavity; NaN where not measured
+};
+// Throws InputError "<path>:<line>: <reason>" for unknown cavities or columns, missing
+// required columns, non-numeric or non-finite cells, or no rows.
+std::vector<RecordedPress> parse_recorded_presses(const std::string& text, const std::string& path, const std::vector<std::string>& cavities);
+
 }  // namespace cavsim

@@ -241,7 +241,10 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   const Run indent = run_cavsim("indent " + layout + " --at 10,10 --force 0.4 --json");
   REQUIRE(indent.status == 0);
   const double dv = nlohmann::json::parse(indent.out)["volume_change_uL"]["a"];
-  const Run run = run_cavsim("invert " + layout + " --volumes a=" + std::to_string(dv) + " --at 10,10 --lattice 11 --json");
+  std::ostringstream volumes;
+  volumes.precision(17);
+  volumes << "a=" << dv;
+  const Run run = run_cavsim("invert " + layout + " --volumes " + volumes.str() + " --at 10,10 --lattice 11 --json");
   INFO(run.err);
   REQUIRE(run.status == 0);
   const auto j = nlohmann::json::parse(run.out);

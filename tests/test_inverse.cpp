@@ -117,3 +117,22 @@ TEST_CASE("inversion recovers the press that produced forward-model volumes") {
   corrupted[0] *= 3;
   CHECK_FALSE(locate(f.table, f.layout, corrupted, noise).consistent);
 }
+
+TEST_CASE("modulus fit recovers the modulus that produced the volumes") {
+  const PadFixture& f = pad();
+  // Volumes of a material twice as stiff, two cavities of each press measured, one not.
+  const double nan = std::nan("");
+  std::vector<PressReading> presses;
+  for (const Vec2 at : {f.table.point_mm(5, 30), f.table.point_mm(24, 24)}) {
+    const Eigen::VectorXd v = 0.5 * f.volumes(at, 4.0);
+    presses.push_back({at, 4.0, {v[0], v[1], nan, v[3]}, {0, 0, 0, 0}});
+  }
+  const ModulusFit fit = fit_modulus(f.table, presses, VolumeNoise{});
+  CHECK(fit.readings == 6);
+  CHECK(fit.youngs_modulus_MPa == Approx(2 * f.layout.material.youngs_modulus_MPa).epsilon(1e-9));
+  CHECK(fit.chi2 < 1e-12);
+  // Scatter raises the standard error.
+  presses[0].volume_uL[0] *= 1.1;
+  const ModulusFit noisy = fit_modulus(f.table, presses, VolumeNoise{});
+  CHECK(noisy.standard_error_MPa > fit.standard_error_MPa);
+}

@@ -2,6 +2,8 @@
 // sensor-model round trip.
 #include <catch2/catch.hpp>
 
+#include <fstream>
+
 #include "layouts/errors.hpp"
 #include "sim/trace.hpp"
 
@@ -96,4 +98,28 @@ TEST_CASE("sensor round trip: ingestion recovers the true volumes within the sen
       // drift, removed to its fitted line) bounded by 0.2 µL.
       CHECK(std::abs(p.volume_change_uL[cav] - target[cav]) <= 0.05 * std::abs(target[cav]) + 0.2);
     }
+}
+
+TEST_CASE("recorded presses: the shipped Table I file parses; bad files name line and reason") {
+  std::ifstream in(std::string(CAVSIM_SOURCE_DIR) + "/layouts/recorded/pad_table1.csv");
+  const std::string text((std::istreambuf_iterator<char>(in)), {});
+  const std::vector<RecordedPress> table1 = parse_recorded_presses(text, "pad_table1.csv", {"left", "bottom", "right", "top"});
+  REQUIRE(table1.size() == 3);
+  CHECK(table1[2].force_N == 9.42);
+  CHECK(table1[2].volume_uL[0] == -114.54);
+  CHECK(table1[2].volume_std_uL[0] == 0.54);
+  CHECK(std::isnan(table1[2].volume_uL[1]));  // not measured
+  const auto error = [](const std::string& t) {
+    try {
+      parse_recorded_presses(t, "p.csv", {"a"});
+    } catch (const InputError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  CHECK(error("x_mm,y_mm,force_N,dV_b_uL\n").find("p.csv:1: unknown column \"dV_b_uL\"") != std::string::npos);
+  CHECK(error("x_mm,force_N\n").find("missing column y_mm") != std::string::npos);
+  CHECK(error("x_mm,y_mm,force_N\n1,2,x\n").find("p.csv:2: force_N: not a finite number") != std::string::npos);
+  CHECK(error("x_mm,y_mm,force_N\n1,2,-1\n").find("p.csv:2: force_N must be > 0") != std::string::npos);
+  CHECK(error("x_mm,y_mm,force_N\n").find("no presses") != std::string::npos);
 }
