@@ -1,5 +1,5 @@
 // Benchmarks of the foundation (not a test): prints Markdown tables for the README.
-//   build/cavsim_bench [pad|sphere|indent|conditioning|sweep [naive points]|nonlinear [size scale [model]]|all]
+//   build/cavsim_bench [pad|sphere|indent|conditioning|traces|sweep [naive points]|nonlinear [size scale [model]]|all]
 // Times are wall-clock seconds on this machine; errors are against closed forms or the
 // finest mesh of the series.
 #include <chrono>
@@ -14,6 +14,7 @@
 #include "sim/indentation_sweep.hpp"
 #include "sim/linear_static.hpp"
 #include "sim/nonlinear_static.hpp"
+#include "sim/trace.hpp"
 
 using namespace cavsim;
 using Clock = std::chrono::steady_clock;
@@ -149,6 +150,60 @@ void nonlinear_levels(double size_scale, const std::string& only_model) {
   }
 }
 
+// Trace ingestion: throughput on a long 6-cavity recording, and the sensor round-trip
+// error against the sensor's white noise.
+void trace_benchmark() {
+  const double dt = 1.0 / 2300;
+  // A press every 5 s: ten 0.02 s ramps of a tenth of the target each 0.1 s, hold 1 s, release.
+  const auto presses = [&](int count, const std::vector<double>& target) {
+    std::vector<std::vector<double>> v(target.size());
+    const auto push = [&](double f) {
+      for (size_t c = 0; c < target.size(); ++c) v[c].push_back(f * target[c]);
+    };
+    for (int p = 0; p < count; ++p) {
+      for (int k = 0; k < 2300; ++k) push(0);
+      for (int step = 1; step <= 10; ++step)
+        for (int k = 0; k < 230; ++k) push(std::min(1.0 * step, step - 1 + k / 46.0) / 10);
+      for (int k = 0; k < 2300; ++k) push(1);
+      for (int k = 0; k < 230; ++k) push(1 - k / 230.0);
+      for (int k = 0; k < 2300 * 3 / 2; ++k) push(0);
+    }
+    return v;
+  };
+  const std::vector<std::string> six = {"c1", "c2", "c3", "c4", "c5", "c6"};
+  const std::vector<double> targets = {-40, -12, -3, -1, -0.5, -20};
+  const Trace long_trace = record_flows(presses(120, targets), dt, six, FlowSensorModel{}, 3);
+  const std::string text = trace_csv(long_trace);
+  auto t = Clock::now();
+  const Trace parsed = parse_trace(text, "bench.csv", six);
+  const double parse_s = since(t);
+  t = Clock::now();
+  const IngestResult ingested = ingest(parsed, IngestSettings{});
+  const double ingest_s = since(t);
+  const double duration = parsed.time_s.back() - parsed.time_s.front();
+  std::printf("\n### Trace ingestion (6 cavities, %zu samples = %.0f s at 230 Hz, %zu presses found of 120)\n\n", parsed.time_s.size(), duration,
+              ingested.presses.size());
+  std::printf("| stage | s | samples/s | × real time |\n|---|---|---|---|\n");
+  std::printf("| parse CSV | %.3f | %.2e | %.0f |\n| ingest | %.3f | %.2e | %.0f |\n", parse_s, parsed.time_s.size() / parse_s, duration / parse_s, ingest_s,
+              parsed.time_s.size() / ingest_s, duration / ingest_s);
+  std::printf("\n### Sensor round trip: volume error against white noise (20 presses per row, seeds 1-20)\n\n");
+  std::printf("| white noise uL/s | presses found | mean abs error %% (-40 uL) | max %% (-40 uL) | mean abs error uL (-0.5 uL) | max uL (-0.5 uL) |\n|---|---|---|---|---|---|\n");
+  for (double noise : {0.5, 1.0, 2.0, 4.0}) {
+    FlowSensorModel sensor;
+    sensor.white_noise_uL_per_s = noise;
+    int found = 0;
+    double sum_big = 0, max_big = 0, sum_small = 0, max_small = 0;
+    for (unsigned seed = 1; seed <= 20; ++seed) {
+      const IngestResult r = ingest(record_flows(presses(1, targets), dt, six, sensor, seed), IngestSettings{});
+      if (r.presses.size() != 1) continue;
+      ++found;
+      const double big = std::abs(r.presses[0].volume_change_uL[0] / targets[0] - 1) * 100, small = std::abs(r.presses[0].volume_change_uL[4] - targets[4]);
+      sum_big += big, max_big = std::max(max_big, big), sum_small += small, max_small = std::max(max_small, small);
+    }
+    std::printf("| %.1f | %d / 20 | %.2f | %.2f | %.3f | %.3f |\n", noise, found, sum_big / std::max(found, 1), max_big, sum_small / std::max(found, 1), max_small);
+  }
+}
+
 // Spectral condition number of the free stiffness of the default pad, against ν (at the
 // pad's mesh) and against mesh size (at the pad's ν), for both P2 elements.
 void conditioning_series() {
@@ -222,6 +277,7 @@ int main(int argc, char** argv) {
   if (which == "sphere" || which == "all") sphere_series();
   if (which == "indent" || which == "all") indent_end_to_end();
   if (which == "conditioning" || which == "all") conditioning_series();
+  if (which == "traces" || which == "all") trace_benchmark();
   if (which == "sweep" || which == "all") sweep_benchmark(argc > 2 ? std::atoi(argv[2]) : 20);
   if (which == "nonlinear" || which == "all") nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0, argc > 3 ? argv[3] : "");
   return 0;
