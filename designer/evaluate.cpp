@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <random>
 #include <sstream>
+#include <tuple>
 
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
@@ -76,26 +77,6 @@ struct Estimate {
 Vec2 inside(const Layout& layout, Vec2 p) {
   for (int k = 0; k < 2; ++k) p[k] = std::clamp(p[k], layout.sampling.origin_mm[k], layout.sampling.origin_mm[k] + layout.sampling.size_mm[k]);
   return p;
-}
-
-nlohmann::json score(const std::string& name, const std::string& subset, const std::vector<Sample>& truth, const std::vector<Estimate>& estimates,
-                     double lo_N, double hi_N) {
-  std::vector<double> position, force_abs, force_rel;
-  for (size_t i = 0; i < truth.size(); ++i) {
-    if (truth[i].force_N < lo_N || truth[i].force_N >= hi_N) continue;
-    position.push_back(std::hypot(estimates[i].at_mm[0] - truth[i].at_mm[0], estimates[i].at_mm[1] - truth[i].at_mm[1]));
-    force_abs.push_back(std::abs(estimates[i].force_N - truth[i].force_N));
-    force_rel.push_back(100 * force_abs.back() / truth[i].force_N);
-  }
-  const auto mean = [](const std::vector<double>& v) { double s = 0; for (double x : v) s += x; return v.empty() ? 0.0 : s / v.size(); };
-  const auto stdev = [&](const std::vector<double>& v) {
-    const double m = mean(v);
-    double s = 0;
-    for (double x : v) s += (x - m) * (x - m);
-    return v.size() > 1 ? std::sqrt(s / (v.size() - 1)) : 0.0;
-  };
-  return {{"name", name}, {"subset", subset}, {"points", position.size()}, {"position_error_mm", {{"mean", mean(position)}, {"std", stdev(position)}}},
-          {"force_error_percent", mean(force_rel)}, {"force_error_N", {{"mean", mean(force_abs)}, {"std", stdev(force_abs)}}}};
 }
 
 // The paper's Tables III (pad) and IV (kidney): name, position mean/std mm, F % , F mean/std N.
@@ -173,12 +154,12 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
     est_model.push_back({m.at_mm, m.force_N});
   }
   nlohmann::json scenarios = nlohmann::json::array();
-  const double inf = 1e300;
   for (const auto& [name, estimates] : std::vector<std::pair<std::string, const std::vector<Estimate>*>>{
            {"R-ANN", &est_r}, {"Opti", &est_opti}, {"Transfer", &est_transfer}, {"Model", &est_model}}) {
-    scenarios.push_back(score(name, "All", measured_test, *estimates, 0, inf));
-    scenarios.push_back(score(name, "< 11N", measured_test, *estimates, 0, 11));
-    scenarios.push_back(score(name, "> 11N", measured_test, *estimates, 11, inf));
+    std::vector<ScoredPress> scored;
+    for (size_t i = 0; i < measured_test.size(); ++i)
+      scored.push_back({measured_test[i].at_mm, (*estimates)[i].at_mm, measured_test[i].force_N, (*estimates)[i].force_N});
+    for (const nlohmann::json& row : error_rows(name, scored)) scenarios.push_back(row);
   }
 
   nlohmann::json out;
@@ -198,11 +179,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   out["seconds"] = {{"model_inversion_mean", model_seconds / std::max<size_t>(1, measured_test.size())}, {"total", since(start)}};
 
   std::ostringstream md;
-  md << "| scenario | subset | points | pos. err. mean mm | std | F err. % | F err. mean N | std |\n|---|---|---|---|---|---|---|---|\n";
-  for (const auto& s : scenarios)
-    md << "| " << s["name"].get<std::string>() << " | " << s["subset"].get<std::string>() << " | " << s["points"].get<size_t>() << " | "
-       << fixed(s["position_error_mm"]["mean"]) << " | " << fixed(s["position_error_mm"]["std"]) << " | " << fixed(s["force_error_percent"]) << " | "
-       << fixed(s["force_error_N"]["mean"]) << " | " << fixed(s["force_error_N"]["std"]) << " |\n";
+  md << error_table_markdown(scenarios);
   if (!out["paper"].empty()) {
     md << "\nPaper (measured on the real sensor):\n\n| scenario | pos. err. mean mm | std | F err. % | F err. mean N | std |\n|---|---|---|---|---|---|\n";
     for (const auto& p : out["paper"])
@@ -230,6 +207,27 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   write_file_atomically(dir + "/index.html", html);
   write_file_atomically(dir + "/evaluation.json", json);
   return out;
+}
+
+nlohmann::json error_rows(const std::string& name, const std::vector<ScoredPress>& presses) {
+  nlohmann::json rows = nlohmann::json::array();
+  const double inf = 1e300;
+  for (const auto& [subset, lo, hi] : std::vector<std::tuple<std::string, double, double>>{{"All", 0, inf}, {"< 11N", 0, 11}, {"> 11N", 11, inf}}) {
+    const ErrorSummary e = summarize_errors(presses, lo, hi);
+    rows.push_back({{"name", name}, {"subset", subset}, {"points", e.points}, {"position_error_mm", {{"mean", e.position_mean_mm}, {"std", e.position_std_mm}}},
+                    {"force_error_percent", e.force_percent}, {"force_error_N", {{"mean", e.force_mean_N}, {"std", e.force_std_N}}}});
+  }
+  return rows;
+}
+
+std::string error_table_markdown(const nlohmann::json& rows) {
+  std::ostringstream md;
+  md << "| scenario | subset | points | pos. err. mean mm | std | F err. % | F err. mean N | std |\n|---|---|---|---|---|---|---|---|\n";
+  for (const auto& s : rows)
+    md << "| " << s["name"].get<std::string>() << " | " << s["subset"].get<std::string>() << " | " << s["points"].get<int>() << " | "
+       << fixed(s["position_error_mm"]["mean"]) << " | " << fixed(s["position_error_mm"]["std"]) << " | " << fixed(s["force_error_percent"]) << " | "
+       << fixed(s["force_error_N"]["mean"]) << " | " << fixed(s["force_error_N"]["std"]) << " |\n";
+  return md.str();
 }
 
 }  // namespace cavsim

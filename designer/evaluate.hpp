@@ -7,6 +7,7 @@
 #include <string>
 
 #include "designer/commands.hpp"
+#include "sim/inverse.hpp"
 
 namespace cavsim {
 
@@ -23,5 +24,10 @@ struct EvaluateCommand {
 // position_error_mm {mean, std}, force_error_percent, force_error_N {mean, std}}], paper
 // (the paper's table for the pad or the kidney, when the layout is one of them), seconds.
 nlohmann::json run_evaluate(const EvaluateCommand& command);
+
+// Rows {name, subset, points, position_error_mm {mean, std}, force_error_percent,
+// force_error_N {mean, std}} for All, < 11 N and > 11 N, and their Markdown table.
+nlohmann::json error_rows(const std::string& name, const std::vector<ScoredPress>& presses);
+std::string error_table_markdown(const nlohmann::json& rows);
 
 }  // namespace cavsim

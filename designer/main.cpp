@@ -126,6 +126,7 @@ int main(int argc, char** argv) {
   bench_cmd->add_option("--levels", bench.levels_N, "force levels in N, comma separated, one press each")->required()->delimiter(',');
   bench_cmd->add_option("--out", bench.out_path, "trace CSV file to write")->required();
   bench_cmd->add_option("--seed", bench.seed, "seed of the sensor noise (default 1)");
+  bench_cmd->add_option("--step", bench.step_mm, "carriage step in mm (default 0.04, the printer's full step; the paper used 0.1 at the pad's centre)");
   add_mesh_options(bench_cmd, bench.mesh);
 
   cavsim::CalibrateCommand calibrate;
@@ -134,7 +135,14 @@ int main(int argc, char** argv) {
   calibrate_cmd->add_option("--presses", calibrate.presses_path, "recorded presses CSV (see layouts/recorded/pad_table1.csv)")->required();
   add_mesh_options(calibrate_cmd, calibrate.mesh);
 
-  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd, trace_cmd, bench_cmd, calibrate_cmd}) {
+  cavsim::ValidateCommand validate;
+  CLI::App* validate_cmd = app.add_subcommand("validate", "invert every press of recorded traces and compare with the recorded point and force");
+  validate_cmd->add_option("layout", validate.layout_path, "layout TOML file")->required();
+  validate_cmd->add_option("--traces", validate.traces_dir, "directory of trace CSV files (metadata x_mm, y_mm; a force_N column)")->required();
+  validate_cmd->add_option("--out", validate.out_dir, "output directory")->required();
+  add_mesh_options(validate_cmd, validate.mesh);
+
+  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd, trace_cmd, bench_cmd, calibrate_cmd, validate_cmd}) {
     sub->add_flag("--json", json, "print one JSON object on stdout and nothing else");
     sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
   }
@@ -162,6 +170,7 @@ int main(int argc, char** argv) {
     }
     if (*trace_cmd) result = cavsim::run_trace(trace);
     if (*calibrate_cmd) result = cavsim::run_calibrate(calibrate);
+    if (*validate_cmd) result = cavsim::run_validate(validate);
     if (*bench_cmd) {
       bench.at_mm = parse_point(bench_at, "--at");
       result = cavsim::run_bench(bench);

@@ -1,14 +1,19 @@
 #include "designer/traces.hpp"
 
+#include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <numeric>
 #include <fstream>
 #include <random>
 #include <sstream>
 
+#include "designer/evaluate.hpp"
 #include "designer/response_cache.hpp"
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
 #include "reports/output_files.hpp"
+#include "reports/trace_plot.hpp"
 #include "sim/inverse.hpp"
 #include "sim/trace.hpp"
 
@@ -94,6 +99,7 @@ nlohmann::json run_bench(const BenchCommand& command) {
   for (double f : command.levels_N)
     if (!(f > 0) || !std::isfinite(f)) throw InputError("--levels: every level must be a finite number > 0 N");
   if (command.out_path.empty()) throw InputError("--out: a trace file name is required");
+  if (!(command.step_mm > 0) || !std::isfinite(command.step_mm)) throw InputError("--step: must be a finite number > 0 mm");
   const CachedResponse response = response_for(layout, 49, command.mesh.use_cache);
   const InterpolatedResponse s = interpolate(response.table, command.at_mm);
   const double stiffness = stiffness_at(response.table, command.at_mm);
@@ -189,6 +195,105 @@ nlohmann::json run_calibrate(const CalibrateCommand& command) {
     }
     out["presses"].push_back({{"x_mm", p.at_mm[0]}, {"y_mm", p.at_mm[1]}, {"force_N", p.force_N}, {"measured_uL", measured}, {"predicted_uL", model}});
   }
+  return out;
+}
+
+nlohmann::json run_validate(const ValidateCommand& command) {
+  const Layout layout = load_layout_with(command.layout_path, command.mesh);
+  if (command.out_dir.empty()) throw InputError("--out: a directory for the validation report is required");
+  std::vector<std::string> files;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(command.traces_dir, ec))
+    if (entry.path().extension() == ".csv") files.push_back(entry.path().string());
+  if (ec) throw InputError("--traces: " + command.traces_dir + ": cannot read the directory");
+  if (files.empty()) throw InputError("--traces: " + command.traces_dir + ": no .csv trace in the directory");
+  std::sort(files.begin(), files.end());
+  std::vector<std::string> names;
+  for (const Cavity& c : layout.cavities) names.push_back(c.name);
+  const CachedResponse response = response_for(layout, 49, command.mesh.use_cache);
+
+  struct Item {
+    std::string file;
+    int press;
+    Press recorded;
+    Inversion estimate;
+    size_t trace_index;
+  };
+  std::vector<Trace> traces;
+  std::vector<Item> items;
+  std::vector<ScoredPress> scored;
+  for (const std::string& file : files) {
+    Trace trace = parse_trace(read_text(file), file, names);
+    const auto coordinate = [&](const char* key) {
+      const auto it = trace.metadata.find(key);
+      char* end = nullptr;
+      const double v = it == trace.metadata.end() ? 0 : std::strtod(it->second.c_str(), &end);
+      if (it == trace.metadata.end() || it->second.empty() || *end != '\0' || !std::isfinite(v))
+        throw InputError(file + ": metadata " + key + ": the press point is required (\"# " + key + ": <mm>\")");
+      return v;
+    };
+    const Vec2 at{coordinate("x_mm"), coordinate("y_mm")};
+    if (trace.force_N.empty()) throw InputError(file + ": no force_N column: validation compares with the recorded force");
+    const IngestResult ingested = ingest(trace, IngestSettings{});
+    traces.push_back(std::move(trace));
+    for (size_t p = 0; p < ingested.presses.size(); ++p) {
+      const Press& press = ingested.presses[p];
+      const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(press.volume_change_uL.data(), press.volume_change_uL.size());
+      const Inversion e = locate(response.table, layout, v, VolumeNoise{});
+      items.push_back({file, static_cast<int>(p), press, e, traces.size() - 1});
+      scored.push_back({at, e.at_mm, press.force_N, e.force_N});
+    }
+  }
+  if (items.empty()) throw InputError("--traces: no press was detected in " + std::to_string(files.size()) + " trace(s)");
+  nlohmann::json out;
+  out["layout"] = layout.name;
+  out["model"] = "linear";
+  out["traces"] = files.size();
+  out["presses"] = items.size();
+  out["statistics"] = error_rows("Model", scored);
+  // The worst presses by position error, with their flows plotted around the press.
+  std::vector<size_t> order(items.size());
+  std::iota(order.begin(), order.end(), 0);
+  const auto position_error = [&](size_t k) {
+    return std::hypot(scored[k].estimated_at_mm[0] - scored[k].true_at_mm[0], scored[k].estimated_at_mm[1] - scored[k].true_at_mm[1]);
+  };
+  std::sort(order.begin(), order.end(), [&](size_t a, size_t b) { return position_error(a) > position_error(b); });
+  std::vector<std::pair<std::string, std::string>> outputs;
+  out["worst"] = nlohmann::json::array();
+  for (size_t r = 0; r < std::min<size_t>(3, order.size()); ++r) {
+    const Item& item = items[order[r]];
+    const Trace& trace = traces[item.trace_index];
+    std::vector<double> t;
+    std::vector<Curve> curves(names.size());
+    for (size_t c = 0; c < names.size(); ++c) curves[c].name = names[c];
+    for (size_t i = 0; i < trace.time_s.size(); ++i) {
+      if (trace.time_s[i] < item.recorded.start_s - 0.3 || trace.time_s[i] > item.recorded.end_s + 0.3) continue;
+      t.push_back(trace.time_s[i]);
+      for (size_t c = 0; c < names.size(); ++c) curves[c].values.push_back(trace.flow_uL_per_s[c][i]);
+    }
+    const std::string plot = "worst_" + std::to_string(r + 1) + ".svg";
+    if (t.size() >= 2) outputs.emplace_back(plot, time_series_svg(item.file + " press " + std::to_string(item.press + 1) + ": flows", "µL/s", t, curves, item.recorded.hold_s));
+    out["worst"].push_back({{"file", item.file}, {"press", item.press + 1}, {"position_error_mm", position_error(order[r])},
+                            {"force_error_N", std::abs(scored[order[r]].estimated_force_N - scored[order[r]].true_force_N)}, {"plot", plot}});
+  }
+  std::ostringstream csv;
+  csv << "file,press,x_mm,y_mm,force_N,estimated_x_mm,estimated_y_mm,estimated_force_N,position_error_mm,force_error_N,consistent\n";
+  for (size_t k = 0; k < items.size(); ++k)
+    csv << items[k].file << ',' << items[k].press + 1 << ',' << scored[k].true_at_mm[0] << ',' << scored[k].true_at_mm[1] << ',' << scored[k].true_force_N << ','
+        << scored[k].estimated_at_mm[0] << ',' << scored[k].estimated_at_mm[1] << ',' << scored[k].estimated_force_N << ',' << position_error(k) << ','
+        << std::abs(scored[k].estimated_force_N - scored[k].true_force_N) << ',' << (items[k].estimate.consistent ? 1 : 0) << '\n';
+  const std::string dir = command.out_dir;
+  out["out_dir"] = dir;
+  std::string html = "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim validate: " + layout.name +
+                     "</title></head><body style=\"font-family:sans-serif\"><h1>cavsim validate: " + layout.name + "</h1><p>" + std::to_string(items.size()) +
+                     " presses in " + std::to_string(files.size()) + " traces, inverted with the linear model.</p><pre>" + error_table_markdown(out["statistics"]) +
+                     "</pre><h2>Worst presses (position error)</h2>";
+  for (const auto& [name, text] : outputs) html += "<img src=\"" + name + "\">";
+  html += "<p><a href=\"presses.csv\">presses.csv</a></p></body></html>\n";
+  outputs.emplace_back("presses.csv", csv.str());
+  outputs.emplace_back("index.html", html);
+  outputs.emplace_back("validation.json", json_text(out));
+  for (const auto& [name, text] : outputs) write_file_atomically(dir + "/" + name, text);
   return out;
 }
 

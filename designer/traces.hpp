@@ -48,4 +48,15 @@ struct CalibrateCommand {
 // (predictions of the calibrated linear model).
 nlohmann::json run_calibrate(const CalibrateCommand& command);
 
+struct ValidateCommand {
+  std::string layout_path;
+  MeshOverrides mesh;
+  std::string traces_dir;  // *.csv traces with metadata x_mm, y_mm (the press point) and a force_N column
+  std::string out_dir;     // validation.json, presses.csv, index.html, worst_<k>.svg
+};
+// Every press of every trace inverted (model-based) and compared with its recorded point
+// and peak force. JSON: layout, traces, presses, statistics (rows as in evaluate), worst
+// [{file, press, position_error_mm, force_error_N, plot}], out_dir.
+nlohmann::json run_validate(const ValidateCommand& command);
+
 }  // namespace cavsim

@@ -157,6 +157,28 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
   return finish(at, force, interpolate(table, at).value, v, w, 3);
 }
 
+ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double lo, double hi) {
+  std::vector<double> position, force, relative;
+  for (const ScoredPress& p : presses) {
+    if (p.true_force_N < lo || p.true_force_N >= hi) continue;
+    position.push_back(std::hypot(p.estimated_at_mm[0] - p.true_at_mm[0], p.estimated_at_mm[1] - p.true_at_mm[1]));
+    force.push_back(std::abs(p.estimated_force_N - p.true_force_N));
+    relative.push_back(100 * force.back() / p.true_force_N);
+  }
+  const auto mean = [](const std::vector<double>& v) {
+    double sum = 0;
+    for (double x : v) sum += x;
+    return v.empty() ? 0.0 : sum / v.size();
+  };
+  const auto deviation = [&](const std::vector<double>& v) {
+    const double m = mean(v);
+    double sum = 0;
+    for (double x : v) sum += (x - m) * (x - m);
+    return v.size() > 1 ? std::sqrt(sum / (v.size() - 1)) : 0.0;
+  };
+  return {static_cast<int>(position.size()), mean(position), deviation(position), mean(relative), mean(force), deviation(force)};
+}
+
 ModulusFit fit_modulus(const ResponseTable& table, const std::vector<PressReading>& presses, const VolumeNoise& noise) {
   // Each reading v = m·a with m = F·s (the table's prediction) and a = E_table/E.
   std::vector<double> model, measured, weight;

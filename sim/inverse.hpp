@@ -40,6 +40,20 @@ Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& a
 // staying on the touch surface and in the sampling region.
 Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
 
+// Localization and force errors over a set of presses (Tables III/IV of the paper).
+struct ScoredPress {
+  Vec2 true_at_mm{0, 0}, estimated_at_mm{0, 0};
+  double true_force_N = 0, estimated_force_N = 0;
+};
+struct ErrorSummary {
+  int points = 0;
+  double position_mean_mm = 0, position_std_mm = 0;  // Euclidean distance
+  double force_percent = 0;                          // mean of |ΔF|/F
+  double force_mean_N = 0, force_std_N = 0;          // of |ΔF|
+};
+// Over the presses whose true force lies in [min_force_N, max_force_N); std with n − 1.
+ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double min_force_N, double max_force_N);
+
 // Young's modulus that makes the linear model explain recorded presses at known points:
 // each reading v = F·s(x, y)·E_table/E, so 1/E is a weighted linear least-squares fit in
 // closed form. Readings are weighted by their stated std (or the noise model where none).

@@ -215,11 +215,14 @@ IngestResult ingest(const Trace& trace, const IngestSettings& s) {
     // Integrate from the sample before the crossing: the flow there is already rising.
     // The volumes are read at the last quiet sample before the release, so that the
     // release's onset (lagged and filtered) is not counted.
-    std::vector<double> volume(cavities, 0.0), at_quiet(cavities, 0.0);
+    std::vector<double> volume(cavities, 0.0), at_quiet(cavities, 0.0), peak(cavities, 0.0);
     int k = std::max(i - 1, 0), quiet_k = k, release = -1;
     for (; k + 1 < n; ++k) {
       bool releasing = false;
-      for (int c = 0; c < cavities; ++c) releasing = releasing || flow[c][k + 1] < -s.release_threshold_uL_per_s;
+      for (int c = 0; c < cavities; ++c) {
+        peak[c] = std::max(peak[c], flow[c][k]);
+        releasing = releasing || flow[c][k + 1] < -std::max(s.release_threshold_uL_per_s, s.release_fraction * peak[c]);
+      }
       if (releasing) {
         release = k;
         break;

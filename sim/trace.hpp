@@ -35,7 +35,10 @@ std::string trace_csv(const Trace& trace);
 
 struct IngestSettings {
   double contact_threshold_uL_per_s = 5;   // paper: contact detection
-  double release_threshold_uL_per_s = 50;  // ASSUMPTION: "strong negative flow" of a release
+  // A release ("strong negative flow", paper Sec. III-F): some cavity's flow below
+  // −max(release_threshold, release_fraction × that cavity's peak flow in the press).
+  double release_threshold_uL_per_s = 10;  // ASSUMPTION
+  double release_fraction = 0.5;           // ASSUMPTION: releases are faster than presses
   double rest_min_s = 0.2;                 // quiet stretch long enough to estimate the offset
   int mean_filter = 0;                     // extra moving-mean window (samples); 0: none
 };

@@ -296,6 +296,18 @@ TEST_CASE("cavsim bench writes a trace that cavsim trace turns back into the pre
     CHECK(presses[i]["force_N"].get<double>() == Approx(truth[i]["force_N"].get<double>()).epsilon(0.02));
     CHECK(presses[i]["estimate"]["force_N"].get<double>() > 0);
   }
+  // validate: the directory of traces against their recorded point and force.
+  const std::string traces = scratch_dir() + "/traces";
+  std::filesystem::remove_all(traces);
+  std::filesystem::create_directories(traces);
+  std::filesystem::copy_file(file, traces + "/one.csv");
+  const Run validate = run_cavsim("validate " + layout + " --traces " + traces + " --out " + scratch_dir() + "/validate --json");
+  INFO(validate.err);
+  REQUIRE(validate.status == 0);
+  const auto v = nlohmann::json::parse(validate.out);
+  CHECK(v["presses"] == 2);
+  CHECK(v["statistics"][0]["points"] == 2);
+  CHECK(std::filesystem::exists(scratch_dir() + "/validate/worst_1.svg"));
   // Without a layout the cavities come from the header.
   const Run bare = run_cavsim("trace " + file + " --json");
   REQUIRE(bare.status == 0);
