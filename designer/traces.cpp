@@ -157,7 +157,7 @@ nlohmann::json run_bench(const BenchCommand& command) {
   out["seed"] = command.seed;
   out["sensor"] = {{"full_scale_uL_per_s", sensor.full_scale_uL_per_s}, {"accuracy_fs", sensor.accuracy_fs}, {"repeatability_fs", sensor.repeatability_fs},
                    {"white_noise_uL_per_s", sensor.white_noise_uL_per_s}, {"drift_max_uL_per_s", sensor.drift_max_uL_per_s},
-                   {"thermal_lag_s", sensor.thermal_lag_s}, {"sampling_hz", sensor.sampling_hz}, {"mean_filter", sensor.mean_filter}};
+                   {"lag_stages", sensor.lag_stages}, {"stage_time_s", sensor.stage_time_s}, {"sampling_hz", sensor.sampling_hz}, {"mean_filter", sensor.mean_filter}};
   return out;
 }
 

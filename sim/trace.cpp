@@ -262,12 +262,14 @@ Trace record_flows(const std::vector<std::vector<double>>& volume, double dt, co
     const double gain = 1 + m.repeatability_fs / 3 * gauss(random);
     const double drift_end = std::clamp(m.drift_max_uL_per_s * gauss(random) / 2, -m.drift_max_uL_per_s, m.drift_max_uL_per_s);
     const double duration = dt * (steps - 1);
-    double lagged = 0, next_sample = 0;
+    double next_sample = 0;
+    std::vector<double> stage(std::max(1, m.lag_stages), 0.0);
+    const double blend = m.stage_time_s > 0 ? 1 - std::exp(-dt / m.stage_time_s) : 1.0;  // exact for a held input
     std::vector<double> raw;
     for (int k = 0; k + 1 < steps; ++k) {
       const double t = k * dt;
-      const double flow = -(volume[c][k + 1] - volume[c][k]) / dt;  // positive when air leaves
-      lagged += dt / (m.thermal_lag_s + dt) * (flow - lagged);     // first-order thermal lag
+      double lagged = -(volume[c][k + 1] - volume[c][k]) / dt;  // positive when air leaves
+      for (double& state : stage) lagged = state += blend * (lagged - state);
       // Accuracy: a bowed error within ±accuracy_fs·FS, larger for negative flow.
       const double x = std::clamp(lagged / fs, -1.0, 1.0);
       const double bow = m.accuracy_fs * fs * x * x * (x >= 0 ? 0.6 : -1.0);

@@ -68,7 +68,11 @@ struct FlowSensorModel {
   double repeatability_fs = 0.01;       // ±1 % FS (3σ) of a reading's gain, per press
   double white_noise_uL_per_s = 0.5;    // ASSUMPTION: sample noise well under the 5 µL/s threshold
   double drift_max_uL_per_s = 2.5;      // paper Sec. III-E: offset drift up to 2.5 µL/s
-  double thermal_lag_s = 0.05;          // paper Sec. III-F: the reading trails the flow by ~0.05 s
+  // Thermal response: lag_stages identical first-order stages. Six stages of 5.17 ms fit the
+  // paper's Table II (30-100 Hz, -13 to -60 dB) within 2.1 dB rms after a free reference
+  // gain; their step response reaches 90 % after ~0.054 s (paper Sec. III-F: ~0.05 s).
+  int lag_stages = 6;
+  double stage_time_s = 0.00517;
   double sampling_hz = 230;             // paper: about 230 frames per second
   int mean_filter = 5;                  // paper: 5-frame mean on the microcontroller
 };

@@ -123,3 +123,27 @@ TEST_CASE("recorded presses: the shipped Table I file parses; bad files name lin
   CHECK(error("x_mm,y_mm,force_N\n1,2,-1\n").find("p.csv:2: force_N must be > 0") != std::string::npos);
   CHECK(error("x_mm,y_mm,force_N\n").find("no presses") != std::string::npos);
 }
+
+TEST_CASE("sensor model: its amplitude response follows the paper's Table II") {
+  // Sine volumes at each frequency of Table II through the sensor model without noise,
+  // drift, gain error or filter; the amplitude of the recorded flow against the input's.
+  const double freqs[] = {30, 40, 50, 60, 70, 80, 90, 100}, table_db[] = {-13, -18, -31, -36, -38, -47, -55, -60};
+  FlowSensorModel sensor;
+  sensor.white_noise_uL_per_s = sensor.drift_max_uL_per_s = sensor.repeatability_fs = sensor.accuracy_fs = 0;
+  sensor.mean_filter = 1;
+  sensor.sampling_hz = 20000;
+  const double dt = 1.0 / 40000, pi = 3.14159265358979323846;
+  double model_db[8], offset = 0;
+  for (int f = 0; f < 8; ++f) {
+    std::vector<std::vector<double>> v(1);
+    for (int k = 0; k < 40000; ++k) v[0].push_back(0.01 * std::sin(2 * pi * freqs[f] * k * dt));
+    const Trace t = record_flows(v, dt, {"a"}, sensor, 1);
+    double peak = 0;
+    for (size_t i = t.time_s.size() / 2; i < t.time_s.size(); ++i) peak = std::max(peak, std::abs(t.flow_uL_per_s[0][i]));
+    model_db[f] = 20 * std::log10(peak / (0.01 * 2 * pi * freqs[f]));
+    offset += (table_db[f] - model_db[f]) / 8;
+  }
+  double rms = 0;
+  for (int f = 0; f < 8; ++f) rms += std::pow(table_db[f] - model_db[f] - offset, 2) / 8;
+  CHECK(std::sqrt(rms) < 2.5);  // the fit's 2.1 dB, plus the discrete filter's small deviation
+}
