@@ -67,7 +67,8 @@ Eigen::VectorXd parse_volumes(const Layout& layout, const std::string& text) {
     if (seen[c]) throw InputError("--volumes: cavity \"" + name + "\" given twice");
     char* end = nullptr;
     const double v = std::strtod(value.c_str(), &end);
-    if (value.empty() || *end != '\0' || !std::isfinite(v)) throw InputError("--volumes: " + name + ": expected a finite number of uL, got \"" + value + "\"");
+    if (value.empty() || *end != '\0' || !std::isfinite(v) || std::abs(v) > 1e6)
+      throw InputError("--volumes: " + name + ": expected a finite number of uL (|value| <= 1e6), got \"" + value + "\"");
     volumes[c] = v;
     seen[c] = true;
   }
@@ -79,6 +80,8 @@ Eigen::VectorXd parse_volumes(const Layout& layout, const std::string& text) {
 }  // namespace
 
 void reexec_for_speed_and_reproducibility(char** argv) {
+  if (std::getenv("CAVSIM_REEXECUTED")) return;  // at most once, whatever the sandbox reports
+  ::setenv("CAVSIM_REEXECUTED", "1", 1);
   const int persona = ::personality(0xffffffff);
   const bool randomised = persona != -1 && !(persona & ADDR_NO_RANDOMIZE);
   const bool default_malloc = !std::getenv("GLIBC_TUNABLES");
@@ -280,10 +283,14 @@ nlohmann::json run_invert(const InvertCommand& command) {
   const Eigen::VectorXd volumes = parse_volumes(layout, command.volumes);
   if (command.method != "model" && command.method != "opti") throw InputError("--method: expected model or opti, got \"" + command.method + "\"");
   if (command.method == "opti" && !command.at_mm) throw InputError("--method opti: needs the contact point --at X,Y");
+  if (command.method == "model" && command.at_mm && command.method_given)
+    throw InputError("--method model: locates the press; with a known point --at use --method opti (or leave --method out)");
   if (command.at_mm) check_indent_point(layout, *command.at_mm, "--at");
   if (command.lattice < 4 || command.lattice > 400) throw InputError("--lattice: expected 4 to 400 points per axis");
-  const CachedResponse response = response_for(layout, command.lattice, command.mesh.use_cache);
   const VolumeNoise noise;
+  if (volumes.cwiseAbs().maxCoeff() <= noise.floor_uL)
+    throw InputError("--volumes: every volume is within the sensor's noise floor (" + std::to_string(noise.floor_uL) + " uL): no press to invert");
+  const CachedResponse response = response_for(layout, command.lattice, command.mesh.use_cache);
   const auto invert_start = Clock::now();
   const Inversion result = command.at_mm ? force_at(response.table, *command.at_mm, volumes, noise) : locate(response.table, layout, volumes, noise);
   const double invert_s = seconds_since(invert_start);
@@ -298,7 +305,8 @@ nlohmann::json run_invert(const InvertCommand& command) {
   out["predicted_uL"] = per_cavity(layout, std::vector<double>(result.predicted_uL.data(), result.predicted_uL.data() + result.predicted_uL.size()));
   out["chi2"] = result.chi2;
   out["degrees_of_freedom"] = result.degrees_of_freedom;
-  out["consistent"] = result.consistent;
+  // With no more readings than unknowns every answer fits exactly: nothing to judge.
+  out["consistent"] = result.degrees_of_freedom > 0 ? nlohmann::json(result.consistent) : nlohmann::json(nullptr);
   out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}};
   out["response"] = {{"from_cache", response.from_cache}, {"lattice", command.lattice}, {"seconds", response.seconds}};
   out["seconds"] = {{"invert", invert_s}, {"total", seconds_since(start)}};

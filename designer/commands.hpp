@@ -77,7 +77,8 @@ struct InvertCommand {
   MeshOverrides mesh;
   std::string volumes;              // "NAME=UL,NAME=UL,...": every cavity once, µL
   std::optional<Vec2> at_mm;        // known contact point: only the force is solved
-  std::string method = "model";     // model | opti (needs at_mm)
+  std::string method = "model";     // model | opti (needs at_mm); at_mm alone implies opti
+  bool method_given = false;        // --method was on the command line
   int lattice = 49;                 // response table points per axis
 };
 // JSON: method, x_mm, y_mm, force_N, residual_uL, predicted_uL {name: value}, chi2,

@@ -1,5 +1,6 @@
 #include "designer/evaluate.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -107,7 +108,8 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   const auto start = Clock::now();
   const Layout layout = load_layout_with(command.layout_path, command.mesh);
   if (command.out_dir.empty()) throw InputError("--out: a directory for the evaluation report is required");
-  if (!(command.truth_scale > 0 && command.truth_scale < 1)) throw InputError("--truth-scale: must lie in (0, 1): the measured model is the finer one");
+  if (!(command.truth_scale >= 0.3 && command.truth_scale < 1))
+    throw InputError("--truth-scale: must lie in [0.3, 1): the measured model is the finer one, and 0.3 already means ~40x the elements");
   if (command.epochs < 1) throw InputError("--epochs: must be >= 1");
   const auto say = [&](const std::string& line) {
     if (command.progress) std::fprintf(stderr, "evaluate: %s\n", line.c_str());
@@ -212,7 +214,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
 nlohmann::json error_rows(const std::string& name, const std::vector<ScoredPress>& presses) {
   nlohmann::json rows = nlohmann::json::array();
   const double inf = 1e300;
-  for (const auto& [subset, lo, hi] : std::vector<std::tuple<std::string, double, double>>{{"All", 0, inf}, {"< 11N", 0, 11}, {"> 11N", 11, inf}}) {
+  for (const auto& [subset, lo, hi] : std::vector<std::tuple<std::string, double, double>>{{"All", 0, inf}, {"< 11N", 0, 11 - 1e-12}, {"> 11N", 11 + 1e-12, inf}}) {
     const ErrorSummary e = summarize_errors(presses, lo, hi);
     rows.push_back({{"name", name}, {"subset", subset}, {"points", e.points}, {"position_error_mm", {{"mean", e.position_mean_mm}, {"std", e.position_std_mm}}},
                     {"force_error_percent", e.force_percent}, {"force_error_N", {{"mean", e.force_mean_N}, {"std", e.force_std_N}}}});

@@ -20,9 +20,11 @@ struct EvaluateCommand {
   int epochs = 2000;          // network training
   bool progress = true;
 };
-// JSON: layout, models {inverting, measured}, noise, scenarios [{name, subset, points,
+// JSON: layout, models {inverting, measured}, data (which model made which data), noise,
+// test_points, model_inconsistent_points, scenarios [{name, subset, points,
 // position_error_mm {mean, std}, force_error_percent, force_error_N {mean, std}}], paper
-// (the paper's table for the pad or the kidney, when the layout is one of them), seconds.
+// (the paper's table for the pad or the kidney, when the layout is one of them), out_dir,
+// seconds.
 nlohmann::json run_evaluate(const EvaluateCommand& command);
 
 // Rows {name, subset, points, position_error_mm {mean, std}, force_error_percent,

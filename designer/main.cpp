@@ -97,7 +97,7 @@ int main(int argc, char** argv) {
   invert_cmd->add_option("layout", invert.layout_path, "layout TOML file")->required();
   invert_cmd->add_option("--volumes", invert.volumes, "measured volume changes NAME=UL,... for every cavity (negative: shrunk)")->required();
   invert_cmd->add_option("--at", invert_at, "known contact point X,Y (mm): solve the force only");
-  invert_cmd->add_option("--method", invert.method, "model (default: locate and force) or opti (force at --at)");
+  auto* method = invert_cmd->add_option("--method", invert.method, "model (default: locate and force) or opti (force at --at)");
   invert_cmd->add_option("--lattice", invert.lattice, "response table points per axis over the sampling region (default 49)");
   add_mesh_options(invert_cmd, invert.mesh);
 
@@ -133,6 +133,7 @@ int main(int argc, char** argv) {
   CLI::App* calibrate_cmd = app.add_subcommand("calibrate", "fit the Young's modulus that explains recorded presses (linear model)");
   calibrate_cmd->add_option("layout", calibrate.layout_path, "layout TOML file")->required();
   calibrate_cmd->add_option("--presses", calibrate.presses_path, "recorded presses CSV (see layouts/recorded/pad_table1.csv)")->required();
+  calibrate_cmd->add_flag("--fit-nu", calibrate.fit_nu, "also fit the Poisson ratio (golden-section search on 0.40-0.4995, one response table per value tried)");
   add_mesh_options(calibrate_cmd, calibrate.mesh);
 
   cavsim::ValidateCommand validate;
@@ -166,6 +167,7 @@ int main(int argc, char** argv) {
     }
     if (*invert_cmd) {
       if (!invert_at.empty()) invert.at_mm = parse_point(invert_at, "--at");
+      invert.method_given = method->count() > 0;
       result = cavsim::run_invert(invert);
     }
     if (*trace_cmd) result = cavsim::run_trace(trace);

@@ -1,7 +1,6 @@
 #include "designer/response_cache.hpp"
 
 #include <chrono>
-#include <filesystem>
 #include <fstream>
 #include <sstream>
 

@@ -32,11 +32,13 @@ std::vector<std::string> cavities_in_header(const std::string& text, const std::
   std::stringstream in(text);
   std::string line;
   while (std::getline(in, line)) {
-    if (line.empty() || line[0] == '#' || line.find_first_not_of(" \t\r") == std::string::npos) continue;
+    const size_t first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
     std::vector<std::string> names;
     std::stringstream cells(line);
     for (std::string cell; std::getline(cells, cell, ',');) {
-      while (!cell.empty() && (cell.back() == '\r' || cell.back() == ' ')) cell.pop_back();
+      while (!cell.empty() && (cell.back() == '\r' || cell.back() == ' ' || cell.back() == '\t')) cell.pop_back();
+      cell.erase(0, cell.find_first_not_of(" \t"));
       const std::string flow = "flow_", suffix = "_uL_per_s";
       if (cell.rfind(flow, 0) == 0 && cell.size() > flow.size() + suffix.size() && cell.compare(cell.size() - suffix.size(), suffix.size(), suffix) == 0)
         names.push_back(cell.substr(flow.size(), cell.size() - flow.size() - suffix.size()));
@@ -85,7 +87,8 @@ nlohmann::json run_trace(const TraceCommand& command) {
     if (response) {
       const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(p.volume_change_uL.data(), p.volume_change_uL.size());
       const Inversion e = locate(response->table, *layout, v, VolumeNoise{});
-      press["estimate"] = {{"x_mm", e.at_mm[0]}, {"y_mm", e.at_mm[1]}, {"force_N", e.force_N}, {"consistent", e.consistent}};
+      press["estimate"] = {{"x_mm", e.at_mm[0]}, {"y_mm", e.at_mm[1]}, {"force_N", e.force_N},
+                           {"consistent", e.degrees_of_freedom > 0 ? nlohmann::json(e.consistent) : nlohmann::json(nullptr)}};
     }
     out["presses"].push_back(press);
   }
@@ -99,7 +102,7 @@ nlohmann::json run_bench(const BenchCommand& command) {
   for (double f : command.levels_N)
     if (!(f > 0) || !std::isfinite(f)) throw InputError("--levels: every level must be a finite number > 0 N");
   if (command.out_path.empty()) throw InputError("--out: a trace file name is required");
-  if (!(command.step_mm > 0) || !std::isfinite(command.step_mm)) throw InputError("--step: must be a finite number > 0 mm");
+  if (!(command.step_mm >= 1e-3) || !(command.step_mm <= 1)) throw InputError("--step: must lie in [0.001, 1] mm");
   const CachedResponse response = response_for(layout, 49, command.mesh.use_cache);
   const InterpolatedResponse s = interpolate(response.table, command.at_mm);
   const double stiffness = stiffness_at(response.table, command.at_mm);
@@ -115,6 +118,8 @@ nlohmann::json run_bench(const BenchCommand& command) {
   nlohmann::json presses = nlohmann::json::array();
   for (double level : command.levels_N) {
     const double target = level / stiffness;
+    if (target > 0.5 * layout.body.top_z_mm())
+      throw InputError("--levels: " + std::to_string(level) + " N needs a depth of " + std::to_string(target) + " mm, beyond half the body's thickness");
     double d = 0;
     while (d < target - 1e-12) {
       const double next = std::min(target, d + command.step_mm);
@@ -143,12 +148,13 @@ nlohmann::json run_bench(const BenchCommand& command) {
   std::normal_distribution<double> gauss;
   for (double t : trace.time_s) {
     const size_t k = std::min(depth.size() - 1, static_cast<size_t>(std::lround(t / dt)));
-    trace.force_N.push_back(stiffness * depth[k] + 0.0002 * 20 * gauss(random));
+    trace.force_N.push_back(stiffness * depth[k] + 0.0003 * 20 * gauss(random));
     trace.z_mm.push_back(-depth[k]);
   }
   trace.metadata = {{"layout", layout.name}, {"x_mm", std::to_string(command.at_mm[0])}, {"y_mm", std::to_string(command.at_mm[1])},
                     {"sensor", "D6F-P0001A1 (virtual, cavsim sensor model)"}, {"sampling_hz", std::to_string(sensor.sampling_hz)},
-                    {"seed", std::to_string(command.seed)}, {"model", "linear"}};
+                    {"seed", std::to_string(command.seed)}, {"model", "linear"},
+                    {"generated_by", "cavsim bench (virtual test bench; not a recording)"}};
   write_file_atomically(command.out_path, trace_csv(trace));
   nlohmann::json out;
   out["file"] = command.out_path;
@@ -171,14 +177,60 @@ nlohmann::json run_calibrate(const CalibrateCommand& command) {
     check_indent_point(layout, {p.x_mm, p.y_mm}, command.presses_path + ": press point");
     readings.push_back({{p.x_mm, p.y_mm}, p.force_N, p.volume_uL, p.volume_std_uL});
   }
-  const CachedResponse response = response_for(layout, 49, command.mesh.use_cache);
-  const ModulusFit fit = fit_modulus(response.table, readings, VolumeNoise{});
+  // E in closed form for a given ν; ν (optional) by golden-section search on the fit's χ²,
+  // one response table per ν tried (each cached).
+  const auto fit_at = [&](double nu, ResponseTable* table) {
+    Layout trial = layout;
+    trial.material.poisson_ratio = nu;
+    CachedResponse response = response_for(trial, 49, command.mesh.use_cache);
+    const ModulusFit fit = fit_modulus(response.table, readings, VolumeNoise{});
+    if (table) *table = std::move(response.table);
+    return fit;
+  };
+  nlohmann::json profile = nlohmann::json::array();
+  double nu = layout.material.poisson_ratio, nu_error = 0;
+  if (command.fit_nu) {
+    double a = 0.40, b = 0.4995;
+    const double golden = 0.5 * (std::sqrt(5.0) - 1);
+    std::vector<std::pair<double, double>> tried;  // (ν, χ²)
+    const auto chi2 = [&](double x) {
+      const ModulusFit f = fit_at(x, nullptr);
+      const double value = f.youngs_modulus_MPa > 0 ? f.chi2 : 1e300;
+      tried.emplace_back(x, value);
+      profile.push_back({{"poisson_ratio", x}, {"youngs_modulus_MPa", f.youngs_modulus_MPa}, {"chi2", f.chi2}});
+      return value;
+    };
+    double c = b - golden * (b - a), d = a + golden * (b - a), fc = chi2(c), fd = chi2(d);
+    for (int it = 0; it < 10; ++it) {
+      if (fc < fd) b = d, d = c, fd = fc, c = b - golden * (b - a), fc = chi2(c);
+      else a = c, c = d, fc = fd, d = a + golden * (b - a), fd = chi2(d);
+    }
+    nu = fc < fd ? c : d;
+    // Standard error from the curvature of χ² through the three best points (scaled by
+    // the residual scatter when it exceeds the stated stds).
+    std::sort(tried.begin(), tried.end(), [](const auto& p, const auto& q) { return p.second < q.second; });
+    if (tried.size() >= 3) {
+      const auto [x0, y0] = tried[0];
+      const auto [x1, y1] = tried[1];
+      const auto [x2, y2] = tried[2];
+      const double curvature = 2 * ((y1 - y0) / (x1 - x0) - (y2 - y0) / (x2 - x0)) / (x1 - x2);
+      const int dof = std::max(1, static_cast<int>(readings.size()) - 2);
+      if (curvature > 0) nu_error = std::sqrt(2 * std::max(1.0, y0 / dof) / curvature);
+    }
+  }
+  ResponseTable table;
+  const ModulusFit fit = fit_at(nu, &table);
   if (!(fit.youngs_modulus_MPa > 0))
     throw NumericalError("calibrate: no modulus explains the presses (no measured volume, or volumes that grow where the model shrinks the cavity)");
-  const ResponseTable calibrated = scaled_to_modulus(response.table, fit.youngs_modulus_MPa);
+  const ResponseTable calibrated = scaled_to_modulus(table, fit.youngs_modulus_MPa);
   nlohmann::json out;
   out["layout"] = layout.name;
   out["model"] = "linear";
+  out["poisson_ratio"] = nu;
+  if (command.fit_nu) {
+    out["poisson_ratio_standard_error"] = nu_error;
+    out["nu_profile"] = profile;
+  }
   out["layout_youngs_modulus_MPa"] = layout.material.youngs_modulus_MPa;
   out["youngs_modulus_MPa"] = fit.youngs_modulus_MPa;
   out["standard_error_MPa"] = fit.standard_error_MPa;
@@ -238,6 +290,8 @@ nlohmann::json run_validate(const ValidateCommand& command) {
     traces.push_back(std::move(trace));
     for (size_t p = 0; p < ingested.presses.size(); ++p) {
       const Press& press = ingested.presses[p];
+      if (!(press.force_N > 0))
+        throw InputError(file + ": press " + std::to_string(p + 1) + " at " + std::to_string(press.start_s) + " s has no positive recorded force (force_N column)");
       const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(press.volume_change_uL.data(), press.volume_change_uL.size());
       const Inversion e = locate(response.table, layout, v, VolumeNoise{});
       items.push_back({file, static_cast<int>(p), press, e, traces.size() - 1});
@@ -272,9 +326,11 @@ nlohmann::json run_validate(const ValidateCommand& command) {
       for (size_t c = 0; c < names.size(); ++c) curves[c].values.push_back(trace.flow_uL_per_s[c][i]);
     }
     const std::string plot = "worst_" + std::to_string(r + 1) + ".svg";
-    if (t.size() >= 2) outputs.emplace_back(plot, time_series_svg(item.file + " press " + std::to_string(item.press + 1) + ": flows", "µL/s", t, curves, item.recorded.hold_s));
+    const bool plotted = t.size() >= 2;
+    if (plotted) outputs.emplace_back(plot, time_series_svg(item.file + " press " + std::to_string(item.press + 1) + ": flows", "µL/s", t, curves, item.recorded.hold_s));
     out["worst"].push_back({{"file", item.file}, {"press", item.press + 1}, {"position_error_mm", position_error(order[r])},
-                            {"force_error_N", std::abs(scored[order[r]].estimated_force_N - scored[order[r]].true_force_N)}, {"plot", plot}});
+                            {"force_error_N", std::abs(scored[order[r]].estimated_force_N - scored[order[r]].true_force_N)},
+                            {"plot", plotted ? nlohmann::json(plot) : nlohmann::json(nullptr)}});
   }
   std::ostringstream csv;
   csv << "file,press,x_mm,y_mm,force_N,estimated_x_mm,estimated_y_mm,estimated_force_N,position_error_mm,force_error_N,consistent\n";

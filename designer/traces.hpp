@@ -42,10 +42,12 @@ struct CalibrateCommand {
   std::string layout_path;
   MeshOverrides mesh;
   std::string presses_path;  // recorded presses (layouts/recorded/pad_table1.csv format)
+  bool fit_nu = false;       // also fit the Poisson ratio in [0.40, 0.4995]
 };
 // JSON: youngs_modulus_MPa, standard_error_MPa, interval_95_MPa [lo, hi], chi2, readings,
-// layout_youngs_modulus_MPa, presses [{x_mm, y_mm, force_N, measured_uL, predicted_uL}]
-// (predictions of the calibrated linear model).
+// layout_youngs_modulus_MPa, poisson_ratio (with fit_nu also poisson_ratio_standard_error
+// and nu_profile [{poisson_ratio, youngs_modulus_MPa, chi2}]), presses [{x_mm, y_mm,
+// force_N, measured_uL, predicted_uL}] (predictions of the calibrated linear model).
 nlohmann::json run_calibrate(const CalibrateCommand& command);
 
 struct ValidateCommand {

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "layouts/layouts.hpp"
+#include "reports/output_files.hpp"
 
 namespace cavsim {
 
@@ -15,18 +16,6 @@ std::string number(double v, const char* format = "%.6g") {
   char text[64];
   std::snprintf(text, sizeof text, format, v);
   return text;
-}
-
-std::string html_escape(const std::string& s) {
-  std::string out;
-  for (char c : s) {
-    if (c == '<') out += "&lt;";
-    else if (c == '>') out += "&gt;";
-    else if (c == '&') out += "&amp;";
-    else if (c == '"') out += "&quot;";
-    else out += c;
-  }
-  return out;
 }
 
 // Viridis, sampled at five stops and interpolated linearly in RGB.
@@ -148,8 +137,8 @@ std::string heatmap_svg(const Layout& layout, const SensingMap& map, const MapLa
   std::ostringstream svg;
   svg << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << number(bar_x + 110) << "\" height=\"" << number(std::max(height, 330.0))
       << "\" font-family=\"sans-serif\" font-size=\"12\">\n";
-  svg << "<text x=\"" << margin << "\" y=\"22\" font-size=\"15\">" << html_escape(layer.title) << " [" << html_escape(layer.unit) << "]</text>\n";
-  svg << "<text x=\"" << margin << "\" y=\"40\" fill=\"#555\">" << html_escape(layout.name) << ", " << (layer.higher_is_better ? "higher" : "lower")
+  svg << "<text x=\"" << margin << "\" y=\"22\" font-size=\"15\">" << xml_escape(layer.title) << " [" << xml_escape(layer.unit) << "]</text>\n";
+  svg << "<text x=\"" << margin << "\" y=\"40\" fill=\"#555\">" << xml_escape(layout.name) << ", " << (layer.higher_is_better ? "higher" : "lower")
       << " is better" << (log ? ", log scale" : "") << "</text>\n";
   svg << "<polygon fill=\"#ddd\" stroke=\"#333\" stroke-width=\"1.5\" points=\"";
   for (const Vec2& p : body) svg << number(px(p[0]), "%.2f") << ',' << number(py(p[1]), "%.2f") << ' ';
@@ -164,15 +153,15 @@ std::string heatmap_svg(const Layout& layout, const SensingMap& map, const MapLa
       svg << "<rect x=\"" << number(px(at[0] - dx / 2), "%.2f") << "\" y=\"" << number(py(at[1] + dy / 2), "%.2f") << "\" width=\""
           << number(dx * scale + 0.5, "%.2f") << "\" height=\"" << number(dy * scale + 0.5, "%.2f") << "\" fill=\"" << colour(position(layer.values[cell]))
           << "\"><title>(" << number(at[0], "%.2f") << ", " << number(at[1], "%.2f") << ") mm: " << number(layer.values[cell], "%.4g") << ' '
-          << html_escape(layer.unit) << "</title></rect>\n";
+          << xml_escape(layer.unit) << "</title></rect>\n";
     }
   svg << "</g>\n";
   for (const Cavity& c : layout.cavities) {
     svg << "<polygon fill=\"none\" stroke=\"white\" stroke-width=\"2\" points=\"";
     for (const Vec2& p : cavity_outline(c)) svg << number(px(p[0]), "%.2f") << ',' << number(py(p[1]), "%.2f") << ' ';
-    svg << "\"><title>cavity " << html_escape(c.name) << "</title></polygon>\n";
+    svg << "\"><title>cavity " << xml_escape(c.name) << "</title></polygon>\n";
     svg << "<text x=\"" << number(px((c.from_mm[0] + c.to_mm[0]) / 2), "%.1f") << "\" y=\"" << number(py((c.from_mm[1] + c.to_mm[1]) / 2) + 4, "%.1f")
-        << "\" fill=\"white\" text-anchor=\"middle\">" << html_escape(c.name) << "</text>\n";
+        << "\" fill=\"white\" text-anchor=\"middle\">" << xml_escape(c.name) << "</text>\n";
   }
   // Sampling region and colour bar.
   svg << "<rect x=\"" << number(px(map.origin_mm[0]), "%.2f") << "\" y=\"" << number(py(map.origin_mm[1] + map.size_mm[1]), "%.2f") << "\" width=\""
@@ -189,7 +178,7 @@ std::string heatmap_svg(const Layout& layout, const SensingMap& map, const MapLa
       const double v = log ? lo * std::pow(hi / lo, f) : lo + f * (hi - lo);
       svg << "<text x=\"" << number(bar_x + 24) << "\" y=\"" << number(bar_top + bar_height * (1 - f) + 4, "%.1f") << "\">" << number(v, "%.3g") << "</text>\n";
     }
-    svg << "<text x=\"" << number(bar_x) << "\" y=\"" << number(bar_top + bar_height + 20) << "\">" << html_escape(layer.unit) << "</text>\n";
+    svg << "<text x=\"" << number(bar_x) << "\" y=\"" << number(bar_top + bar_height + 20) << "\">" << xml_escape(layer.unit) << "</text>\n";
   }
   svg << "</svg>\n";
   return svg.str();
@@ -197,14 +186,14 @@ std::string heatmap_svg(const Layout& layout, const SensingMap& map, const MapLa
 
 std::string sweep_index_html(const Layout& layout, const nlohmann::json& summary, const std::vector<MapLayer>& layers) {
   std::ostringstream html;
-  const std::string title = "cavsim sweep: " + html_escape(layout.name);
+  const std::string title = "cavsim sweep: " + xml_escape(layout.name);
   html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>" << title << "</title>\n"
        << "<style>body{font-family:sans-serif;margin:2em;max-width:1200px}table{border-collapse:collapse;margin:1em 0}"
        << "td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eee}.maps img{margin:4px;border:1px solid #ddd}</style></head><body>\n";
-  html << "<h1>" << title << "</h1>\n<p>Model: " << html_escape(summary.value("model", "")) << ", protocol: " << html_escape(summary.value("protocol", ""))
-       << ", source: " << html_escape(layout.source) << "</p>\n";
+  html << "<h1>" << title << "</h1>\n<p>Model: " << xml_escape(summary.value("model", "")) << ", protocol: " << xml_escape(summary.value("protocol", ""))
+       << ", source: " << xml_escape(layout.source) << "</p>\n";
   html << "<h2>Layout</h2>\n<table><tr><th>parameter</th><th>value</th></tr>\n";
-  const auto row = [&](const std::string& k, const std::string& v) { html << "<tr><td style=\"text-align:left\">" << html_escape(k) << "</td><td>" << html_escape(v) << "</td></tr>\n"; };
+  const auto row = [&](const std::string& k, const std::string& v) { html << "<tr><td style=\"text-align:left\">" << xml_escape(k) << "</td><td>" << xml_escape(v) << "</td></tr>\n"; };
   if (layout.body.shape == Body::Shape::box)
     row("body (box) size mm", number(layout.body.size_mm[0]) + " × " + number(layout.body.size_mm[1]) + " × " + number(layout.body.size_mm[2]));
   else
@@ -221,7 +210,7 @@ std::string sweep_index_html(const Layout& layout, const nlohmann::json& summary
   if (summary.contains("mesh")) row("mesh", summary["mesh"].dump());
   html << "</table>\n<h2>Protocol</h2>\n<table><tr><th>set</th><th>grid</th><th>nominal N</th><th>depth mm</th><th>mean N</th><th>min N</th><th>max N</th><th>points</th></tr>\n";
   for (const auto& level : summary["levels"])
-    html << "<tr><td>" << html_escape(level["set"].get<std::string>()) << "</td><td>" << html_escape(level["grid"].get<std::string>()) << "</td><td>"
+    html << "<tr><td>" << xml_escape(level["set"].get<std::string>()) << "</td><td>" << xml_escape(level["grid"].get<std::string>()) << "</td><td>"
          << number(level["nominal_force_N"].get<double>()) << "</td><td>" << number(level["depth_mm"].get<double>(), "%.4f") << "</td><td>"
          << number(level["mean_force_N"].get<double>(), "%.4g") << "</td><td>" << number(level["min_force_N"].get<double>(), "%.4g") << "</td><td>"
          << number(level["max_force_N"].get<double>(), "%.4g") << "</td><td>" << level["points"].get<int>() << "</td></tr>\n";
@@ -229,13 +218,13 @@ std::string sweep_index_html(const Layout& layout, const nlohmann::json& summary
   const auto cell = [&](const nlohmann::json& v) { return v.is_null() ? std::string("–") : number(v.get<double>(), "%.4g"); };
   for (const MapLayer& layer : layers) {
     const nlohmann::json& s = summary["maps"][layer.key];
-    html << "<tr><td style=\"text-align:left\">" << html_escape(layer.title) << "</td><td>" << html_escape(layer.unit) << "</td><td>" << cell(s["mean"]) << "</td><td>"
+    html << "<tr><td style=\"text-align:left\">" << xml_escape(layer.title) << "</td><td>" << xml_escape(layer.unit) << "</td><td>" << cell(s["mean"]) << "</td><td>"
          << cell(s["worst"]) << "</td><td>" << cell(s["best"]) << "</td><td>" << s["valid_points"].get<int>() << " / " << s["points"].get<size_t>() << "</td></tr>\n";
   }
   html << "</table>\n";
-  if (summary.contains("map_settings")) html << "<p>Map settings: " << html_escape(summary["map_settings"].dump()) << "</p>\n";
+  if (summary.contains("map_settings")) html << "<p>Map settings: " << xml_escape(summary["map_settings"].dump()) << "</p>\n";
   html << "<div class=\"maps\">\n";
-  for (const MapLayer& layer : layers) html << "<img src=\"" << html_escape(layer.file) << "\" alt=\"" << html_escape(layer.title) << "\">\n";
+  for (const MapLayer& layer : layers) html << "<img src=\"" << xml_escape(layer.file) << "\" alt=\"" << xml_escape(layer.title) << "\">\n";
   html << "</div>\n<p>Per-point data: <a href=\"points.csv\">points.csv</a>, summary: <a href=\"summary.json\">summary.json</a>.</p>\n</body></html>\n";
   return html.str();
 }

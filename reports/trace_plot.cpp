@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <sstream>
 
+#include "reports/output_files.hpp"
+
 namespace cavsim {
 
 std::string time_series_svg(const std::string& title, const std::string& unit, const std::vector<double>& t, const std::vector<Curve>& curves,
@@ -20,13 +22,13 @@ std::string time_series_svg(const std::string& title, const std::string& unit, c
   std::ostringstream svg;
   char num[64];
   svg << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"" << w << "\" height=\"" << h << "\" font-family=\"sans-serif\" font-size=\"11\">\n";
-  svg << "<text x=\"" << left << "\" y=\"18\" font-size=\"13\">" << title << "</text>\n";
+  svg << "<text x=\"" << left << "\" y=\"18\" font-size=\"13\">" << xml_escape(title) << "</text>\n";
   svg << "<rect x=\"" << left << "\" y=\"" << top << "\" width=\"" << plot_w << "\" height=\"" << plot_h << "\" fill=\"none\" stroke=\"#999\"/>\n";
   std::snprintf(num, sizeof num, "%.3g", hi);
   svg << "<text x=\"" << left - 4 << "\" y=\"" << top + 4 << "\" text-anchor=\"end\">" << num << "</text>\n";
   std::snprintf(num, sizeof num, "%.3g", lo);
   svg << "<text x=\"" << left - 4 << "\" y=\"" << top + plot_h << "\" text-anchor=\"end\">" << num << "</text>\n";
-  svg << "<text x=\"" << left - 4 << "\" y=\"" << top + plot_h / 2 << "\" text-anchor=\"end\">" << unit << "</text>\n";
+  svg << "<text x=\"" << left - 4 << "\" y=\"" << top + plot_h / 2 << "\" text-anchor=\"end\">" << xml_escape(unit) << "</text>\n";
   std::snprintf(num, sizeof num, "%.2f s", t0);
   svg << "<text x=\"" << left << "\" y=\"" << top + plot_h + 14 << "\">" << num << "</text>\n";
   std::snprintf(num, sizeof num, "%.2f s", t1);
@@ -41,7 +43,7 @@ std::string time_series_svg(const std::string& title, const std::string& unit, c
       std::snprintf(num, sizeof num, "%.1f,%.1f ", px(t[i]), py(curves[c].values[i]));
       svg << num;
     }
-    svg << "\"/>\n<text x=\"" << left + plot_w + 10 << "\" y=\"" << top + 12 + 14 * c << "\" fill=\"" << palette[c % 8] << "\">" << curves[c].name << "</text>\n";
+    svg << "\"/>\n<text x=\"" << left + plot_w + 10 << "\" y=\"" << top + 12 + 14 * c << "\" fill=\"" << palette[c % 8] << "\">" << xml_escape(curves[c].name) << "</text>\n";
   }
   svg << "</svg>\n";
   return svg.str();

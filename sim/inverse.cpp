@@ -117,6 +117,7 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
       const double m = misfit(s, weighted_best_force(s, v, w));
       if (m < best) best = m, best_i = i, best_j = j;
     }
+  if (best_i < 0) return finish(table.origin_mm, 0, Eigen::VectorXd::Zero(v.size()), v, w, 3);  // no finite misfit anywhere
   Vec2 at = table.point_mm(best_i, best_j);
   double force = weighted_best_force(table.at(best_i, best_j), v, w);
   // Levenberg–Marquardt on (x, y, F) with the C¹ interpolant; a step is taken only if it
@@ -160,7 +161,7 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
 ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double lo, double hi) {
   std::vector<double> position, force, relative;
   for (const ScoredPress& p : presses) {
-    if (p.true_force_N < lo || p.true_force_N >= hi) continue;
+    if (!(p.true_force_N > 0) || p.true_force_N < lo || p.true_force_N > hi) continue;
     position.push_back(std::hypot(p.estimated_at_mm[0] - p.true_at_mm[0], p.estimated_at_mm[1] - p.true_at_mm[1]));
     force.push_back(std::abs(p.estimated_force_N - p.true_force_N));
     relative.push_back(100 * force.back() / p.true_force_N);

@@ -51,7 +51,7 @@ struct ErrorSummary {
   double force_percent = 0;                          // mean of |ΔF|/F
   double force_mean_N = 0, force_std_N = 0;          // of |ΔF|
 };
-// Over the presses whose true force lies in [min_force_N, max_force_N); std with n − 1.
+// Over the presses whose true force (> 0) lies in [min_force_N, max_force_N]; std with n − 1.
 ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double min_force_N, double max_force_N);
 
 // Young's modulus that makes the linear model explain recorded presses at known points:

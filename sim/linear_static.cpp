@@ -103,7 +103,7 @@ ConstrainedSystem::Spectrum ConstrainedSystem::spectrum(int iterations) const {
   }
   x = start.normalized();
   for (int it = 0; it < iterations; ++it) x = solver_.solve(x).normalized();
-  s.lambda_min = x.dot(multiply(x));  // Rayleigh quotient: error quadratic in the vector's
+  s.lambda_min = x.dot(multiply(x));  // Rayleigh quotient: its error is quadratic in the vector's
   return s;
 }
 

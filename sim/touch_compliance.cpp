@@ -1,6 +1,5 @@
 #include "sim/touch_compliance.hpp"
 
-#include <Eigen/Cholesky>
 #include <algorithm>
 #include <chrono>
 

@@ -79,6 +79,8 @@ Trace parse_trace(const std::string& text, const std::string& path, const std::v
       return -1;
     };
     int k = -2;
+    if (std::find(header.begin(), header.begin() + c, h) != header.begin() + c)
+      throw InputError(path + ":" + std::to_string(header_line) + ": column \"" + h + "\" appears twice");
     if (h == "time_s") time_col = static_cast<int>(c);
     else if (h == "force_N") force_col = static_cast<int>(c);
     else if (h == "z_mm") z_col = static_cast<int>(c);
@@ -168,10 +170,13 @@ IngestResult ingest(const Trace& trace, const IngestSettings& s) {
   // Rest: every cavity quiet (|flow| below the threshold) for at least rest_min_s. The
   // offset of each cavity is the least-squares line through its rest samples.
   std::vector<char> quiet(n);
-  for (int i = 0; i < n; ++i) {
-    quiet[i] = 1;
-    for (int c = 0; c < cavities; ++c) quiet[i] = quiet[i] && std::abs(flow[c][i]) < s.contact_threshold_uL_per_s;
-  }
+  const auto mark_quiet = [&] {
+    for (int i = 0; i < n; ++i) {
+      quiet[i] = 1;
+      for (int c = 0; c < cavities; ++c) quiet[i] = quiet[i] && std::abs(flow[c][i]) < s.contact_threshold_uL_per_s;
+    }
+  };
+  mark_quiet();
   std::vector<char> rest(n, 0);
   for (int i = 0; i < n;) {
     int j = i;
@@ -199,6 +204,7 @@ IngestResult ingest(const Trace& trace, const IngestSettings& s) {
     result.drift_uL_per_s2.push_back(slope);
     for (int i = 0; i < n; ++i) flow[c][i] -= offset + slope * (trace.time_s[i] - t0);
   }
+  mark_quiet();  // on the corrected flow, as contact detection below
   // Presses: contact when any cavity passes the threshold; volume = −∫flow (trapezoid);
   // the release starts at the first strongly negative flow, and the press ends when the
   // cavities are quiet again; the volume is re-zeroed there.
@@ -231,6 +237,9 @@ IngestResult ingest(const Trace& trace, const IngestSettings& s) {
       for (int c = 0; c < cavities; ++c) volume[c] -= 0.5 * dt * (flow[c][k] + flow[c][k + 1]);
       if (quiet[k + 1]) at_quiet = volume, quiet_k = k + 1;
     }
+    // No quiet sample before the release (a press released without a hold): read the
+    // volumes where the release starts.
+    if (quiet_k == std::max(i - 1, 0)) at_quiet = volume, quiet_k = k;
     press.hold_s = trace.time_s[quiet_k];
     press.volume_change_uL = at_quiet;
     int end = release < 0 ? n - 1 : release + 1;
@@ -283,11 +292,12 @@ Trace record_flows(const std::vector<std::vector<double>>& volume, double dt, co
     }
     // The microcontroller's moving mean over the last mean_filter frames.
     std::vector<double>& out = trace.flow_uL_per_s[c];
+    const int window = std::max(1, m.mean_filter);
     double sum = 0;
     for (size_t i = 0; i < raw.size(); ++i) {
       sum += raw[i];
-      if (static_cast<int>(i) >= m.mean_filter) sum -= raw[i - m.mean_filter];
-      out.push_back(sum / std::min<int>(i + 1, m.mean_filter));
+      if (static_cast<int>(i) >= window) sum -= raw[i - window];
+      out.push_back(sum / std::min<int>(i + 1, window));
     }
   }
   return trace;
@@ -321,10 +331,13 @@ std::vector<RecordedPress> parse_recorded_presses(const std::string& text, const
       if (h == "dV_" + cavities[c] + "_std_uL") role[k] = 10 + n_cav + c;
     }
     if (role[k] < 0) throw InputError(at_header + "unknown column \"" + h + "\" (cavities are named by the layout)");
+    if (std::find(role.begin(), role.begin() + k, role[k]) != role.begin() + k) throw InputError(at_header + "column \"" + h + "\" appears twice");
   }
   for (int required : {0, 1, 2})
     if (std::find(role.begin(), role.end(), required) == role.end())
       throw InputError(at_header + "missing column " + std::string(required == 0 ? "x_mm" : required == 1 ? "y_mm" : "force_N"));
+  if (std::none_of(role.begin(), role.end(), [&](int r) { return r >= 10 && r < 10 + n_cav; }))
+    throw InputError(at_header + "no dV_<cavity>_uL column: nothing to calibrate against");
   std::vector<RecordedPress> presses;
   while (std::getline(in, line)) {
     ++line_number;

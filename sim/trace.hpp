@@ -65,7 +65,7 @@ IngestResult ingest(const Trace& trace, const IngestSettings& settings);
 struct FlowSensorModel {
   double full_scale_uL_per_s = 1666.7;  // 0.1 L/min (data sheet)
   double accuracy_fs = 0.05;            // ±5 % FS, non-linear: bowed, larger for negative flow
-  double repeatability_fs = 0.01;       // ±1 % FS (3σ) of a reading's gain, per press
+  double repeatability_fs = 0.01;       // ±1 % FS (3σ) of a reading's gain, drawn per cavity and trace
   double white_noise_uL_per_s = 0.5;    // ASSUMPTION: sample noise well under the 5 µL/s threshold
   double drift_max_uL_per_s = 2.5;      // paper Sec. III-E: offset drift up to 2.5 µL/s
   // Thermal response: lag_stages identical first-order stages. Six stages of 5.17 ms fit the
@@ -89,7 +89,8 @@ Trace record_flows(const std::vector<std::vector<double>>& volume_uL, double dt_
 // x_mm, y_mm, force_N, optional force_std_N, and per measured cavity dV_<cavity>_uL with an
 // optional dV_<cavity>_std_uL. Cavities without a column were not measured.
 struct RecordedPress {
-  double x_mm = 0, y_mm = 0, force_N = 0, force_std_N = 0;
+  double x_mm = 0, y_mm = 0, force_N = 0;
+  double force_std_N = 0;  // read for the record; the fits weight the volumes only
   std::vector<double> volume_uL, volume_std_uL;  // per layout cavity; NaN where not measured
 };
 // Throws InputError "<path>:<line>: <reason>" for unknown cavities or columns, missing

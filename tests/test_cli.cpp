@@ -155,6 +155,12 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"trace " + write_layout("bad-trace.csv", "time_s,flow_a_uL_per_s\n0,1\n0,2\n") + " --layout " + good, "bad-trace.csv:3: time_s 0 does not increase"},
       {"bench " + good + " --at 30,10 --levels 1 --out " + scratch_dir() + "/never.csv", "off the touch surface"},
       {"bench " + good + " --at 10,10 --levels 1,-1 --out " + scratch_dir() + "/never.csv", "--levels"},
+      {"invert " + good + " --volumes a=1e200", "|value| <= 1e6"},
+      {"invert " + good + " --volumes a=0", "noise floor"},
+      {"invert " + good + " --volumes a=-1 --method model --at 10,10", "--method opti"},
+      {"bench " + good + " --at 10,10 --levels 1 --step 0 --out " + scratch_dir() + "/never.csv", "--step"},
+      {"evaluate " + good + " --truth-scale 0.1 --out " + scratch_dir() + "/no-sweep", "--truth-scale"},
+      {"calibrate " + good + " --presses " + write_layout("no-dv.csv", "x_mm,y_mm,force_N\n10,10,1\n"), "no dV_<cavity>_uL column"},
       {"frobnicate", ""},
   };
   std::filesystem::remove_all(scratch_dir() + "/no-sweep");
@@ -252,7 +258,7 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   // The indent mesh follows the rim, the response table's does not: a few per cent apart.
   CHECK(j["force_N"].get<double>() == Approx(0.4).epsilon(0.05));
   CHECK(j["predicted_uL"]["a"].get<double>() == Approx(dv).epsilon(1e-6));
-  CHECK(j["consistent"] == true);
+  CHECK(j["consistent"].is_null());  // one cavity, one unknown: an exact fit, nothing to judge
   // Missing cavities are an error for a layout with more than the one given.
   const std::string two = write_layout("two.toml", kSmallLayout + "[[cavity]]\nname = \"b\"\nshape = \"sphere\"\ncenter_mm = [5, 5, 4]\nradius_mm = 1\n");
   const Run missing = run_cavsim("invert " + two + " --volumes a=-1");
@@ -312,4 +318,34 @@ TEST_CASE("cavsim bench writes a trace that cavsim trace turns back into the pre
   const Run bare = run_cavsim("trace " + file + " --json");
   REQUIRE(bare.status == 0);
   CHECK(nlohmann::json::parse(bare.out)["cavities"][0] == "a");
+}
+
+TEST_CASE("cavsim calibrate recovers the modulus of recorded presses", "[cli]") {
+  const std::string truth = write_layout("small.toml", kSmallLayout);
+  // The same layout with a wrong modulus (1.0 instead of 0.5 MPa) is to be calibrated.
+  const std::string guess = write_layout("stiff.toml", std::string(kSmallLayout).replace(kSmallLayout.find("youngs_modulus_MPa = 0.5"), 24, "youngs_modulus_MPa = 1.0"));
+  std::ostringstream presses;
+  presses.precision(17);
+  presses << "# made by cavsim indent on small.toml\nx_mm,y_mm,force_N,dV_a_uL\n";
+  for (const char* at : {"10,10", "8,11"}) {
+    const Run indent = run_cavsim(std::string("indent ") + truth + " --at " + at + " --force 0.5 --json");
+    REQUIRE(indent.status == 0);
+    const auto j = nlohmann::json::parse(indent.out);
+    presses << j["x_mm"].get<double>() << ',' << j["y_mm"].get<double>() << ',' << j["force_N"].get<double>() << ',' << j["volume_change_uL"]["a"].get<double>() << '\n';
+  }
+  const std::string file = write_layout("presses.csv", presses.str());
+  const Run run = run_cavsim("calibrate " + guess + " --presses " + file + " --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  // The presses come from rim-conforming meshes, the calibration's table from a plain one.
+  CHECK(j["youngs_modulus_MPa"].get<double>() == Approx(0.5).epsilon(0.05));
+  CHECK(j["readings"] == 2);
+  const Run with_nu = run_cavsim("calibrate " + guess + " --presses " + file + " --fit-nu --json");
+  REQUIRE(with_nu.status == 0);
+  const auto n = nlohmann::json::parse(with_nu.out);
+  CHECK(n["poisson_ratio"].get<double>() >= 0.40);
+  CHECK(n["poisson_ratio"].get<double>() <= 0.4995);
+  CHECK(n["nu_profile"].size() == 12);
+  CHECK(n["chi2"].get<double>() <= j["chi2"].get<double>() * (1 + 1e-9));  // ν free: never a worse fit than at the layout's ν... within the search
 }

@@ -119,9 +119,11 @@ TEST_CASE("recorded presses: the shipped Table I file parses; bad files name lin
   };
   CHECK(error("x_mm,y_mm,force_N,dV_b_uL\n").find("p.csv:1: unknown column \"dV_b_uL\"") != std::string::npos);
   CHECK(error("x_mm,force_N\n").find("missing column y_mm") != std::string::npos);
-  CHECK(error("x_mm,y_mm,force_N\n1,2,x\n").find("p.csv:2: force_N: not a finite number") != std::string::npos);
-  CHECK(error("x_mm,y_mm,force_N\n1,2,-1\n").find("p.csv:2: force_N must be > 0") != std::string::npos);
-  CHECK(error("x_mm,y_mm,force_N\n").find("no presses") != std::string::npos);
+  CHECK(error("x_mm,y_mm,force_N\n1,2,1\n").find("p.csv:1: no dV_<cavity>_uL column") != std::string::npos);
+  CHECK(error("x_mm,y_mm,force_N,dV_a_uL,dV_a_uL\n").find("appears twice") != std::string::npos);
+  CHECK(error("x_mm,y_mm,force_N,dV_a_uL\n1,2,x,-1\n").find("p.csv:2: force_N: not a finite number") != std::string::npos);
+  CHECK(error("x_mm,y_mm,force_N,dV_a_uL\n1,2,-1,-1\n").find("p.csv:2: force_N must be > 0") != std::string::npos);
+  CHECK(error("x_mm,y_mm,force_N,dV_a_uL\n").find("no presses") != std::string::npos);
 }
 
 TEST_CASE("sensor model: its amplitude response follows the paper's Table II") {
