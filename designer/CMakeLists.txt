@@ -1,4 +1,4 @@
-add_library(cavsim_designer commands.cpp response_cache.cpp evaluate.cpp traces.cpp)
+add_library(cavsim_designer commands.cpp response_cache.cpp evaluate.cpp traces.cpp explore.cpp)
 add_library(cavsim::designer ALIAS cavsim_designer)
 target_include_directories(cavsim_designer PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(cavsim_designer PUBLIC cavsim::reports)

@@ -1,11 +1,13 @@
 // The `cavsim` command: parses the command line, runs one subcommand, prints its result.
 // Exit status: 0 success, 2 bad input, 1 numerical failure.
 #include <CLI/CLI.hpp>
+#include <cstdio>
 #include <iostream>
 #include <sstream>
 
 #include "designer/commands.hpp"
 #include "designer/evaluate.hpp"
+#include "designer/explore.hpp"
 #include "designer/traces.hpp"
 #include "layouts/errors.hpp"
 #include "reports/output_files.hpp"
@@ -143,7 +145,16 @@ int main(int argc, char** argv) {
   validate_cmd->add_option("--out", validate.out_dir, "output directory")->required();
   add_mesh_options(validate_cmd, validate.mesh);
 
-  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd, trace_cmd, bench_cmd, calibrate_cmd, validate_cmd}) {
+  cavsim::ExploreCommand explore;
+  std::string shard_text;
+  CLI::App* explore_cmd = app.add_subcommand("explore", "sweep every design of a design space and rank them (linear fast path)");
+  explore_cmd->add_option("space", explore.space_path, "design-space TOML file (see layouts/spaces/)")->required();
+  explore_cmd->add_option("--out", explore.out_dir, "output directory")->required();
+  explore_cmd->add_option("--budget", explore.budget, "only the first N designs of the sample");
+  explore_cmd->add_option("--shard", shard_text, "K/N: take the designs whose index is K modulo N");
+  explore_cmd->add_flag("--resume", explore.resume, "keep the result files of finished designs");
+
+  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd, trace_cmd, bench_cmd, calibrate_cmd, validate_cmd, explore_cmd}) {
     sub->add_flag("--json", json, "print one JSON object on stdout and nothing else");
     sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
   }
@@ -172,6 +183,15 @@ int main(int argc, char** argv) {
     }
     if (*trace_cmd) result = cavsim::run_trace(trace);
     if (*calibrate_cmd) result = cavsim::run_calibrate(calibrate);
+    if (*explore_cmd) {
+      if (!shard_text.empty()) {
+        char slash = 0, extra = 0;
+        if (std::sscanf(shard_text.c_str(), "%d%c%d%c", &explore.shard, &slash, &explore.shards, &extra) != 3 || slash != '/')
+          throw InputError("--shard: expected K/N, got \"" + shard_text + "\"");
+      }
+      explore.progress = !json;
+      result = cavsim::run_explore(explore);
+    }
     if (*validate_cmd) result = cavsim::run_validate(validate);
     if (*bench_cmd) {
       bench.at_mm = parse_point(bench_at, "--at");

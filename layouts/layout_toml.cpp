@@ -2,13 +2,16 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <fstream>
+#include <random>
 #include <initializer_list>
 #include <limits>
 #include <sstream>
 #include <string_view>
 #include <vector>
 
+#include "layouts/design_space.hpp"
 #include "layouts/geometry2d.hpp"
 #include "layouts/layouts.hpp"
 #include "layouts/messages.hpp"
@@ -284,6 +287,158 @@ Layout load_layout(const std::string& path) {
   std::ostringstream text;
   text << file.rdbuf();
   return parse_layout(text.str(), path);
+}
+
+namespace {
+std::string read_file_text(const std::string& path) {
+  std::ifstream file(path, std::ios::binary);
+  if (!file) throw InputError(path + ": cannot open file");
+  std::ostringstream text;
+  text << file.rdbuf();
+  return text.str();
+}
+}  // namespace
+
+DesignSpace load_design_space(const std::string& path) {
+  const std::string text = read_file_text(path);
+  toml::table root;
+  try {
+    root = toml::parse(text, path);
+  } catch (const toml::parse_error& error) {
+    throw InputError(path + ": line " + std::to_string(error.source().begin.line) + ": " + std::string(error.description()));
+  }
+  const Section top{root, "", path};
+  top.allow_only({"name", "base", "parameter", "sampling", "sweep", "objective"});
+  DesignSpace space;
+  space.source = path;
+  space.name = top["name"].string();
+  space.base_path = (std::filesystem::path(path).parent_path() / top["base"].string()).lexically_normal().string();
+  const toml::array& parameters = top["parameter"].array("an array of [[parameter]] tables");
+  for (std::size_t i = 0; i < parameters.size(); ++i) {
+    const Section p = top["parameter"].element(i, parameters).table();
+    p.allow_only({"key", "values", "range", "steps"});
+    DesignParameter parameter;
+    parameter.key = p["key"].string();
+    if (parameter.key.rfind("generator.", 0) != 0 && parameter.key.rfind("material.", 0) != 0)
+      p["key"].fail("must name a generator or material key, e.g. \"generator.cavity_radius_mm\"");
+    if (p["values"].present() == p["range"].present()) p["key"].fail("give exactly one of values = [...] and range = [low, high]");
+    if (p["values"].present()) {
+      const toml::array& values = p["values"].array("an array of numbers");
+      for (std::size_t k = 0; k < values.size(); ++k) parameter.values.push_back(p["values"].element(k, values).number());
+      if (parameter.values.empty()) p["values"].fail("needs at least one value");
+      parameter.low = *std::min_element(parameter.values.begin(), parameter.values.end());
+      parameter.high = *std::max_element(parameter.values.begin(), parameter.values.end());
+    } else {
+      const auto range = p["range"].numbers<2>();
+      if (!(range[0] < range[1])) p["range"].fail("expected [low, high] with low < high");
+      parameter.low = range[0];
+      parameter.high = range[1];
+      const int steps = p["steps"].integer_or(3);
+      if (steps < 2) p["steps"].fail("expected an integer >= 2");
+      for (int k = 0; k < steps; ++k) parameter.values.push_back(range[0] + (range[1] - range[0]) * k / (steps - 1));
+    }
+    space.parameters.push_back(parameter);
+  }
+  if (space.parameters.empty()) top["parameter"].fail("needs at least one [[parameter]]");
+  if (top["sampling"].present()) {
+    const Section sampling = top["sampling"].table();
+    sampling.allow_only({"method", "count", "seed"});
+    space.sampling = sampling["method"].choice_or({"grid", "lhs", "list"}, "grid");
+    space.count = sampling["count"].integer_or(0);
+    space.seed = static_cast<unsigned>(sampling["seed"].integer_or(1));
+    if (space.sampling == "lhs" && space.count < 1) sampling["count"].fail("lhs needs count >= 1");
+    if (space.sampling == "list")
+      for (const DesignParameter& p : space.parameters)
+        if (p.values.size() != space.parameters.front().values.size())
+          sampling["method"].fail("list needs the same number of values for every parameter");
+  }
+  if (top["sweep"].present()) {
+    const Section sweep = top["sweep"].table();
+    sweep.allow_only({"grid", "levels_N", "map_grid"});
+    space.sweep_grid = sweep["grid"].string_or(space.sweep_grid);
+    space.map_grid = sweep["map_grid"].string_or(space.map_grid);
+    if (sweep["levels_N"].present()) {
+      space.levels_N.clear();
+      const toml::array& levels = sweep["levels_N"].array("an array of forces in N");
+      for (std::size_t k = 0; k < levels.size(); ++k) space.levels_N.push_back(sweep["levels_N"].element(k, levels).number());
+    }
+  }
+  const toml::array& objectives = top["objective"].array("an array of [[objective]] tables");
+  for (std::size_t i = 0; i < objectives.size(); ++i) {
+    const Section o = top["objective"].element(i, objectives).table();
+    o.allow_only({"metric", "direction"});
+    space.objectives.push_back({o["metric"].string(), o["direction"].choice({"minimize", "maximize"}) == "minimize"});
+  }
+  if (space.objectives.empty()) top["objective"].fail("needs at least one [[objective]]");
+  // The base must load, and every parameter must name a key the base can take.
+  design_layout(space, [&] {
+    std::vector<double> first;
+    for (const DesignParameter& p : space.parameters) first.push_back(p.values.front());
+    return first;
+  }());
+  return space;
+}
+
+std::vector<std::vector<double>> sample_designs(const DesignSpace& space) {
+  const size_t n = space.parameters.size();
+  std::vector<std::vector<double>> designs;
+  if (space.sampling == "list") {
+    for (size_t k = 0; k < space.parameters.front().values.size(); ++k) {
+      std::vector<double> d;
+      for (const DesignParameter& p : space.parameters) d.push_back(p.values[k]);
+      designs.push_back(d);
+    }
+  } else if (space.sampling == "lhs") {
+    // Latin hypercube: every parameter's range cut into `count` strata, one draw in each,
+    // strata shuffled independently per parameter; one seed for all.
+    std::mt19937 random(space.seed);
+    std::uniform_real_distribution<double> unit(0, 1);
+    std::vector<std::vector<double>> columns(n);
+    for (size_t j = 0; j < n; ++j) {
+      std::vector<int> strata(space.count);
+      for (int k = 0; k < space.count; ++k) strata[k] = k;
+      std::shuffle(strata.begin(), strata.end(), random);
+      for (int k = 0; k < space.count; ++k)
+        columns[j].push_back(space.parameters[j].low + (space.parameters[j].high - space.parameters[j].low) * (strata[k] + unit(random)) / space.count);
+    }
+    for (int k = 0; k < space.count; ++k) {
+      std::vector<double> d;
+      for (size_t j = 0; j < n; ++j) d.push_back(columns[j][k]);
+      designs.push_back(d);
+    }
+  } else {
+    std::vector<size_t> index(n, 0);
+    while (true) {
+      std::vector<double> d;
+      for (size_t j = 0; j < n; ++j) d.push_back(space.parameters[j].values[index[j]]);
+      designs.push_back(d);
+      size_t j = 0;
+      while (j < n && ++index[j] == space.parameters[j].values.size()) index[j++] = 0;
+      if (j == n) break;
+    }
+  }
+  return designs;
+}
+
+Layout design_layout(const DesignSpace& space, const std::vector<double>& values) {
+  toml::table base;
+  try {
+    base = toml::parse(read_file_text(space.base_path), space.base_path);
+  } catch (const toml::parse_error& error) {
+    throw InputError(space.base_path + ": line " + std::to_string(error.source().begin.line) + ": " + std::string(error.description()));
+  }
+  std::ostringstream label;
+  for (size_t j = 0; j < space.parameters.size(); ++j) {
+    const std::string& key = space.parameters[j].key;
+    const size_t dot = key.find('.');
+    toml::table* section = base[key.substr(0, dot)].as_table();
+    if (!section) throw InputError(space.source + ": parameter " + key + ": the base layout " + space.base_path + " has no [" + key.substr(0, dot) + "] table");
+    section->insert_or_assign(key.substr(dot + 1), values[j]);
+    label << (j ? ", " : "") << key << " = " << values[j];
+  }
+  std::ostringstream text;
+  text << base;
+  return parse_layout(text.str(), space.base_path + " (" + label.str() + ")");
 }
 
 }  // namespace cavsim

@@ -161,6 +161,9 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"bench " + good + " --at 10,10 --levels 1 --step 0 --out " + scratch_dir() + "/never.csv", "--step"},
       {"evaluate " + good + " --truth-scale 0.1 --out " + scratch_dir() + "/no-sweep", "--truth-scale"},
       {"calibrate " + good + " --presses " + write_layout("no-dv.csv", "x_mm,y_mm,force_N\n10,10,1\n"), "no dV_<cavity>_uL column"},
+      {"explore " + write_layout("bad-space.toml", "name = \"s\"\nbase = \"small.toml\"\ncolour = 1\n") + " --out " + scratch_dir() + "/no-sweep", "bad-space.toml: colour: unknown key"},
+      {"explore " + write_layout("bad-key.toml", "name = \"s\"\nbase = \"small.toml\"\n[[parameter]]\nkey = \"mesh.size_mm\"\nvalues = [1]\n[[objective]]\nmetric = \"x\"\ndirection = \"minimize\"\n") + " --out " + scratch_dir() + "/no-sweep", "parameter[0].key: must name a generator or material key"},
+      {"explore " + write_layout("bad-metric.toml", "name = \"s\"\nbase = \"small.toml\"\n[[parameter]]\nkey = \"material.poisson_ratio\"\nvalues = [0.45]\n[[objective]]\nmetric = \"beauty.mean\"\ndirection = \"maximize\"\n") + " --out " + scratch_dir() + "/no-sweep", "objective metric \"beauty.mean\""},
       {"frobnicate", ""},
   };
   std::filesystem::remove_all(scratch_dir() + "/no-sweep");
@@ -348,4 +351,57 @@ TEST_CASE("cavsim calibrate recovers the modulus of recorded presses", "[cli]") 
   CHECK(n["poisson_ratio"].get<double>() <= 0.4995);
   CHECK(n["nu_profile"].size() == 12);
   CHECK(n["chi2"].get<double>() <= j["chi2"].get<double>() * (1 + 1e-9));  // ν free: never a worse fit than at the layout's ν... within the search
+}
+
+TEST_CASE("cavsim explore scores a design space, records infeasible designs, resumes and shards", "[cli]") {
+  write_layout("small.toml", kSmallLayout);
+  const std::string space = write_layout("space.toml", R"(name = "small-material"
+base = "small.toml"
+[[parameter]]
+key = "material.youngs_modulus_MPa"
+values = [0.5, 1.0]
+[[parameter]]
+key = "material.poisson_ratio"
+values = [0.45, 0.5]
+[sweep]
+grid = "3x3"
+levels_N = [0.5]
+map_grid = "5x5"
+[[objective]]
+metric = "sensitivity_total_uL_per_N.mean"
+direction = "maximize"
+[[objective]]
+metric = "min_detectable_force_N.worst"
+direction = "minimize"
+)");
+  const std::string dir = scratch_dir() + "/explore";
+  std::filesystem::remove_all(dir);
+  const Run run = run_cavsim("explore " + space + " --out " + dir + " --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  CHECK(j["designs"] == 4);
+  CHECK(j["ok"] == 2);
+  CHECK(j["infeasible"] == 2);  // ν = 0.5 breaks the layout rules: recorded, not fatal
+  const auto design = [&](int k) {
+    std::ifstream in(dir + "/designs/design-" + std::to_string(k) + ".json");
+    return nlohmann::json::parse(in);
+  };
+  CHECK(design(2)["reason"].get<std::string>().find("poisson_ratio") != std::string::npos);
+  // Linear elasticity: doubling E halves every sensitivity and doubles the detection limit.
+  const auto soft = design(0)["metrics"], stiff = design(1)["metrics"];
+  CHECK(stiff["sensitivity_total_uL_per_N.mean"].get<double>() == Approx(0.5 * soft["sensitivity_total_uL_per_N.mean"].get<double>()).epsilon(1e-9));
+  CHECK(stiff["min_detectable_force_N.worst"].get<double>() == Approx(2 * soft["min_detectable_force_N.worst"].get<double>()).epsilon(1e-9));
+  CHECK(j["pareto"] == nlohmann::json::array({0}));  // the softer material is better on both
+  // Resume keeps finished designs; shards split the designs without overlap.
+  const auto first_seconds = design(0)["seconds"];
+  const Run again = run_cavsim("explore " + space + " --out " + dir + " --resume --json");
+  REQUIRE(again.status == 0);
+  CHECK(design(0)["seconds"] == first_seconds);  // not recomputed
+  CHECK(nlohmann::json::parse(again.out)["pareto"] == j["pareto"]);
+  const Run shard0 = run_cavsim("explore " + space + " --out " + dir + " --resume --shard 0/2 --json");
+  const Run shard1 = run_cavsim("explore " + space + " --out " + dir + " --resume --shard 1/2 --json");
+  REQUIRE(shard0.status == 0);
+  REQUIRE(shard1.status == 0);
+  CHECK(nlohmann::json::parse(shard0.out)["designs"].get<int>() + nlohmann::json::parse(shard1.out)["designs"].get<int>() == 4);
 }
