@@ -207,14 +207,43 @@ nlohmann::json run_explore(const ExploreCommand& command) {
   out["shard"] = std::to_string(command.shard) + "/" + std::to_string(command.shards);
   out["out_dir"] = dir;
   out["seconds"] = {{"total", since(start)}, {"per_design", results.empty() ? 0.0 : since(start) / results.size()}};
+  // The first two objectives as a scatter, the Pareto designs filled.
+  std::ostringstream scatter;
+  if (space.objectives.size() >= 2 && !ok.empty()) {
+    const Objective &ox = space.objectives[0], &oy = space.objectives[1];
+    double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
+    const auto value = [](const nlohmann::json& r, const Objective& o) { return r["metrics"][o.metric].is_number() ? r["metrics"][o.metric].get<double>() : 0.0; };
+    for (const nlohmann::json* r : ok) {
+      x0 = std::min(x0, value(*r, ox)), x1 = std::max(x1, value(*r, ox));
+      y0 = std::min(y0, value(*r, oy)), y1 = std::max(y1, value(*r, oy));
+    }
+    if (!(x1 > x0)) x1 = x0 + 1;
+    if (!(y1 > y0)) y1 = y0 + 1;
+    const auto px = [&](double x) { return 60 + (x - x0) / (x1 - x0) * 380; };
+    const auto py = [&](double y) { return 250 - (y - y0) / (y1 - y0) * 220; };
+    scatter << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"480\" height=\"300\" font-family=\"sans-serif\" font-size=\"11\">\n"
+            << "<rect x=\"60\" y=\"30\" width=\"380\" height=\"220\" fill=\"none\" stroke=\"#999\"/>\n"
+            << "<text x=\"250\" y=\"285\" text-anchor=\"middle\">" << xml_escape(ox.metric) << " (" << (ox.minimize ? "min" : "max") << ")</text>\n"
+            << "<text x=\"12\" y=\"140\" transform=\"rotate(-90 12 140)\" text-anchor=\"middle\">" << xml_escape(oy.metric) << " (" << (oy.minimize ? "min" : "max")
+            << ")</text>\n";
+    for (const nlohmann::json* r : ok) {
+      const int index = (*r)["index"].get<int>();
+      const bool front_member = std::find(pareto.begin(), pareto.end(), index) != pareto.end();
+      scatter << "<circle cx=\"" << px(value(*r, ox)) << "\" cy=\"" << py(value(*r, oy)) << "\" r=\"4\" fill=\"" << (front_member ? "#d62728" : "none")
+              << "\" stroke=\"#d62728\"><title>design " << index << "</title></circle>\n";
+    }
+    scatter << "</svg>\n";
+  }
   std::ostringstream html;
   html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim explore: " << xml_escape(space.name)
        << "</title></head><body style=\"font-family:sans-serif\"><h1>cavsim explore: " << xml_escape(space.name) << "</h1><p>" << results.size() << " designs: "
        << counts[0] << " ok, " << counts[1] << " infeasible, " << counts[2] << " failed. Pareto front: " << pareto.size()
-       << " designs.</p><pre>" << xml_escape(front.str()) << "</pre><p><a href=\"designs.csv\">designs.csv</a>, <a href=\"pareto.csv\">pareto.csv</a></p></body></html>\n";
+       << " designs (filled).</p>" << (scatter.str().empty() ? "" : "<img src=\"pareto" + std::string(command.shards > 1 ? "-shard" + std::to_string(command.shard) : "") + ".svg\">")
+       << "<pre>" << xml_escape(front.str()) << "</pre><p><a href=\"designs.csv\">designs.csv</a>, <a href=\"pareto.csv\">pareto.csv</a></p></body></html>\n";
   const std::string suffix = command.shards > 1 ? "-shard" + std::to_string(command.shard) : "";
   write_file_atomically(dir + "/designs" + suffix + ".csv", table.str());
   write_file_atomically(dir + "/pareto" + suffix + ".csv", front.str());
+  if (!scatter.str().empty()) write_file_atomically(dir + "/pareto" + suffix + ".svg", scatter.str());
   write_file_atomically(dir + "/index" + suffix + ".html", html.str());
   write_file_atomically(dir + "/summary" + suffix + ".json", json_text(out));
   return out;

@@ -393,6 +393,7 @@ direction = "minimize"
   CHECK(stiff["sensitivity_total_uL_per_N.mean"].get<double>() == Approx(0.5 * soft["sensitivity_total_uL_per_N.mean"].get<double>()).epsilon(1e-9));
   CHECK(stiff["min_detectable_force_N.worst"].get<double>() == Approx(2 * soft["min_detectable_force_N.worst"].get<double>()).epsilon(1e-9));
   CHECK(j["pareto"] == nlohmann::json::array({0}));  // the softer material is better on both
+  CHECK(std::filesystem::exists(dir + "/pareto.svg"));
   // Resume keeps finished designs; shards split the designs without overlap.
   const auto first_seconds = design(0)["seconds"];
   const Run again = run_cavsim("explore " + space + " --out " + dir + " --resume --json");
