@@ -41,15 +41,6 @@ nlohmann::json mesh_summary(const MeshResult& meshed) {
           {"cache", {{"hit", meshed.from_cache}, {"key", meshed.cache_key}}}};
 }
 
-// "NxM" with 1 <= N, M <= 1000.
-std::pair<int, int> parse_grid(const std::string& text, const std::string& key) {
-  int nx = 0, ny = 0;
-  char x = 0, extra = 0;
-  if (std::sscanf(text.c_str(), "%d%c%d%c", &nx, &x, &ny, &extra) != 3 || (x != 'x' && x != 'X') || nx < 1 || ny < 1 || nx > 1000 || ny > 1000)
-    throw InputError(key + ": expected NxM with 1 <= N, M <= 1000, got \"" + text + "\"");
-  return {nx, ny};
-}
-
 // "NAME=UL,..." -> one finite value per cavity of the layout, in layout order.
 Eigen::VectorXd parse_volumes(const Layout& layout, const std::string& text) {
   const int n = static_cast<int>(layout.cavities.size());
@@ -78,6 +69,14 @@ Eigen::VectorXd parse_volumes(const Layout& layout, const std::string& text) {
 }
 
 }  // namespace
+
+std::pair<int, int> parse_grid(const std::string& text, const std::string& key) {
+  int nx = 0, ny = 0;
+  char x = 0, extra = 0;
+  if (std::sscanf(text.c_str(), "%d%c%d%c", &nx, &x, &ny, &extra) != 3 || (x != 'x' && x != 'X') || nx < 1 || ny < 1 || nx > 1000 || ny > 1000)
+    throw InputError(key + ": expected NxM with 1 <= N, M <= 1000, got \"" + text + "\"");
+  return {nx, ny};
+}
 
 void reexec_for_speed_and_reproducibility(char** argv) {
   if (std::getenv("CAVSIM_REEXECUTED")) return;  // at most once, whatever the sandbox reports

@@ -24,6 +24,9 @@ struct MeshOverrides {
 //   entities in pointer order, so only then are two runs' meshes byte-identical.
 void reexec_for_speed_and_reproducibility(char** argv);
 
+// "NxM" -> (N, M) with 1 <= N, M <= 1000; InputError naming `key` otherwise.
+std::pair<int, int> parse_grid(const std::string& text, const std::string& key);
+
 // Loads a layout file and applies the command-line mesh overrides (InputError on bad values).
 Layout load_layout_with(const std::string& path, const MeshOverrides& overrides);
 

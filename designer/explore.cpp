@@ -8,6 +8,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "designer/commands.hpp"
 #include "layouts/design_space.hpp"
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
@@ -23,15 +24,6 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
-
-// "NxM" -> (N, M), InputError naming the space key otherwise.
-std::pair<int, int> grid_of(const std::string& text, const std::string& key) {
-  int nx = 0, ny = 0;
-  char x = 0, extra = 0;
-  if (std::sscanf(text.c_str(), "%d%c%d%c", &nx, &x, &ny, &extra) != 3 || x != 'x' || nx < 1 || ny < 1 || nx > 200 || ny > 200)
-    throw InputError(key + ": expected NxM with 1 <= N, M <= 200, got \"" + text + "\"");
-  return {nx, ny};
-}
 
 // The scores of one swept design: every map statistic as "<map>.<mean|worst>", plus the
 // dead-zone fraction and the total cavity volume.
@@ -68,9 +60,9 @@ nlohmann::json run_explore(const ExploreCommand& command) {
   if (command.out_dir.empty()) throw InputError("--out: a directory for the exploration is required");
   if (command.shards < 1 || command.shard < 0 || command.shard >= command.shards) throw InputError("--shard: expected K/N with 0 <= K < N");
   if (command.budget < 0) throw InputError("--budget: must be >= 0");
-  const auto [gx, gy] = grid_of(space.sweep_grid, space.source + ": sweep.grid");
+  const auto [gx, gy] = parse_grid(space.sweep_grid, space.source + ": sweep.grid");
   SweepSettings settings;
-  std::tie(settings.map_nx, settings.map_ny) = grid_of(space.map_grid, space.source + ": sweep.map_grid");
+  std::tie(settings.map_nx, settings.map_ny) = parse_grid(space.map_grid, space.source + ": sweep.map_grid");
   const SweepProtocol protocol{"grid " + space.sweep_grid, {{"grid", gx, gy, space.levels_N}}};
   validate_sweep(protocol, settings);
 
