@@ -35,6 +35,24 @@ double metadata_number(const std::map<std::string, std::string>& meta, const std
   return v;
 }
 
+// Skips blank and `#` lines and returns the header row's cells (empty when the text ends
+// first), leaving line_number at the header. With `metadata`, the `#` lines must read
+// "# key: value" and are collected; without, they are free comments.
+std::vector<std::string> read_header(std::istream& in, const std::string& path, int& line_number, std::map<std::string, std::string>* metadata) {
+  std::string line;
+  while (std::getline(in, line)) {
+    ++line_number;
+    const std::string t = trim(line);
+    if (t.empty()) continue;
+    if (t[0] != '#') return split(t);
+    if (!metadata) continue;
+    const size_t colon = t.find(':');
+    if (colon == std::string::npos) throw InputError(path + ":" + std::to_string(line_number) + ": metadata lines read \"# key: value\"");
+    (*metadata)[trim(t.substr(1, colon - 1))] = trim(t.substr(colon + 1));
+  }
+  return {};
+}
+
 }  // namespace
 
 Trace parse_trace(const std::string& text, const std::string& path, const std::vector<std::string>& cavities, double max_gap_s) {
@@ -43,21 +61,7 @@ Trace parse_trace(const std::string& text, const std::string& path, const std::v
   std::stringstream in(text);
   std::string line;
   int line_number = 0;
-  std::vector<std::string> header;
-  // Metadata, then the header.
-  while (std::getline(in, line)) {
-    ++line_number;
-    const std::string t = trim(line);
-    if (t.empty()) continue;
-    if (t[0] == '#') {
-      const size_t colon = t.find(':');
-      if (colon == std::string::npos) throw InputError(path + ":" + std::to_string(line_number) + ": metadata lines read \"# key: value\"");
-      trace.metadata[trim(t.substr(1, colon - 1))] = trim(t.substr(colon + 1));
-      continue;
-    }
-    header = split(t);
-    break;
-  }
+  const std::vector<std::string> header = read_header(in, path, line_number, &trace.metadata);
   if (header.empty()) throw InputError(path + ": empty trace (no header row)");
   const int header_line = line_number;
   VoltageTransfer volts;
@@ -307,14 +311,7 @@ std::vector<RecordedPress> parse_recorded_presses(const std::string& text, const
   std::stringstream in(text);
   std::string line;
   int line_number = 0;
-  std::vector<std::string> header;
-  while (std::getline(in, line)) {
-    ++line_number;
-    const std::string t = trim(line);
-    if (t.empty() || t[0] == '#') continue;
-    header = split(t);
-    break;
-  }
+  const std::vector<std::string> header = read_header(in, path, line_number, nullptr);
   if (header.empty()) throw InputError(path + ": no header row");
   const std::string at_header = path + ":" + std::to_string(line_number) + ": ";
   const int n_cav = static_cast<int>(cavities.size());
