@@ -11,6 +11,7 @@ list(APPEND CMAKE_MODULE_PATH ${CMAKE_CURRENT_SOURCE_DIR}/cmake)
 
 find_package(Eigen3 3.4 REQUIRED CONFIG)
 find_package(OpenMP REQUIRED)
+find_package(LAPACK REQUIRED)    # OpenBLAS through Debian's liblapack.so.3 alternative
 find_package(tomlplusplus REQUIRED CONFIG)
 find_package(nlohmann_json 3 REQUIRED CONFIG)
 find_package(CLI11 REQUIRED CONFIG)

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <string_view>
 #include <sstream>
 #include <sys/personality.h>
 #include <unistd.h>
@@ -78,6 +79,7 @@ std::pair<int, int> parse_grid(const std::string& text, const std::string& key) 
   return {nx, ny};
 }
 
+namespace {
 void reexec_for_speed_and_reproducibility(char** argv) {
   if (std::getenv("CAVSIM_REEXECUTED")) return;  // at most once, whatever the sandbox reports
   ::setenv("CAVSIM_REEXECUTED", "1", 1);
@@ -90,6 +92,14 @@ void reexec_for_speed_and_reproducibility(char** argv) {
   // the loop guard is GLIBC_TUNABLES alone.
   if (randomised && ::personality(persona | ADDR_NO_RANDOMIZE) == -1 && !default_malloc) return;
   ::execv("/proc/self/exe", argv);
+}
+}  // namespace
+
+std::optional<int> start_process(int argc, char** argv) {
+  if (argc == 2 && std::string_view(argv[1]) == "--mesh-worker") return run_mesh_worker();
+  reexec_for_speed_and_reproducibility(argv);
+  use_mesh_worker("/proc/self/exe");
+  return std::nullopt;
 }
 
 Layout load_layout_with(const std::string& path, const MeshOverrides& overrides) {

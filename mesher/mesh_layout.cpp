@@ -8,7 +8,14 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <string_view>
 #include <unordered_map>
+
+#include <fcntl.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "layouts/errors.hpp"
 #include "mesher/mesher.hpp"
@@ -273,7 +280,9 @@ TetMesh extract_mesh(const Layout& layout, int order, const SurfaceClasses& clas
   return mesh;
 }
 
-TetMesh run_gmsh(const MeshRequest& request, const std::string& msh_path) {
+// Writes the .msh file to cache_base + ".msh". The path is a view, turned into a string only
+// after meshing: the worker's heap before gmsh runs must depend on the request alone.
+TetMesh run_gmsh(const MeshRequest& request, std::string_view cache_base) {
   const Layout& layout = request.layout;
   std::lock_guard<std::mutex> lock(gmsh_mutex());
   static GmshSession session;
@@ -311,11 +320,11 @@ TetMesh run_gmsh(const MeshRequest& request, const std::string& msh_path) {
       gmsh::model::mesh::optimize("HighOrder");
     }
     TetMesh mesh = extract_mesh(layout, layout.mesh.order, classes);
-    if (!msh_path.empty()) {
+    {
       gmsh::option::setNumber("Mesh.SaveAll", 0);
-      const std::string tmp = msh_path + ".tmp.msh";
+      const std::string path = std::string(cache_base) + ".msh", tmp = path + ".tmp" + std::to_string(::getpid()) + ".msh";
       gmsh::write(tmp);
-      std::filesystem::rename(tmp, msh_path);
+      std::filesystem::rename(tmp, path);
     }
     gmsh::clear();
     return mesh;
@@ -328,7 +337,126 @@ TetMesh run_gmsh(const MeshRequest& request, const std::string& msh_path) {
   }
 }
 
+// Quality statistics, and the Jacobian check that no mesh is used (or cached) without.
+void finish_mesh(TetMesh& mesh) {
+  mesh.quality = measure_quality(mesh);
+  if (mesh.quality.inverted_elements > 0)
+    throw NumericalError("mesher: " + std::to_string(mesh.quality.inverted_elements) + " inverted element(s) after high-order optimisation (min Jacobian ratio " +
+                         std::to_string(mesh.quality.min_jacobian_ratio) + "); try a smaller cavity_size_mm or order = 1");
+}
+
+struct MeshWorker {
+  std::string executable;  // empty: mesh in this process
+  double timeout_s = 300;
+};
+MeshWorker& mesh_worker() {
+  static MeshWorker worker;
+  return worker;
+}
+
+// The worker's input: the request text, a separator line, then the cache base path.
+constexpr std::string_view kWorkerSeparator = "\n--cache-base--\n";
+
+// Runs the worker on one request and waits for it, at most timeout_s. On success the
+// worker has written base + ".bin" and base + ".msh".
+void mesh_in_worker(const std::string& request_text, const std::string& base) {
+  const MeshWorker& worker = mesh_worker();
+  int input[2], errors[2];
+  if (::pipe2(input, O_CLOEXEC) != 0 || ::pipe2(errors, O_CLOEXEC) != 0) throw NumericalError("mesher: cannot create pipes for the mesh worker");
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_adddup2(&actions, input[0], 0);
+  posix_spawn_file_actions_adddup2(&actions, errors[1], 2);
+  posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
+  char flag[] = "--mesh-worker";
+  std::vector<char> exe(worker.executable.begin(), worker.executable.end());
+  exe.push_back('\0');
+  char* argv[] = {exe.data(), flag, nullptr};
+  pid_t pid = 0;
+  const int spawned = posix_spawn(&pid, exe.data(), &actions, nullptr, argv, environ);
+  posix_spawn_file_actions_destroy(&actions);
+  ::close(input[0]);
+  ::close(errors[1]);
+  if (spawned != 0) {
+    ::close(input[1]);
+    ::close(errors[0]);
+    throw NumericalError("mesher: cannot start the mesh worker " + worker.executable);
+  }
+  const std::string message = request_text + std::string(kWorkerSeparator) + base;
+  for (size_t written = 0; written < message.size();) {
+    const ssize_t n = ::write(input[1], message.data() + written, message.size() - written);
+    if (n <= 0) break;  // the worker died: its status below says why
+    written += static_cast<size_t>(n);
+  }
+  ::close(input[1]);
+  ::fcntl(errors[0], F_SETFL, O_NONBLOCK);
+  std::string stderr_text;
+  const auto drain = [&] {
+    char buffer[4096];
+    for (ssize_t n; (n = ::read(errors[0], buffer, sizeof buffer)) > 0;) stderr_text.append(buffer, static_cast<size_t>(n));
+  };
+  const auto start = std::chrono::steady_clock::now();
+  int status = 0;
+  bool timed_out = false;
+  for (;;) {
+    drain();
+    const pid_t done = ::waitpid(pid, &status, WNOHANG);
+    if (done == pid) break;
+    if (done < 0 && errno != EINTR) break;
+    if (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() > worker.timeout_s) {
+      ::kill(pid, SIGKILL);
+      ::waitpid(pid, &status, 0);
+      timed_out = true;
+      break;
+    }
+    ::usleep(2000);
+  }
+  drain();
+  ::close(errors[0]);
+  while (!stderr_text.empty() && stderr_text.back() == '\n') stderr_text.pop_back();
+  if (timed_out) {
+    char limit[32];
+    std::snprintf(limit, sizeof limit, "%g", worker.timeout_s);
+    throw NumericalError("mesher: gmsh did not finish within " + std::string(limit) + " s and was stopped (time limit: CAVSIM_MESH_TIMEOUT_S)");
+  }
+  if (WIFSIGNALED(status)) throw NumericalError("mesher: gmsh crashed (signal " + std::to_string(WTERMSIG(status)) + ")");
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
+    throw NumericalError(stderr_text.empty() ? "mesher: the mesh worker failed (exit status " + std::to_string(WEXITSTATUS(status)) + ")" : stderr_text);
+}
+
 }  // namespace
+
+void use_mesh_worker(const std::string& executable, double timeout_s) {
+  mesh_worker().executable = executable;
+  mesh_worker().timeout_s = timeout_s;
+  if (const char* text = std::getenv("CAVSIM_MESH_TIMEOUT_S"); text && *text) {
+    char* end = nullptr;
+    const double value = std::strtod(text, &end);
+    if (end != text && *end == '\0' && value > 0) mesh_worker().timeout_s = value;
+  }
+}
+
+int run_mesh_worker() {
+  // One buffer of a fixed capacity: the heap gmsh starts from is then the same for every
+  // caller of the same request (paths and environment of the caller do not show).
+  std::string input;
+  input.reserve(1 << 20);
+  char buffer[4096];
+  for (ssize_t n; (n = ::read(0, buffer, sizeof buffer)) > 0;) input.append(buffer, static_cast<size_t>(n));
+  const size_t split = input.find(kWorkerSeparator);
+  try {
+    if (split == std::string::npos) throw NumericalError("mesher: the mesh worker got no cache path");
+    const std::string_view text(input.data(), split), base(input.data() + split + kWorkerSeparator.size(), input.size() - split - kWorkerSeparator.size());
+    const MeshRequest request = parse_mesh_request_text(std::string(text));
+    TetMesh mesh = run_gmsh(request, base);
+    finish_mesh(mesh);
+    write_cached_mesh(std::string(base) + ".bin", std::string(text), mesh);
+    return 0;
+  } catch (const std::exception& e) {
+    std::fprintf(stderr, "%s\n", e.what());
+    return 1;
+  }
+}
 
 std::string cache_dir() {
   if (const char* dir = std::getenv("CAVSIM_CACHE_DIR"); dir && *dir) return dir;
@@ -351,13 +479,14 @@ MeshResult mesh_layout(const MeshRequest& request, bool use_cache) {
   if (use_cache && std::filesystem::exists(result.msh_path) && read_cached_mesh(base + ".bin", text, result.mesh)) {
     result.from_cache = true;
   } else {
-    result.mesh = run_gmsh(request, result.msh_path);
-    result.mesh.quality = measure_quality(result.mesh);
-    if (result.mesh.quality.inverted_elements > 0)
-      throw NumericalError("mesher: " + std::to_string(result.mesh.quality.inverted_elements) +
-                           " inverted element(s) after high-order optimisation (min Jacobian ratio " +
-                           std::to_string(result.mesh.quality.min_jacobian_ratio) + "); try a smaller cavity_size_mm or order = 1");
-    write_cached_mesh(base + ".bin", text, result.mesh);
+    if (mesh_worker().executable.empty()) {
+      result.mesh = run_gmsh(request, base);
+      finish_mesh(result.mesh);
+      write_cached_mesh(base + ".bin", text, result.mesh);
+    } else {
+      mesh_in_worker(text, base);
+      if (!read_cached_mesh(base + ".bin", text, result.mesh)) throw NumericalError("mesher: cannot read the mesh worker's result " + base + ".bin");
+    }
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

@@ -4,6 +4,8 @@
 #include <cstdio>
 #include <sstream>
 
+#include "layouts/errors.hpp"
+
 #include "mesher/mesher.hpp"
 #include "mesher/mesher_internal.hpp"
 
@@ -111,6 +113,41 @@ std::string hex_digest(const std::string& text) {
   char hex[17];
   std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(hash));
   return hex;
+}
+
+MeshRequest parse_mesh_request_text(const std::string& text) {
+  MeshRequest request;
+  Layout& l = request.layout;
+  std::istringstream lines(text);
+  std::string line, word;
+  const auto fail = [&] { throw NumericalError("mesher: malformed mesh request line \"" + line + "\""); };
+  if (!std::getline(lines, line) || line.rfind("cavsim-mesh-v2 ", 0) != 0) fail();
+  while (std::getline(lines, line)) {
+    std::istringstream in(line);
+    in >> word;
+    int shape = 0, curve = 0, round_ends = 0;
+    if (word == "body") {
+      if (!(in >> shape >> l.body.size_mm[0] >> l.body.size_mm[1] >> l.body.size_mm[2] >> word >> curve >> word >> l.body.thickness_mm >> word)) fail();
+      l.body.shape = static_cast<Body::Shape>(shape);
+      l.body.curve = static_cast<Body::Curve>(curve);
+      for (Vec2 p; in >> p[0] >> p[1];) l.body.points_mm.push_back(p);
+    } else if (word == "cavity") {
+      Cavity c;
+      if (!(in >> c.name >> shape >> round_ends >> c.radius_mm >> c.from_mm[0] >> c.from_mm[1] >> c.from_mm[2] >> c.to_mm[0] >> c.to_mm[1] >> c.to_mm[2])) fail();
+      c.shape = static_cast<Cavity::Shape>(shape);
+      c.round_ends = round_ends != 0;
+      l.cavities.push_back(c);
+    } else if (word == "mesh") {
+      if (!(in >> l.mesh.size_mm >> l.mesh.cavity_size_mm >> l.mesh.surface_size_mm >> l.mesh.order >> word >> request.growth)) fail();
+    } else if (word == "footprint") {
+      Footprint f;
+      if (!(in >> f.radius_mm >> f.edge_size_mm >> f.center_mm[0] >> f.center_mm[1])) fail();
+      request.footprints.push_back(f);
+    } else if (!word.empty()) {
+      fail();
+    }
+  }
+  return request;
 }
 
 }  // namespace cavsim

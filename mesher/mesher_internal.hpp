@@ -18,6 +18,10 @@ double footprint_edge_size_mm(const MeshRequest& request, const Footprint& footp
 // Canonical text of everything that determines the mesh (input of the cache key).
 std::string mesh_request_text(const MeshRequest& request);
 
+// The request back from its canonical text (the mesh worker's input); layout fields that
+// do not affect the mesh keep their defaults. Throws NumericalError on a malformed text.
+MeshRequest parse_mesh_request_text(const std::string& text);
+
 // Reads / writes the binary cache file, which stores the request text as a guard.
 bool read_cached_mesh(const std::string& path, const std::string& request_text, TetMesh& mesh);
 void write_cached_mesh(const std::string& path, const std::string& request_text, const TetMesh& mesh);

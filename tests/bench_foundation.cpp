@@ -271,7 +271,7 @@ void sweep_benchmark(int naive_points) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  reexec_for_speed_and_reproducibility(argv);
+  if (const auto worker = start_process(argc, argv)) return *worker;
   const std::string which = argc > 1 ? argv[1] : "all";
   if (which == "pad" || which == "all") pad_series();
   if (which == "sphere" || which == "all") sphere_series();

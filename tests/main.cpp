@@ -6,6 +6,6 @@
 #include "designer/commands.hpp"
 
 int main(int argc, char** argv) {
-  cavsim::reexec_for_speed_and_reproducibility(argv);
+  if (const auto worker = cavsim::start_process(argc, argv)) return *worker;
   return Catch::Session().run(argc, argv);
 }

@@ -23,9 +23,10 @@ std::string scratch_dir() {
   return dir;
 }
 
-Run run_cavsim(const std::string& args) {
+// Runs cavsim with extra environment assignments ("NAME=value ...", may be empty).
+Run run_cavsim_with(const std::string& environment, const std::string& args) {
   const std::string err_file = scratch_dir() + "/stderr.txt";
-  const std::string command = std::string(CAVSIM_BINARY) + " " + args + " 2>" + err_file;
+  const std::string command = (environment.empty() ? "" : "env " + environment + " ") + std::string(CAVSIM_BINARY) + " " + args + " 2>" + err_file;
   Run run{-1, "", ""};
   FILE* pipe = popen(command.c_str(), "r");
   REQUIRE(pipe != nullptr);
@@ -40,6 +41,8 @@ Run run_cavsim(const std::string& args) {
   run.err = text.str();
   return run;
 }
+
+Run run_cavsim(const std::string& args) { return run_cavsim_with("", args); }
 
 std::string write_layout(const std::string& name, const std::string& text) {
   const std::string path = scratch_dir() + "/" + name;
@@ -234,15 +237,26 @@ TEST_CASE("cavsim sweep writes points, maps and a report that agree", "[cli]") {
   CHECK(maps["position_bound_mm"]["valid_points"] == 0);
 }
 
-TEST_CASE("meshing is reproducible: two runs write identical files", "[cli]") {
+TEST_CASE("meshing is reproducible: runs from different environments write identical files", "[cli]") {
+  // gmsh's result follows its heap layout; the mesh worker makes that depend on the request
+  // alone, so neither the cache directory's name nor the environment shows in the mesh.
   const std::string layout = write_layout("small.toml", kSmallLayout);
   const std::string a = scratch_dir() + "/first.msh", b = scratch_dir() + "/second.msh";
   REQUIRE(run_cavsim("mesh " + layout + " --no-cache -o " + a).status == 0);
-  REQUIRE(run_cavsim("mesh " + layout + " --no-cache -o " + b).status == 0);
+  const std::string other_cache = scratch_dir() + "/a-cache-directory-with-a-much-longer-name";
+  REQUIRE(run_cavsim_with("CAVSIM_CACHE_DIR=" + other_cache + " UNRELATED_SETTING=abcdefghijklmnopqrstuvwxyz", "mesh " + layout + " --no-cache -o " + b).status == 0);
   std::ifstream fa(a, std::ios::binary), fb(b, std::ios::binary);
   const std::string ta((std::istreambuf_iterator<char>(fa)), {}), tb((std::istreambuf_iterator<char>(fb)), {});
   CHECK(!ta.empty());
   CHECK(ta == tb);
+}
+
+TEST_CASE("a mesher that exceeds its time limit is stopped and reported", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const Run run = run_cavsim_with("CAVSIM_MESH_TIMEOUT_S=0.001", "mesh " + layout + " --no-cache --json");
+  CHECK(run.status == 1);
+  CHECK(run.out.empty());
+  CHECK(run.err.find("gmsh did not finish within 0.001 s") != std::string::npos);
 }
 
 TEST_CASE("cavsim invert recovers the force of an indentation at a known point", "[cli]") {
