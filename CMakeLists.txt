@@ -15,6 +15,7 @@ find_package(LAPACK REQUIRED)    # OpenBLAS through Debian's liblapack.so.3 alte
 find_package(tomlplusplus REQUIRED CONFIG)
 find_package(nlohmann_json 3 REQUIRED CONFIG)
 find_package(CLI11 REQUIRED CONFIG)
+find_package(NLopt REQUIRED CONFIG)   # Nelder–Mead for the design refinement
 find_package(Catch2 2 REQUIRED CONFIG)
 find_package(Gmsh REQUIRED)       # cmake/FindGmsh.cmake
 find_package(Cholmod REQUIRED)    # cmake/FindCholmod.cmake

@@ -1,7 +1,7 @@
-add_library(cavsim_designer commands.cpp response_cache.cpp evaluate.cpp traces.cpp explore.cpp)
+add_library(cavsim_designer commands.cpp response_cache.cpp evaluate.cpp traces.cpp explore.cpp exploration_outputs.cpp)
 add_library(cavsim::designer ALIAS cavsim_designer)
 target_include_directories(cavsim_designer PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(cavsim_designer PUBLIC cavsim::reports)
+target_link_libraries(cavsim_designer PUBLIC cavsim::reports PRIVATE NLopt::nlopt OpenMP::OpenMP_CXX)
 
 add_executable(cavsim main.cpp)
 target_link_libraries(cavsim PRIVATE cavsim::designer CLI11::CLI11)

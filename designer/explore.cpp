@@ -1,14 +1,27 @@
 #include "designer/explore.hpp"
 
+#include <nlopt.h>
+#include <omp.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <exception>
 #include <filesystem>
+#include <functional>
 #include <fstream>
-#include <sstream>
+#include <limits>
+#include <map>
+#include <memory>
+#include <optional>
+#include <thread>
+
+#include <sys/wait.h>
+#include <unistd.h>
 
 #include "designer/commands.hpp"
+#include "designer/exploration_outputs.hpp"
 #include "layouts/design_space.hpp"
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
@@ -17,6 +30,7 @@
 #include "reports/sweep_report.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/indentation_sweep.hpp"
+#include "sim/sparse_solver.hpp"
 
 namespace cavsim {
 
@@ -24,6 +38,11 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+std::string read_text(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
 
 // The scores of one swept design: every map statistic as "<map>.<mean|worst>", plus the
 // dead-zone fraction and the total cavity volume.
@@ -47,9 +66,185 @@ nlohmann::json design_metrics(const Layout& layout, const TetMesh& mesh, const S
   return metrics;
 }
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), {});
+// Every body is assembled and condensed at this modulus and then scaled to the design's
+// (linear elasticity: compliance ∝ 1/E). Designs that differ only in E share one mesh and
+// one factorisation, and a design's result does not depend on which design came first.
+constexpr double kReferenceModulus_MPa = 1.0;
+
+// The mesh, the body and its condensation, kept while consecutive designs share them.
+struct SharedBody {
+  std::string key;  // geometry, mesh settings, Poisson ratio, element: all but E
+  MeshResult meshed;
+  std::unique_ptr<LinearBody> body;
+  std::unique_ptr<TouchCompliance> surface;
+};
+
+std::string body_key(const Layout& layout) {
+  char nu[40];
+  std::snprintf(nu, sizeof nu, "%.17g", layout.material.poisson_ratio);
+  return mesh_cache_key(MeshRequest{layout, {}}) + " nu " + nu + " " + layout.mesh.volumetric;
+}
+
+struct Design {
+  int index = 0;
+  std::vector<double> values;
+  std::string origin = "sample";  // or "refine"
+  std::string body_key;           // "" when infeasible
+};
+
+// Evaluates designs one at a time, reusing the body of the previous design when it can.
+class DesignEvaluator {
+ public:
+  DesignEvaluator(const DesignSpace& space, const SweepProtocol& protocol, const SweepSettings& settings, std::string dir)
+      : space_(space), protocol_(protocol), settings_(settings), dir_(std::move(dir)) {}
+
+  // The design's result object (also written to designs/design-<index>.json, atomically,
+  // with its maps beside it).
+  nlohmann::json evaluate(const Design& design) {
+    nlohmann::json result = {{"index", design.index}, {"origin", design.origin}, {"space_digest", space_.digest}, {"parameters", nlohmann::json::object()}};
+    for (size_t j = 0; j < space_.parameters.size(); ++j) result["parameters"][space_.parameters[j].key] = design.values[j];
+    try {
+      const Layout layout = design_layout(space_, design.values);
+      prepare(layout);
+      shared_.surface->set_youngs_modulus(layout.material.youngs_modulus_MPa);
+      const SweepData data = run_linear_sweep(layout, *shared_.surface, protocol_, settings_);
+      result["status"] = "ok";
+      result["metrics"] = design_metrics(layout, shared_.meshed.mesh, data, settings_.map_force_N);
+      result["nodes"] = shared_.meshed.mesh.node_count();
+      const std::string maps = dir_ + "/designs/design-" + std::to_string(design.index);
+      for (const MapLayer& layer : sensing_layers(layout, data.map))
+        if (std::find(design_map_keys().begin(), design_map_keys().end(), layer.key) != design_map_keys().end())
+          write_file_atomically(maps + "/" + layer.key + ".svg", heatmap_svg(layout, data.map, layer));
+    } catch (const InputError& e) {
+      result["status"] = "infeasible";
+      result["reason"] = e.what();
+    } catch (const NumericalError& e) {
+      result["status"] = "failed";
+      result["reason"] = e.what();
+      shared_ = SharedBody{};
+    }
+    write_file_atomically(dir_ + "/designs/design-" + std::to_string(design.index) + ".json", json_text(result));
+    return result;
+  }
+
+ private:
+  void prepare(const Layout& layout) {
+    const std::string key = body_key(layout);
+    if (shared_.key == key) return;
+    shared_ = SharedBody{};  // free the previous factor first
+    Layout reference = layout;
+    reference.material.youngs_modulus_MPa = kReferenceModulus_MPa;
+    shared_.meshed = mesh_layout(MeshRequest{reference, {}});
+    shared_.body = std::make_unique<LinearBody>(make_linear_body(shared_.meshed.mesh, reference.material, parse_volumetric(reference.mesh.volumetric)));
+    shared_.surface = std::make_unique<TouchCompliance>(condense_for_sweep(reference, *shared_.body, settings_));
+    shared_.key = key;
+  }
+
+  const DesignSpace& space_;
+  SweepProtocol protocol_;
+  SweepSettings settings_;
+  std::string dir_;
+  SharedBody shared_;
+};
+
+// Nelder–Mead (NLopt) on the space's range parameters, scaled to [0, 1], from the best
+// sampled design; the objective is its score against the sample's scales. Parameters given
+// as lists stay at the start design's values. Every step is a normal design evaluation,
+// numbered after the sample.
+std::vector<nlohmann::json> refine(const DesignSpace& space, DesignEvaluator& evaluator, const std::vector<nlohmann::json>& sample, int first_index) {
+  const std::vector<ObjectiveScale> scales = objective_scales(space.objectives, sample);
+  const nlohmann::json* start = nullptr;
+  double best = std::numeric_limits<double>::infinity();
+  for (const nlohmann::json& r : sample)
+    if (const double s = design_score(r, space.objectives, scales); s < best) best = s, start = &r;
+  if (!start) return {};
+  std::vector<int> moving;
+  for (size_t j = 0; j < space.parameters.size(); ++j)
+    if (space.parameters[j].continuous) moving.push_back(static_cast<int>(j));
+  struct Context {
+    const DesignSpace& space;
+    DesignEvaluator& evaluator;
+    const std::vector<ObjectiveScale>& scales;
+    std::vector<double> base;
+    const std::vector<int>& moving;
+    std::vector<nlohmann::json> results;
+    int next_index;
+  } context{space, evaluator, scales, {}, moving, {}, first_index};
+  for (const DesignParameter& p : space.parameters) context.base.push_back((*start)["parameters"][p.key].get<double>());
+  const auto objective = [](unsigned n, const double* x, double*, void* data) -> double {
+    Context& c = *static_cast<Context*>(data);
+    Design design{c.next_index++, c.base, "refine", ""};
+    for (unsigned k = 0; k < n; ++k) {
+      const DesignParameter& p = c.space.parameters[c.moving[k]];
+      design.values[c.moving[k]] = p.low + std::clamp(x[k], 0.0, 1.0) * (p.high - p.low);
+    }
+    c.results.push_back(c.evaluator.evaluate(design));
+    const double score = design_score(c.results.back(), c.space.objectives, c.scales);
+    return std::isfinite(score) ? score : 1e3;  // an infeasible step is a wall, not an error
+  };
+  const unsigned n = static_cast<unsigned>(moving.size());
+  nlopt_opt optimizer = nlopt_create(NLOPT_LN_NELDERMEAD, n);
+  std::vector<double> x(n), lower(n, 0.0), upper(n, 1.0), step(n, 0.15);
+  for (unsigned k = 0; k < n; ++k) {
+    const DesignParameter& p = space.parameters[moving[k]];
+    x[k] = (context.base[moving[k]] - p.low) / (p.high - p.low);
+  }
+  nlopt_set_lower_bounds(optimizer, lower.data());
+  nlopt_set_upper_bounds(optimizer, upper.data());
+  nlopt_set_initial_step(optimizer, step.data());
+  nlopt_set_maxeval(optimizer, space.refine_evaluations);
+  nlopt_set_xtol_abs1(optimizer, 1e-3);
+  nlopt_set_min_objective(optimizer, objective, &context);
+  double value = 0;
+  // The result code only says why the search stopped (budget, tolerance); every evaluated
+  // design is in the results either way.
+  nlopt_optimize(optimizer, x.data(), &value);
+  nlopt_destroy(optimizer);
+  return context.results;
+}
+
+// Forks `count` worker processes, runs body(job, notify_fd) in each (it writes one byte to
+// notify_fd per finished design) and calls on_design() in the parent per byte received,
+// until every worker has exited. A worker that fails or dies is reported on stderr; the
+// caller records its unfinished designs as failed.
+void run_in_worker_processes(int count, const std::function<void(int, int)>& body, const std::function<void()>& on_design) {
+  int notify[2];
+  if (::pipe(notify) != 0) throw NumericalError("explore: cannot create a pipe for the worker processes");
+  std::fflush(nullptr);
+  std::vector<pid_t> workers;
+  for (int job = 0; job < count; ++job) {
+    const pid_t pid = ::fork();
+    if (pid < 0) throw NumericalError("explore: cannot start worker process " + std::to_string(job));
+    if (pid == 0) {
+      ::close(notify[0]);
+      int status = 0;
+      try {
+        body(job, notify[1]);
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "cavsim explore: worker %d: %s\n", job, e.what());
+        status = 1;
+      }
+      std::fflush(nullptr);
+      ::_exit(status);  // no atexit handlers or static destructors of the parent's state
+    }
+    workers.push_back(pid);
+  }
+  ::close(notify[1]);
+  char ticks[256];
+  for (ssize_t n; (n = ::read(notify[0], ticks, sizeof ticks)) != 0;) {
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) break;
+    for (ssize_t k = 0; k < n; ++k) on_design();
+  }
+  ::close(notify[0]);
+  std::string failures;
+  for (size_t job = 0; job < workers.size(); ++job) {
+    int status = 0;
+    ::waitpid(workers[job], &status, 0);
+    if (WIFSIGNALED(status)) failures += " worker " + std::to_string(job) + " died of signal " + std::to_string(WTERMSIG(status)) + ";";
+    else if (WEXITSTATUS(status) != 0) failures += " worker " + std::to_string(job) + " failed;";
+  }
+  if (!failures.empty()) std::fprintf(stderr, "cavsim explore:%s its unfinished designs are recorded as failed\n", failures.c_str());
 }
 
 }  // namespace
@@ -60,19 +255,21 @@ nlohmann::json run_explore(const ExploreCommand& command) {
   if (command.out_dir.empty()) throw InputError("--out: a directory for the exploration is required");
   if (command.shards < 1 || command.shard < 0 || command.shard >= command.shards) throw InputError("--shard: expected K/N with 0 <= K < N");
   if (command.budget < 0) throw InputError("--budget: must be >= 0");
+  if (command.jobs < 0) throw InputError("--jobs: must be >= 0");
   const auto [gx, gy] = parse_grid(space.sweep_grid, space.source + ": sweep.grid");
   SweepSettings settings;
   std::tie(settings.map_nx, settings.map_ny) = parse_grid(space.map_grid, space.source + ": sweep.map_grid");
   const SweepProtocol protocol{"grid " + space.sweep_grid, {{"grid", gx, gy, space.levels_N}}};
   validate_sweep(protocol, settings);
 
-  std::vector<std::vector<double>> designs = sample_designs(space);
-  // Objective metrics must exist before any design is spent on them (cavities of the first
-  // feasible design name the per-cavity ones).
-  for (const std::vector<double>& values : designs) {
+  std::vector<std::vector<double>> values = sample_designs(space);
+  if (command.budget > 0 && static_cast<int>(values.size()) > command.budget) values.resize(command.budget);
+  // Objective metrics must exist before any design is spent on them (the cavities of the
+  // first feasible design name the per-cavity ones).
+  for (const std::vector<double>& v : values) {
     Layout first;
     try {
-      first = design_layout(space, values);
+      first = design_layout(space, v);
     } catch (const InputError&) {
       continue;
     }
@@ -85,159 +282,163 @@ nlohmann::json run_explore(const ExploreCommand& command) {
         throw InputError(space.source + ": objective metric \"" + o.metric + "\" is not a metric of a design (README, Design spaces)");
     break;
   }
-  if (command.budget > 0 && static_cast<int>(designs.size()) > command.budget) designs.resize(command.budget);
+
+  // This shard's designs, minus finished ones when resuming; designs sharing a body run
+  // one after the other on the same job.
   const std::string dir = command.out_dir;
-  std::vector<nlohmann::json> results;
-  int done = 0, mine = 0;
-  for (size_t d = 0; d < designs.size(); ++d) mine += static_cast<int>(d % command.shards) == command.shard;
-  for (size_t d = 0; d < designs.size(); ++d) {
+  std::map<int, nlohmann::json> finished;
+  std::map<std::string, std::vector<Design>> groups;
+  std::vector<std::string> group_order;
+  for (size_t d = 0; d < values.size(); ++d) {
     if (static_cast<int>(d % command.shards) != command.shard) continue;
     const std::string file = dir + "/designs/design-" + std::to_string(d) + ".json";
-    nlohmann::json result;
     if (command.resume && std::filesystem::exists(file)) {
-      result = nlohmann::json::parse(read_text(file), nullptr, false);
-      if (!result.is_discarded() && result.value("index", -1) == static_cast<int>(d)) {
-        results.push_back(result);
-        ++done;
+      nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
+      if (!result.is_discarded() && result.value("index", -1) == static_cast<int>(d) && result.value("space_digest", "") == space.digest) {
+        finished[static_cast<int>(d)] = result;
         continue;
       }
     }
-    const auto design_start = Clock::now();
-    result = {{"index", d}, {"parameters", nlohmann::json::object()}};
-    for (size_t j = 0; j < space.parameters.size(); ++j) result["parameters"][space.parameters[j].key] = designs[d][j];
+    Design design{static_cast<int>(d), values[d], "sample", ""};
     try {
-      const Layout layout = design_layout(space, designs[d]);
-      const MeshResult meshed = mesh_layout(MeshRequest{layout, {}});
-      const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
-      const SweepData data = run_linear_sweep(layout, condense_for_sweep(layout, body, settings), protocol, settings);
-      result["status"] = "ok";
-      result["metrics"] = design_metrics(layout, meshed.mesh, data, settings.map_force_N);
-      result["nodes"] = meshed.mesh.node_count();
-    } catch (const InputError& e) {
-      result["status"] = "infeasible";
-      result["reason"] = e.what();
-    } catch (const NumericalError& e) {
-      result["status"] = "failed";
-      result["reason"] = e.what();
+      design.body_key = body_key(design_layout(space, values[d]));
+    } catch (const InputError&) {
+      design.body_key = "infeasible " + std::to_string(d);
     }
-    result["seconds"] = since(design_start);
-    write_file_atomically(file, json_text(result));
-    results.push_back(result);
-    ++done;
-    if (command.progress) {
-      const double rate = done / std::max(since(start), 1e-9);
-      std::fprintf(stderr, "explore: %d/%d designs, %.2f per minute, about %.0f s left\n", done, mine, 60 * rate, (mine - done) / rate);
-    }
+    if (!groups.count(design.body_key)) group_order.push_back(design.body_key);
+    groups[design.body_key].push_back(design);
   }
+  int pending = 0;
+  for (const auto& [key, list] : groups) pending += static_cast<int>(list.size());
 
-  // Pareto front of the ok designs over the objectives (a missing metric counts as worst).
-  const auto score = [&](const nlohmann::json& r, const Objective& o) {
-    const nlohmann::json& v = r["metrics"].contains(o.metric) ? r["metrics"][o.metric] : nlohmann::json(nullptr);
-    if (!v.is_number()) return 1e300;
-    return o.minimize ? v.get<double>() : -v.get<double>();
-  };
-  for (const Objective& o : space.objectives)
-    for (const nlohmann::json& r : results)
-      if (r["status"] == "ok" && !r["metrics"].contains(o.metric))
-        throw InputError(space.source + ": objective metric \"" + o.metric + "\" is not a metric of a design (README lists them)");
-  std::vector<const nlohmann::json*> ok;
-  for (const nlohmann::json& r : results)
-    if (r["status"] == "ok") ok.push_back(&r);
-  std::vector<int> pareto;
-  for (const nlohmann::json* a : ok) {
-    bool dominated = false;
-    for (const nlohmann::json* b : ok) {
-      if (a == b) continue;
-      bool no_worse = true, better = false;
-      for (const Objective& o : space.objectives) {
-        no_worse = no_worse && score(*b, o) <= score(*a, o);
-        better = better || score(*b, o) < score(*a, o);
+  // Jobs × threads per job stays within the cores; BLAS follows the same budget. Jobs are
+  // processes, not threads: OpenBLAS called from two threads at once sums in a different
+  // order (measured: 1e-13 relative apart), and a file's bytes must not depend on timing.
+  const int cores = std::max(1u, std::thread::hardware_concurrency());
+  const int jobs = std::max(1, std::min(command.jobs > 0 ? command.jobs : cores, std::max(1, static_cast<int>(group_order.size()))));
+  const int threads_per_job = std::max(1, command.jobs > 0 ? cores / command.jobs : 1);
+  const auto run_groups = [&](int job, int job_count, const std::function<void()>& on_design) {
+    omp_set_num_threads(threads_per_job);
+    set_blas_threads(threads_per_job);
+    DesignEvaluator evaluator(space, protocol, settings, dir);
+    for (size_t g = static_cast<size_t>(job); g < group_order.size(); g += static_cast<size_t>(job_count))
+      for (const Design& design : groups[group_order[g]]) {
+        evaluator.evaluate(design);
+        on_design();
       }
-      dominated = dominated || (no_worse && better);
-    }
-    if (!dominated) pareto.push_back((*a)["index"].get<int>());
+  };
+  int done = 0;
+  const auto progress = [&] {
+    ++done;
+    if (!command.progress) return;
+    const double rate = done / std::max(since(start), 1e-9);
+    std::fprintf(stderr, "explore: %d/%d designs, %.2f per minute, about %.0f s left\n", done, pending, 60 * rate, (pending - done) / rate);
+  };
+  if (jobs == 1) {
+    run_groups(0, 1, progress);
+  } else {
+    run_in_worker_processes(jobs, [&](int job, int notify_fd) {
+      run_groups(job, jobs, [&] {
+        const char tick = 1;
+        if (::write(notify_fd, &tick, 1) != 1) return;  // the parent went away: finish anyway
+      });
+    }, progress);
   }
-  std::ostringstream table, front;
-  table << "index,status";
-  for (const DesignParameter& p : space.parameters) table << ',' << p.key;
-  for (const Objective& o : space.objectives) table << ',' << o.metric;
-  table << ",reason\n";
-  front << table.str();
-  for (const nlohmann::json& r : results) {
-    std::ostringstream row;
-    row << r["index"].get<int>() << ',' << r["status"].get<std::string>();
-    for (const DesignParameter& p : space.parameters) row << ',' << r["parameters"][p.key].get<double>();
-    for (const Objective& o : space.objectives) {
-      row << ',';
-      if (r["status"] == "ok" && r["metrics"][o.metric].is_number()) row << r["metrics"][o.metric].get<double>();
+  // Every pending design has a result file now, unless its worker died.
+  for (const auto& [key, list] : groups)
+    for (const Design& design : list) {
+      const std::string file = dir + "/designs/design-" + std::to_string(design.index) + ".json";
+      nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
+      if (result.is_discarded()) {
+        result = {{"index", design.index}, {"origin", design.origin}, {"space_digest", space.digest}, {"parameters", nlohmann::json::object()},
+                  {"status", "failed"}, {"reason", "the worker process evaluating this design died (see the messages above)"}};
+        for (size_t j = 0; j < space.parameters.size(); ++j) result["parameters"][space.parameters[j].key] = design.values[j];
+        write_file_atomically(file, json_text(result));
+      }
+      finished[design.index] = result;
     }
-    std::string reason = r.value("reason", "");
-    std::replace(reason.begin(), reason.end(), ',', ';');
-    std::replace(reason.begin(), reason.end(), '\n', ' ');
-    row << ',' << reason << '\n';
-    table << row.str();
-    if (std::find(pareto.begin(), pareto.end(), r["index"].get<int>()) != pareto.end()) front << row.str();
+  std::vector<nlohmann::json> results;
+  for (auto& [index, r] : finished) results.push_back(std::move(r));
+
+  // Refinement needs the whole sample: only an unsharded run does it.
+  int refined = 0;
+  if (space.refine_evaluations > 0 && command.shards == 1) {
+    DesignEvaluator evaluator(space, protocol, settings, dir);
+    for (nlohmann::json& r : refine(space, evaluator, results, static_cast<int>(values.size()))) results.push_back(std::move(r)), ++refined;
   }
-  nlohmann::json out;
-  out["space"] = space.name;
-  out["designs"] = results.size();
-  int counts[3] = {0, 0, 0};
-  for (const nlohmann::json& r : results) ++counts[r["status"] == "ok" ? 0 : (r["status"] == "infeasible" ? 1 : 2)];
-  out["ok"] = counts[0];
-  out["infeasible"] = counts[1];
-  out["failed"] = counts[2];
-  out["objectives"] = nlohmann::json::array();
-  out["best"] = nlohmann::json::object();
-  for (const Objective& o : space.objectives) {
-    out["objectives"].push_back({{"metric", o.metric}, {"direction", o.minimize ? "minimize" : "maximize"}});
-    const nlohmann::json* best = nullptr;
-    for (const nlohmann::json* r : ok)
-      if (!best || score(*r, o) < score(*best, o)) best = r;
-    out["best"][o.metric] = best ? nlohmann::json((*best)["index"]) : nlohmann::json(nullptr);
-  }
-  out["pareto"] = pareto;
-  out["shard"] = std::to_string(command.shard) + "/" + std::to_string(command.shards);
-  out["out_dir"] = dir;
-  out["seconds"] = {{"total", since(start)}, {"per_design", results.empty() ? 0.0 : since(start) / results.size()}};
-  // The first two objectives as a scatter, the Pareto designs filled.
-  std::ostringstream scatter;
-  if (space.objectives.size() >= 2 && !ok.empty()) {
-    const Objective &ox = space.objectives[0], &oy = space.objectives[1];
-    double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
-    const auto value = [](const nlohmann::json& r, const Objective& o) { return r["metrics"][o.metric].is_number() ? r["metrics"][o.metric].get<double>() : 0.0; };
-    for (const nlohmann::json* r : ok) {
-      x0 = std::min(x0, value(*r, ox)), x1 = std::max(x1, value(*r, ox));
-      y0 = std::min(y0, value(*r, oy)), y1 = std::max(y1, value(*r, oy));
-    }
-    if (!(x1 > x0)) x1 = x0 + 1;
-    if (!(y1 > y0)) y1 = y0 + 1;
-    const auto px = [&](double x) { return 60 + (x - x0) / (x1 - x0) * 380; };
-    const auto py = [&](double y) { return 250 - (y - y0) / (y1 - y0) * 220; };
-    scatter << "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"480\" height=\"300\" font-family=\"sans-serif\" font-size=\"11\">\n"
-            << "<rect x=\"60\" y=\"30\" width=\"380\" height=\"220\" fill=\"none\" stroke=\"#999\"/>\n"
-            << "<text x=\"250\" y=\"285\" text-anchor=\"middle\">" << xml_escape(ox.metric) << " (" << (ox.minimize ? "min" : "max") << ")</text>\n"
-            << "<text x=\"12\" y=\"140\" transform=\"rotate(-90 12 140)\" text-anchor=\"middle\">" << xml_escape(oy.metric) << " (" << (oy.minimize ? "min" : "max")
-            << ")</text>\n";
-    for (const nlohmann::json* r : ok) {
-      const int index = (*r)["index"].get<int>();
-      const bool front_member = std::find(pareto.begin(), pareto.end(), index) != pareto.end();
-      scatter << "<circle cx=\"" << px(value(*r, ox)) << "\" cy=\"" << py(value(*r, oy)) << "\" r=\"4\" fill=\"" << (front_member ? "#d62728" : "none")
-              << "\" stroke=\"#d62728\"><title>design " << index << "</title></circle>\n";
-    }
-    scatter << "</svg>\n";
-  }
-  std::ostringstream html;
-  html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim explore: " << xml_escape(space.name)
-       << "</title></head><body style=\"font-family:sans-serif\"><h1>cavsim explore: " << xml_escape(space.name) << "</h1><p>" << results.size() << " designs: "
-       << counts[0] << " ok, " << counts[1] << " infeasible, " << counts[2] << " failed. Pareto front: " << pareto.size()
-       << " designs (filled).</p>" << (scatter.str().empty() ? "" : "<img src=\"pareto" + std::string(command.shards > 1 ? "-shard" + std::to_string(command.shard) : "") + ".svg\">")
-       << "<pre>" << xml_escape(front.str()) << "</pre><p><a href=\"designs.csv\">designs.csv</a>, <a href=\"pareto.csv\">pareto.csv</a></p></body></html>\n";
+  const int total = static_cast<int>(values.size()) + refined;
   const std::string suffix = command.shards > 1 ? "-shard" + std::to_string(command.shard) : "";
-  write_file_atomically(dir + "/designs" + suffix + ".csv", table.str());
-  write_file_atomically(dir + "/pareto" + suffix + ".csv", front.str());
-  if (!scatter.str().empty()) write_file_atomically(dir + "/pareto" + suffix + ".svg", scatter.str());
-  write_file_atomically(dir + "/index" + suffix + ".html", html.str());
-  write_file_atomically(dir + "/summary" + suffix + ".json", json_text(out));
+  nlohmann::json out = write_exploration(exploration_info(space, total), results, dir, suffix);
+  out["refined"] = refined;
+  out["shard"] = std::to_string(command.shard) + "/" + std::to_string(command.shards);
+  out["jobs"] = jobs;
+  out["threads_per_job"] = threads_per_job;
+  out["out_dir"] = dir;
+  out["seconds"] = {{"total", since(start)}, {"per_design", pending + refined > 0 ? since(start) / (pending + refined) : 0.0}};
+  return out;
+}
+
+nlohmann::json run_merge(const MergeCommand& command) {
+  const auto start = Clock::now();
+  if (command.dirs.empty()) throw InputError("merge: give the output folders of the shards");
+  std::optional<ExplorationInfo> info;
+  std::string info_source;
+  int shards = 0;
+  std::map<int, std::pair<nlohmann::json, std::string>> designs;  // index -> (result, folder)
+  for (const std::string& dir : command.dirs) {
+    if (!std::filesystem::is_directory(dir)) throw InputError(dir + ": not a folder");
+    bool found = false;
+    for (const auto& entry : std::filesystem::directory_iterator(dir)) {
+      const std::string name = entry.path().filename().string();
+      if (name.rfind("summary", 0) != 0 || entry.path().extension() != ".json") continue;
+      const std::string path = entry.path().string();
+      const nlohmann::json summary = nlohmann::json::parse(read_text(path), nullptr, false);
+      if (summary.is_discarded()) throw InputError(path + ": not valid JSON");
+      const ExplorationInfo here = exploration_info_from(summary, path);
+      if (info && here.digest != info->digest)
+        throw InputError(path + ": a shard of space \"" + here.name + "\" (digest " + here.digest + "), but " + info_source + " is of \"" + info->name +
+                         "\" (digest " + info->digest + "): shards of different spaces cannot be merged");
+      if (!info) info = here, info_source = path;
+      found = true;
+      ++shards;
+    }
+    if (!found) throw InputError(dir + ": no summary*.json: not the output of cavsim explore");
+    const std::string folder = dir + "/designs";
+    if (!std::filesystem::is_directory(folder)) continue;
+    for (const auto& entry : std::filesystem::directory_iterator(folder)) {
+      if (entry.path().extension() != ".json") continue;
+      const nlohmann::json result = nlohmann::json::parse(read_text(entry.path().string()), nullptr, false);
+      if (result.is_discarded() || !result.contains("index")) throw InputError(entry.path().string() + ": not a design result");
+      if (result.value("space_digest", "") != info->digest)
+        throw InputError(entry.path().string() + ": a design of another space (digest " + result.value("space_digest", "none") + ", expected " + info->digest + ")");
+      designs.emplace(result["index"].get<int>(), std::make_pair(result, dir));
+    }
+  }
+  const std::string out_dir = command.out_dir.empty() ? command.dirs.front() : command.out_dir;
+  std::vector<nlohmann::json> results;
+  nlohmann::json missing = nlohmann::json::array();
+  for (int d = 0; d < info->designs_total; ++d) {
+    const auto it = designs.find(d);
+    if (it == designs.end()) {
+      missing.push_back(d);
+      continue;
+    }
+    const auto& [result, from] = it->second;
+    if (std::filesystem::weakly_canonical(from) != std::filesystem::weakly_canonical(out_dir)) {
+      const std::string name = "/designs/design-" + std::to_string(d);
+      write_file_atomically(out_dir + name + ".json", read_text(from + name + ".json"));
+      if (std::filesystem::is_directory(from + name))
+        for (const auto& map : std::filesystem::directory_iterator(from + name))
+          write_file_atomically(out_dir + name + "/" + map.path().filename().string(), read_text(map.path().string()));
+    }
+    results.push_back(result);
+  }
+  if (!missing.empty()) std::fprintf(stderr, "merge: %zu of %d designs are in no shard (listed in \"missing\")\n", missing.size(), info->designs_total);
+  nlohmann::json out = write_exploration(*info, results, out_dir, "");
+  out["shards"] = shards;
+  out["missing"] = missing;
+  out["out_dir"] = out_dir;
+  out["seconds"] = {{"total", since(start)}};
   return out;
 }
 

@@ -153,8 +153,14 @@ int main(int argc, char** argv) {
   explore_cmd->add_option("--budget", explore.budget, "only the first N designs of the sample");
   explore_cmd->add_option("--shard", shard_text, "K/N: take the designs whose index is K modulo N");
   explore_cmd->add_flag("--resume", explore.resume, "keep the result files of finished designs");
+  explore_cmd->add_option("--jobs", explore.jobs, "designs evaluated at once (default: one per core, each on one thread)");
 
-  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd, trace_cmd, bench_cmd, calibrate_cmd, validate_cmd, explore_cmd}) {
+  cavsim::MergeCommand merge;
+  CLI::App* merge_cmd = app.add_subcommand("merge", "combine the output folders of explore shards into one exploration");
+  merge_cmd->add_option("dirs", merge.dirs, "output folders of the shards (or one shared folder)")->required();
+  merge_cmd->add_option("--out", merge.out_dir, "folder of the merged exploration (default: the first folder)");
+
+  for (CLI::App* sub : {mesh_cmd, pressurize_cmd, indent_cmd, sweep_cmd, invert_cmd, evaluate_cmd, trace_cmd, bench_cmd, calibrate_cmd, validate_cmd, explore_cmd, merge_cmd}) {
     sub->add_flag("--json", json, "print one JSON object on stdout and nothing else");
     sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
   }
@@ -192,6 +198,7 @@ int main(int argc, char** argv) {
       explore.progress = !json;
       result = cavsim::run_explore(explore);
     }
+    if (*merge_cmd) result = cavsim::run_merge(merge);
     if (*validate_cmd) result = cavsim::run_validate(validate);
     if (*bench_cmd) {
       bench.at_mm = parse_point(bench_at, "--at");

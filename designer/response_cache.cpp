@@ -4,6 +4,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "reports/output_files.hpp"
 #include "sim/touch_compliance.hpp"

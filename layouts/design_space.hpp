@@ -12,6 +12,7 @@ struct DesignParameter {
   std::string key;             // "generator.<name>" or "material.<name>", as in the base file
   std::vector<double> values;  // list, or the grid points of a range
   double low = 0, high = 0;    // range (Latin hypercube draws within it)
+  bool continuous = false;     // given as a range: the refinement may move it anywhere in it
 };
 
 struct Objective {
@@ -30,6 +31,8 @@ struct DesignSpace {
   std::vector<double> levels_N{3.0};
   std::string map_grid = "15x15";
   std::vector<Objective> objectives;
+  int refine_evaluations = 0;  // [refine] evaluations: Nelder–Mead steps after the sample
+  std::string digest;          // of the space file and its base layout file: same space, same digest
 };
 
 // Reads and checks a space file: InputError naming file, key and reason.

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <random>
@@ -308,7 +310,7 @@ DesignSpace load_design_space(const std::string& path) {
     throw InputError(path + ": line " + std::to_string(error.source().begin.line) + ": " + std::string(error.description()));
   }
   const Section top{root, "", path};
-  top.allow_only({"name", "base", "parameter", "sampling", "sweep", "objective"});
+  top.allow_only({"name", "base", "parameter", "sampling", "sweep", "objective", "refine"});
   DesignSpace space;
   space.source = path;
   space.name = top["name"].string();
@@ -333,6 +335,7 @@ DesignSpace load_design_space(const std::string& path) {
       if (!(range[0] < range[1])) p["range"].fail("expected [low, high] with low < high");
       parameter.low = range[0];
       parameter.high = range[1];
+      parameter.continuous = true;
       const int steps = p["steps"].integer_or(3);
       if (steps < 2) p["steps"].fail("expected an integer >= 2");
       for (int k = 0; k < steps; ++k) parameter.values.push_back(range[0] + (range[1] - range[0]) * k / (steps - 1));
@@ -370,6 +373,15 @@ DesignSpace load_design_space(const std::string& path) {
     space.objectives.push_back({o["metric"].string(), o["direction"].choice({"minimize", "maximize"}) == "minimize"});
   }
   if (space.objectives.empty()) top["objective"].fail("needs at least one [[objective]]");
+  if (top["refine"].present()) {
+    const Section refine = top["refine"].table();
+    refine.allow_only({"evaluations"});
+    space.refine_evaluations = refine["evaluations"].integer_or(0);
+    if (space.refine_evaluations < 0) refine["evaluations"].fail("expected an integer >= 0");
+    if (space.refine_evaluations > 0 && std::none_of(space.parameters.begin(), space.parameters.end(), [](const DesignParameter& p) { return p.continuous; }))
+      refine["evaluations"].fail("refinement needs at least one parameter given as a range");
+  }
+  space.digest = hex_digest(text + "\n" + read_file_text(space.base_path));
   // The base must load, and every parameter must name a key the base can take.
   design_layout(space, [&] {
     std::vector<double> first;
@@ -439,6 +451,17 @@ Layout design_layout(const DesignSpace& space, const std::vector<double>& values
   std::ostringstream text;
   text << base;
   return parse_layout(text.str(), space.base_path + " (" + label.str() + ")");
+}
+
+std::string hex_digest(const std::string& text) {
+  std::uint64_t hash = 1469598103934665603ull;  // FNV-1a
+  for (unsigned char c : text) {
+    hash ^= c;
+    hash *= 1099511628211ull;
+  }
+  char hex[17];
+  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(hash));
+  return hex;
 }
 
 }  // namespace cavsim

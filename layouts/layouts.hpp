@@ -21,6 +21,9 @@ Layout parse_layout(const std::string& toml_text, const std::string& source);
 // layout.min_wall_mm, a cavity breaking the touch surface, non-positive sizes, ...
 void validate_layout(const Layout& layout);
 
+// 16-hex-digit FNV-1a digest of a text (cache file names, space identity; not cryptographic).
+std::string hex_digest(const std::string& text);
+
 // Mesh settings derived from the geometry when the file gives none (sizes in mm).
 MeshSettings default_mesh_settings(const Layout& layout);
 

@@ -5,6 +5,7 @@
 #include <sstream>
 
 #include "layouts/errors.hpp"
+#include "layouts/layouts.hpp"
 
 #include "mesher/mesher.hpp"
 #include "mesher/mesher_internal.hpp"
@@ -102,17 +103,6 @@ std::string mesh_cache_key(const MeshRequest& request) {
   // The text itself is stored in the cache file and compared on load, so a hash collision
   // cannot return a wrong mesh.
   return hex_digest(mesh_request_text(request));
-}
-
-std::string hex_digest(const std::string& text) {
-  std::uint64_t hash = 1469598103934665603ull;  // FNV-1a
-  for (unsigned char c : text) {
-    hash ^= c;
-    hash *= 1099511628211ull;
-  }
-  char hex[17];
-  std::snprintf(hex, sizeof hex, "%016llx", static_cast<unsigned long long>(hash));
-  return hex;
 }
 
 MeshRequest parse_mesh_request_text(const std::string& text) {

@@ -57,8 +57,6 @@ std::string cache_dir();
 // Hex digest of everything in the request that affects the mesh.
 std::string mesh_cache_key(const MeshRequest& request);
 
-// 16-hex-digit FNV-1a digest of a text (cache file names; not cryptographic).
-std::string hex_digest(const std::string& text);
 
 // Target element size (mm) at point p: the graded size field used by mesh_layout.
 double mesh_size_at(const MeshRequest& request, const Vec3& p_mm);

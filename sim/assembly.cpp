@@ -21,6 +21,18 @@ BlockPattern block_pattern(const TetMesh& mesh) {
     list.erase(std::unique(list.begin(), list.end()), list.end());
     for (int j = 0; j < 3; ++j) p.col_start[3 * node + j + 1] = p.col_start[3 * node + j] + 3 * static_cast<int>(list.size());
   }
+  // Greedy colouring in tet order: the smallest group none of whose tets touches this one.
+  std::vector<std::vector<int>> node_colors(n_nodes);
+  std::vector<char> taken;
+  for (int t = 0; t < mesh.tet_count(); ++t) {
+    taken.assign(p.colors.size() + 1, 0);
+    for (int a = 0; a < n_el; ++a)
+      for (int c : node_colors[mesh.tets(a, t)]) taken[c] = 1;
+    const int color = static_cast<int>(std::find(taken.begin(), taken.end(), 0) - taken.begin());
+    if (color == static_cast<int>(p.colors.size())) p.colors.emplace_back();
+    p.colors[color].push_back(t);
+    for (int a = 0; a < n_el; ++a) node_colors[mesh.tets(a, t)].push_back(color);
+  }
   return p;
 }
 
@@ -53,31 +65,29 @@ void assemble(const TetMesh& mesh, const BlockPattern& pattern, const ElementKer
   {
     Eigen::MatrixXd ke(matrix ? 3 * n_el : 0, matrix ? 3 * n_el : 0);
     Eigen::VectorXd fe(vector ? 3 * n_el : 0);
-#pragma omp for schedule(dynamic, 256)
-    for (int t = 0; t < mesh.tet_count(); ++t) {
-      try {
-        kernel(t, ke, fe);
-      } catch (const NumericalError& e) {
+    for (const std::vector<int>& group : pattern.colors) {
+#pragma omp for schedule(dynamic, 64)
+      for (size_t i = 0; i < group.size(); ++i) {
+        const int t = group[i];
+        try {
+          kernel(t, ke, fe);
+        } catch (const NumericalError& e) {
 #pragma omp critical
-        failure = e.what();
-        continue;
-      }
-      for (int b = 0; b < n_el; ++b) {
-        const int nb = mesh.tets(b, t);
-        if (vector)
-          for (int j = 0; j < 3; ++j) {
-#pragma omp atomic
-            (*vector)[3 * nb + j] += fe[3 * b + j];
-          }
-        if (!matrix) continue;
-        const auto& rows = pattern.neighbours[nb];
-        for (int a = 0; a < n_el; ++a) {
-          const int offset = 3 * static_cast<int>(std::lower_bound(rows.begin(), rows.end(), mesh.tets(a, t)) - rows.begin());
-          for (int j = 0; j < 3; ++j) {
-            double* column = values + pattern.col_start[3 * nb + j] + offset;
-            for (int i = 0; i < 3; ++i) {
-#pragma omp atomic
-              column[i] += ke(3 * a + i, 3 * b + j);
+          failure = e.what();
+          continue;
+        }
+        // No other tet of the group shares a node with t: the writes below are disjoint.
+        for (int b = 0; b < n_el; ++b) {
+          const int nb = mesh.tets(b, t);
+          if (vector)
+            for (int j = 0; j < 3; ++j) (*vector)[3 * nb + j] += fe[3 * b + j];
+          if (!matrix) continue;
+          const auto& rows = pattern.neighbours[nb];
+          for (int a = 0; a < n_el; ++a) {
+            const int offset = 3 * static_cast<int>(std::lower_bound(rows.begin(), rows.end(), mesh.tets(a, t)) - rows.begin());
+            for (int j = 0; j < 3; ++j) {
+              double* column = values + pattern.col_start[3 * nb + j] + offset;
+              for (int i2 = 0; i2 < 3; ++i2) column[i2] += ke(3 * a + i2, 3 * b + j);
             }
           }
         }

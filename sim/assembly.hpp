@@ -15,6 +15,10 @@ namespace cavsim {
 struct BlockPattern {
   std::vector<std::vector<int>> neighbours;  // per node: sorted adjacent nodes, itself included
   std::vector<int> col_start;                // CSC column starts of the 3n × 3n matrix
+  // Tets in groups that share no node. Assembly sums one group at a time, each tet of a
+  // group in parallel without atomics: every entry is summed in the same order whatever
+  // the thread count, so results are reproducible to the last bit.
+  std::vector<std::vector<int>> colors;
 };
 BlockPattern block_pattern(const TetMesh& mesh);
 
@@ -23,7 +27,7 @@ BlockPattern block_pattern(const TetMesh& mesh);
 // or fe.size() is 0 then). Throws NumericalError for an element it cannot evaluate.
 using ElementKernel = std::function<void(int t, Eigen::Ref<Eigen::MatrixXd> ke, Eigen::Ref<Eigen::VectorXd> fe)>;
 
-// Sums element contributions in parallel: into *matrix (3n × 3n, pattern `pattern`, values
+// Sums element contributions in parallel (group by group, deterministic): into *matrix (3n × 3n, pattern `pattern`, values
 // overwritten) when matrix is not null, into *vector (3n, overwritten) when not null.
 void assemble(const TetMesh& mesh, const BlockPattern& pattern, const ElementKernel& kernel, SparseMatrix* matrix, Eigen::VectorXd* vector);
 

@@ -43,4 +43,9 @@ class SparseSpdSolver {
   std::vector<int> trailing_rows_;
 };
 
+// Threads of the BLAS that the factorisations and dense condensation run on (process-wide;
+// OpenBLAS, else no effect). Callers that run solvers on several threads set 1 here so
+// that threads × BLAS threads stays within the cores.
+void set_blas_threads(int threads);
+
 }  // namespace cavsim

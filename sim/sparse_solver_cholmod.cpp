@@ -1,5 +1,6 @@
 // CHOLMOD backend of SparseSpdSolver: the only file that includes cholmod.h.
 #include <cholmod.h>
+#include <dlfcn.h>
 
 #include <Eigen/Core>
 #include <algorithm>
@@ -186,6 +187,12 @@ Eigen::MatrixXd SparseSpdSolver::solve(const Eigen::MatrixXd& b) const {
   cholmod_free_dense(&x, common);
   if (!out.allFinite()) throw NumericalError("solver: the solution is not finite (ill-conditioned stiffness)");
   return out;
+}
+
+void set_blas_threads(int threads) {
+  // Looked up at run time: the BLAS is whichever libblas.so.3 Debian's alternatives select.
+  using Setter = void (*)(int);
+  if (const auto set = reinterpret_cast<Setter>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) set(threads < 1 ? 1 : threads);
 }
 
 }  // namespace cavsim

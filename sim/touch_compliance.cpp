@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 
 #include "layouts/errors.hpp"
 #include "sim/footprint_coupling.hpp"
@@ -40,7 +41,8 @@ TouchCompliance::TouchCompliance(const LinearBody& body, std::vector<int> touch_
     : body_(&body),
       nodes_(std::move(touch_nodes)),
       local_of_node_(body.mesh->node_count(), -1),
-      system_(body.stiffness, bottom_dofs(*body.mesh), z_dofs(nodes_)) {
+      system_(body.stiffness, bottom_dofs(*body.mesh), z_dofs(nodes_)),
+      youngs_modulus_MPa_(body.material.youngs_modulus_MPa) {
   for (size_t j = 0; j < nodes_.size(); ++j) local_of_node_[nodes_[j]] = static_cast<int>(j);
   const auto start = std::chrono::steady_clock::now();
   compliance_ = system_.condensed_compliance();
@@ -84,7 +86,16 @@ Eigen::VectorXd TouchCompliance::displacement_mm(const PunchResponse& response, 
   const int n_dofs = static_cast<int>(body_->stiffness.rows());
   Eigen::VectorXd f = Eigen::VectorXd::Zero(n_dofs);
   for (size_t i = 0; i < response.contact_nodes.size(); ++i) f[3 * response.contact_nodes[i] + 2] = depth * response.contact_force_N_per_mm[i];
-  return system_.solve(f, Eigen::VectorXd::Zero(n_dofs));
+  return solve_scale_ * system_.solve(f, Eigen::VectorXd::Zero(n_dofs));
+}
+
+void TouchCompliance::set_youngs_modulus(double youngs_modulus_MPa) {
+  if (!(youngs_modulus_MPa > 0) || !std::isfinite(youngs_modulus_MPa)) throw InputError("youngs_modulus_MPa: must be a positive number");
+  const double ratio = youngs_modulus_MPa_ / youngs_modulus_MPa;
+  compliance_ *= ratio;
+  volume_per_force_ *= ratio;
+  solve_scale_ = body_->material.youngs_modulus_MPa / youngs_modulus_MPa;
+  youngs_modulus_MPa_ = youngs_modulus_MPa;
 }
 
 IndentResult TouchCompliance::indent(const PunchResponse& response, const IndentControl& control, bool with_displacement) const {

@@ -41,6 +41,11 @@ class TouchCompliance {
   // Displacement field (3n, mm) of `response` pressed to depth_mm: one solve.
   Eigen::VectorXd displacement_mm(const PunchResponse& response, double depth_mm) const;
 
+  // The same body with Young's modulus E (MPa) instead of the current one, without a new
+  // factorisation: linear elasticity scales every compliance and volume change as 1/E.
+  void set_youngs_modulus(double youngs_modulus_MPa);
+  double youngs_modulus_MPa() const { return youngs_modulus_MPa_; }
+
   const std::vector<int>& nodes() const { return nodes_; }
   // u_z (mm) of condensed node i under a unit +z force (N) at condensed node j; m × m.
   const Eigen::MatrixXd& compliance_mm_per_N() const { return compliance_; }
@@ -57,6 +62,8 @@ class TouchCompliance {
   Eigen::MatrixXd compliance_;
   Eigen::MatrixXd volume_per_force_;
   double condensation_seconds_ = 0;
+  double youngs_modulus_MPa_ = 0;
+  double solve_scale_ = 1;  // E of the factorised body / youngs_modulus_MPa_
 };
 
 // Nodes (not on the bottom) of the touch-surface triangles that overlap the box

@@ -33,7 +33,10 @@ TEST_CASE("element force and tangent of both finite-strain models match finite d
   const NonlinearBody body(mesh, kSilicone, volumetric, model);
   const int n = 3 * mesh.nodes_per_tet();
   for (int t : {0, mesh.tet_count() / 2}) {
-    const Eigen::VectorXd ue = random_vector(n, 0.05, 17 + t);  // strains of order 10 %
+    double shortest_edge = 1e300;
+    for (int a = 0; a < 4; ++a)
+      for (int b = a + 1; b < 4; ++b) shortest_edge = std::min(shortest_edge, (mesh.nodes_mm.col(mesh.tets(a, t)) - mesh.nodes_mm.col(mesh.tets(b, t))).norm());
+    const Eigen::VectorXd ue = random_vector(n, 0.03 * shortest_edge, 17 + t);  // strains of several %
     const Eigen::VectorXd direction = random_vector(n, 1.0, 5 + t);
     Eigen::VectorXd f(n), f_plus(n), f_minus(n);
     Eigen::MatrixXd k(n, n), none;
