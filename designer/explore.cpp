@@ -147,17 +147,23 @@ class DesignEvaluator {
   SharedBody shared_;
 };
 
+// What the refinement added, and why it stopped.
+struct Refinement {
+  std::vector<nlohmann::json> results;
+  std::string stop;
+};
+
 // Nelder–Mead (NLopt) on the space's range parameters, scaled to [0, 1], from the best
 // sampled design; the objective is its score against the sample's scales. Parameters given
-// as lists stay at the start design's values. Every step is a normal design evaluation,
-// numbered after the sample.
-std::vector<nlohmann::json> refine(const DesignSpace& space, DesignEvaluator& evaluator, const std::vector<nlohmann::json>& sample, int first_index) {
+// as lists stay at the start design's values. Every new point is a normal design
+// evaluation, numbered after the sample; a point already evaluated is not evaluated again.
+Refinement refine(const DesignSpace& space, DesignEvaluator& evaluator, const std::vector<nlohmann::json>& sample, int first_index) {
   const std::vector<ObjectiveScale> scales = objective_scales(space.objectives, sample);
   const nlohmann::json* start = nullptr;
   double best = std::numeric_limits<double>::infinity();
   for (const nlohmann::json& r : sample)
     if (const double s = design_score(r, space.objectives, scales); s < best) best = s, start = &r;
-  if (!start) return {};
+  if (!start) return {{}, "no feasible design in the sample"};
   std::vector<int> moving;
   for (size_t j = 0; j < space.parameters.size(); ++j)
     if (space.parameters[j].continuous) moving.push_back(static_cast<int>(j));
@@ -165,42 +171,64 @@ std::vector<nlohmann::json> refine(const DesignSpace& space, DesignEvaluator& ev
     const DesignSpace& space;
     DesignEvaluator& evaluator;
     const std::vector<ObjectiveScale>& scales;
-    std::vector<double> base;
+    const std::vector<nlohmann::json>& sample;
     const std::vector<int>& moving;
-    std::vector<nlohmann::json> results;
+    std::vector<double> base;
+    Refinement refinement;
     int next_index;
-  } context{space, evaluator, scales, {}, moving, {}, first_index};
+    nlopt_opt optimizer = nullptr;
+  } context{space, evaluator, scales, sample, moving, {}, {}, first_index};
   for (const DesignParameter& p : space.parameters) context.base.push_back((*start)["parameters"][p.key].get<double>());
   const auto objective = [](unsigned n, const double* x, double*, void* data) -> double {
     Context& c = *static_cast<Context*>(data);
-    Design design{c.next_index++, c.base, "refine", ""};
+    Design design{c.next_index, c.base, "refine", ""};
     for (unsigned k = 0; k < n; ++k) {
       const DesignParameter& p = c.space.parameters[c.moving[k]];
       design.values[c.moving[k]] = p.low + std::clamp(x[k], 0.0, 1.0) * (p.high - p.low);
     }
-    c.results.push_back(c.evaluator.evaluate(design));
-    const double score = design_score(c.results.back(), c.space.objectives, c.scales);
+    const auto same_design = [&](const nlohmann::json& r) {
+      for (size_t j = 0; j < c.space.parameters.size(); ++j)
+        if (r["parameters"][c.space.parameters[j].key].get<double>() != design.values[j]) return false;
+      return true;
+    };
+    const nlohmann::json* known = nullptr;
+    for (const std::vector<nlohmann::json>* list : {&c.sample, static_cast<const std::vector<nlohmann::json>*>(&c.refinement.results)})
+      for (const nlohmann::json& r : *list)
+        if (!known && same_design(r)) known = &r;
+    if (!known) {
+      if (static_cast<int>(c.refinement.results.size()) >= c.space.refine_evaluations) {
+        nlopt_force_stop(c.optimizer);
+        return 1e3;
+      }
+      ++c.next_index;
+      c.refinement.results.push_back(c.evaluator.evaluate(design));
+      known = &c.refinement.results.back();
+    }
+    const double score = design_score(*known, c.space.objectives, c.scales);
     return std::isfinite(score) ? score : 1e3;  // an infeasible step is a wall, not an error
   };
   const unsigned n = static_cast<unsigned>(moving.size());
-  nlopt_opt optimizer = nlopt_create(NLOPT_LN_NELDERMEAD, n);
+  context.optimizer = nlopt_create(NLOPT_LN_NELDERMEAD, n);
   std::vector<double> x(n), lower(n, 0.0), upper(n, 1.0), step(n, 0.15);
   for (unsigned k = 0; k < n; ++k) {
     const DesignParameter& p = space.parameters[moving[k]];
     x[k] = (context.base[moving[k]] - p.low) / (p.high - p.low);
   }
-  nlopt_set_lower_bounds(optimizer, lower.data());
-  nlopt_set_upper_bounds(optimizer, upper.data());
-  nlopt_set_initial_step(optimizer, step.data());
-  nlopt_set_maxeval(optimizer, space.refine_evaluations);
-  nlopt_set_xtol_abs1(optimizer, 1e-3);
-  nlopt_set_min_objective(optimizer, objective, &context);
+  nlopt_set_lower_bounds(context.optimizer, lower.data());
+  nlopt_set_upper_bounds(context.optimizer, upper.data());
+  nlopt_set_initial_step(context.optimizer, step.data());
+  nlopt_set_maxeval(context.optimizer, 20 * space.refine_evaluations + 20);  // revisits are free; this only bounds them
+  nlopt_set_xtol_abs1(context.optimizer, 1e-4);
+  nlopt_set_min_objective(context.optimizer, objective, &context);
   double value = 0;
-  // The result code only says why the search stopped (budget, tolerance); every evaluated
-  // design is in the results either way.
-  nlopt_optimize(optimizer, x.data(), &value);
-  nlopt_destroy(optimizer);
-  return context.results;
+  // Every evaluated design is in the results whatever the stop reason.
+  const nlopt_result code = nlopt_optimize(context.optimizer, x.data(), &value);
+  nlopt_destroy(context.optimizer);
+  context.refinement.stop = code == NLOPT_FORCED_STOP      ? "evaluation budget used"
+                            : code == NLOPT_XTOL_REACHED   ? "converged (parameter change below 1e-4 of the ranges)"
+                            : code == NLOPT_MAXEVAL_REACHED ? "revisited known designs too often"
+                                                           : std::string("NLopt stopped: ") + nlopt_result_to_string(code);
+  return context.refinement;
 }
 
 // Forks `count` worker processes, runs body(job, notify_fd) in each (it writes one byte to
@@ -362,14 +390,20 @@ nlohmann::json run_explore(const ExploreCommand& command) {
 
   // Refinement needs the whole sample: only an unsharded run does it.
   int refined = 0;
+  std::string refine_stop = space.refine_evaluations > 0 ? "not in a sharded run" : "";
   if (space.refine_evaluations > 0 && command.shards == 1) {
+    omp_set_num_threads(threads_per_job);
+    set_blas_threads(threads_per_job);
     DesignEvaluator evaluator(space, protocol, settings, dir);
-    for (nlohmann::json& r : refine(space, evaluator, results, static_cast<int>(values.size()))) results.push_back(std::move(r)), ++refined;
+    Refinement refinement = refine(space, evaluator, results, static_cast<int>(values.size()));
+    for (nlohmann::json& r : refinement.results) results.push_back(std::move(r)), ++refined;
+    refine_stop = refinement.stop;
   }
   const int total = static_cast<int>(values.size()) + refined;
   const std::string suffix = command.shards > 1 ? "-shard" + std::to_string(command.shard) : "";
   nlohmann::json out = write_exploration(exploration_info(space, total), results, dir, suffix);
   out["refined"] = refined;
+  if (!refine_stop.empty()) out["refine_stop"] = refine_stop;
   out["shard"] = std::to_string(command.shard) + "/" + std::to_string(command.shards);
   out["jobs"] = jobs;
   out["threads_per_job"] = threads_per_job;

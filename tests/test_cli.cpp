@@ -4,6 +4,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <nlohmann/json.hpp>
 #include <sstream>
 #include <sys/wait.h>
@@ -367,9 +368,39 @@ TEST_CASE("cavsim calibrate recovers the modulus of recorded presses", "[cli]") 
   CHECK(n["chi2"].get<double>() <= j["chi2"].get<double>() * (1 + 1e-9));  // ν free: never a worse fit than at the layout's ν... within the search
 }
 
-TEST_CASE("cavsim explore scores a design space, records infeasible designs, resumes and shards", "[cli]") {
-  write_layout("small.toml", kSmallLayout);
-  const std::string space = write_layout("space.toml", R"(name = "small-material"
+namespace {
+std::string read_all(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+// Every file under dir (relative path -> bytes).
+std::map<std::string, std::string> folder_files(const std::string& dir) {
+  std::map<std::string, std::string> files;
+  for (const auto& entry : std::filesystem::recursive_directory_iterator(dir))
+    if (entry.is_regular_file()) files[std::filesystem::relative(entry.path(), dir).string()] = read_all(entry.path().string());
+  return files;
+}
+// A pad from the generator, small and coarse: design spaces vary its generator keys.
+const std::string kSmallPad = R"(name = "small-pad"
+[generator]
+type = "pad"
+array_size_mm = 20.0
+margin_mm = 4.0
+thickness_mm = 8.0
+cavity_radius_mm = 1.5
+cavity_depth_mm = 4.0
+cavity_length_mm = 14.0
+[material]
+youngs_modulus_MPa = 0.5
+poisson_ratio = 0.45
+[indenter]
+diameter_mm = 6
+[mesh]
+size_mm = 5
+cavity_size_mm = 1.2
+surface_size_mm = 2.5
+)";
+const std::string kMaterialSpace = R"(name = "small-material"
 base = "small.toml"
 [[parameter]]
 key = "material.youngs_modulus_MPa"
@@ -387,7 +418,12 @@ direction = "maximize"
 [[objective]]
 metric = "min_detectable_force_N.worst"
 direction = "minimize"
-)");
+)";
+}  // namespace
+
+TEST_CASE("cavsim explore scores a design space, records infeasible designs and resumes", "[cli]") {
+  write_layout("small.toml", kSmallLayout);
+  const std::string space = write_layout("space.toml", kMaterialSpace);
   const std::string dir = scratch_dir() + "/explore";
   std::filesystem::remove_all(dir);
   const Run run = run_cavsim("explore " + space + " --out " + dir + " --json");
@@ -397,26 +433,112 @@ direction = "minimize"
   CHECK(j["designs"] == 4);
   CHECK(j["ok"] == 2);
   CHECK(j["infeasible"] == 2);  // ν = 0.5 breaks the layout rules: recorded, not fatal
-  const auto design = [&](int k) {
-    std::ifstream in(dir + "/designs/design-" + std::to_string(k) + ".json");
-    return nlohmann::json::parse(in);
-  };
+  const auto design = [&](int k) { return nlohmann::json::parse(read_all(dir + "/designs/design-" + std::to_string(k) + ".json")); };
   CHECK(design(2)["reason"].get<std::string>().find("poisson_ratio") != std::string::npos);
-  // Linear elasticity: doubling E halves every sensitivity and doubles the detection limit.
-  const auto soft = design(0)["metrics"], stiff = design(1)["metrics"];
-  CHECK(stiff["sensitivity_total_uL_per_N.mean"].get<double>() == Approx(0.5 * soft["sensitivity_total_uL_per_N.mean"].get<double>()).epsilon(1e-9));
-  CHECK(stiff["min_detectable_force_N.worst"].get<double>() == Approx(2 * soft["min_detectable_force_N.worst"].get<double>()).epsilon(1e-9));
   CHECK(j["pareto"] == nlohmann::json::array({0}));  // the softer material is better on both
+  CHECK(j["ranking"] == nlohmann::json::array({0, 1}));
   CHECK(std::filesystem::exists(dir + "/pareto.svg"));
-  // Resume keeps finished designs; shards split the designs without overlap.
-  const auto first_seconds = design(0)["seconds"];
+  CHECK(std::filesystem::exists(dir + "/designs/design-0/position_bound_mm.svg"));
+  CHECK(read_all(dir + "/index.html").find("designs/design-0/min_detectable_force_N.svg") != std::string::npos);
+  // The E = 1 MPa design reuses the body of the E = 0.5 MPa one (scaled, no refactorisation):
+  // it must agree with a cold sweep of the same layout at E = 1 MPa.
+  std::string stiff_layout = kSmallLayout;
+  stiff_layout.replace(stiff_layout.find("youngs_modulus_MPa = 0.5"), 24, "youngs_modulus_MPa = 1.0");
+  const std::string stiff = write_layout("small-stiff.toml", stiff_layout);
+  const Run sweep = run_cavsim("sweep " + stiff + " --grid 3x3 --levels 0.5 --map-grid 5x5 --out " + scratch_dir() + "/stiff-sweep --json");
+  REQUIRE(sweep.status == 0);
+  const auto maps = nlohmann::json::parse(sweep.out)["maps"];
+  const auto metrics = design(1)["metrics"];
+  CHECK(metrics["sensitivity_total_uL_per_N.mean"].get<double>() == Approx(maps["sensitivity_total_uL_per_N"]["mean"].get<double>()).epsilon(1e-9));
+  CHECK(metrics["min_detectable_force_N.worst"].get<double>() == Approx(maps["min_detectable_force_N"]["worst"].get<double>()).epsilon(1e-9));
+  // Resume keeps finished designs: a marked result file survives and shows in the tables.
+  nlohmann::json marked = design(1);
+  marked["metrics"]["sensitivity_total_uL_per_N.mean"] = 1e6;
+  std::ofstream(dir + "/designs/design-1.json") << marked.dump();
   const Run again = run_cavsim("explore " + space + " --out " + dir + " --resume --json");
   REQUIRE(again.status == 0);
-  CHECK(design(0)["seconds"] == first_seconds);  // not recomputed
-  CHECK(nlohmann::json::parse(again.out)["pareto"] == j["pareto"]);
-  const Run shard0 = run_cavsim("explore " + space + " --out " + dir + " --resume --shard 0/2 --json");
-  const Run shard1 = run_cavsim("explore " + space + " --out " + dir + " --resume --shard 1/2 --json");
-  REQUIRE(shard0.status == 0);
-  REQUIRE(shard1.status == 0);
-  CHECK(nlohmann::json::parse(shard0.out)["designs"].get<int>() + nlohmann::json::parse(shard1.out)["designs"].get<int>() == 4);
+  CHECK(design(1)["metrics"]["sensitivity_total_uL_per_N.mean"] == 1e6);
+  CHECK(nlohmann::json::parse(again.out)["pareto"] == nlohmann::json::array({0, 1}));  // now each is best on one objective
+}
+
+TEST_CASE("explore: three shards merged equal the unsharded run byte for byte, and a rerun too", "[cli]") {
+  write_layout("small-pad.toml", kSmallPad);
+  const std::string space = write_layout("space-geometry.toml", R"(name = "small-geometry"
+base = "small-pad.toml"
+[[parameter]]
+key = "material.youngs_modulus_MPa"
+values = [0.5, 1.0]
+[[parameter]]
+key = "generator.cavity_radius_mm"
+values = [1.2, 1.5]
+[sweep]
+grid = "3x3"
+levels_N = [0.5]
+map_grid = "5x5"
+[[objective]]
+metric = "sensitivity_total_uL_per_N.mean"
+direction = "maximize"
+[[objective]]
+metric = "position_bound_mm.mean"
+direction = "minimize"
+)");
+  const std::string root = scratch_dir() + "/shards";
+  std::filesystem::remove_all(root);
+  REQUIRE(run_cavsim("explore " + space + " --out " + root + "/whole --json").status == 0);
+  REQUIRE(run_cavsim("explore " + space + " --out " + root + "/again --json").status == 0);
+  for (int k = 0; k < 3; ++k) REQUIRE(run_cavsim("explore " + space + " --out " + root + "/part" + std::to_string(k) + " --shard " + std::to_string(k) + "/3 --json").status == 0);
+  const Run merged = run_cavsim("merge " + root + "/part0 " + root + "/part1 " + root + "/part2 --out " + root + "/merged --json");
+  INFO(merged.err);
+  REQUIRE(merged.status == 0);
+  CHECK(nlohmann::json::parse(merged.out)["missing"].empty());
+  const auto whole = folder_files(root + "/whole");
+  CHECK(whole.size() > 10);
+  CHECK(folder_files(root + "/again") == whole);
+  CHECK(folder_files(root + "/merged") == whole);
+  // Shards of another space are refused.
+  const Run other = run_cavsim("merge " + root + "/part0 " + scratch_dir() + "/explore --out " + root + "/bad --json");
+  CHECK(other.status == 2);
+  CHECK(other.err.find("different spaces") != std::string::npos);
+  CHECK(!std::filesystem::exists(root + "/bad"));
+}
+
+TEST_CASE("explore refines the best sampled design with Nelder-Mead steps", "[cli]") {
+  write_layout("small-pad.toml", kSmallPad);
+  const std::string space = write_layout("space-refine.toml", R"(name = "small-refine"
+base = "small-pad.toml"
+[[parameter]]
+key = "generator.cavity_radius_mm"
+range = [1.0, 2.0]
+steps = 2
+[sweep]
+grid = "3x3"
+levels_N = [0.5]
+map_grid = "5x5"
+[[objective]]
+metric = "position_bound_mm.mean"
+direction = "minimize"
+[refine]
+evaluations = 3
+)");
+  const std::string dir = scratch_dir() + "/refine";
+  std::filesystem::remove_all(dir);
+  const Run run = run_cavsim("explore " + space + " --out " + dir + " --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  const int refined = j["refined"].get<int>();
+  CHECK(refined >= 1);
+  CHECK(refined <= 3);  // the budget
+  CHECK(j["designs"] == 2 + refined);
+  CHECK(j.contains("refine_stop"));
+  std::vector<double> radii = {1.0, 2.0};
+  for (int k = 2; k < 2 + refined; ++k) {
+    const auto d = nlohmann::json::parse(read_all(dir + "/designs/design-" + std::to_string(k) + ".json"));
+    CHECK(d["origin"] == "refine");
+    const double r = d["parameters"]["generator.cavity_radius_mm"].get<double>();
+    CHECK(r >= 1.0);
+    CHECK(r <= 2.0);
+    CHECK(std::find(radii.begin(), radii.end(), r) == radii.end());  // no design evaluated twice
+    radii.push_back(r);
+  }
 }
