@@ -1,5 +1,5 @@
 // Benchmarks of the foundation (not a test): prints Markdown tables for the README.
-//   build/cavsim_bench [pad|sphere|indent|conditioning|traces|sweep [naive points]|nonlinear [size scale [model]]|all]
+//   build/cavsim_bench [pad|sphere|indent|conditioning|traces|sweep [naive points]|reuse|nonlinear [size scale [model]]|all]
 // Times are wall-clock seconds on this machine; errors are against closed forms or the
 // finest mesh of the series.
 #include <chrono>
@@ -14,6 +14,7 @@
 #include "sim/indentation_sweep.hpp"
 #include "sim/linear_static.hpp"
 #include "sim/nonlinear_static.hpp"
+#include "sim/touch_compliance.hpp"
 #include "sim/trace.hpp"
 
 using namespace cavsim;
@@ -268,11 +269,48 @@ void sweep_benchmark(int naive_points) {
               fast_s / plain_factor_s, naive_total_s / fast_s, worst_difference);
 }
 
+// What each reuse path of `cavsim explore` saves on one pad design (the pad space's sweep:
+// 5x5 presses at 3 N, 13x13 maps), against a cold evaluation (fresh mesh, on all cores).
+void reuse_benchmark() {
+  const Layout layout = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
+  SweepSettings settings;
+  settings.map_nx = settings.map_ny = 13;
+  const SweepProtocol protocol{"grid 5x5", {{"grid", 5, 5, {3.0}}}};
+  const SweepProtocol other{"grid 7x7", {{"grid", 7, 7, {3.0, 9.0}}}};
+  const auto evaluate = [&](bool use_cache) {
+    const auto t = Clock::now();
+    const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, use_cache);
+    const LinearBody body = make_linear_body(meshed.mesh, layout.material, Volumetric::mean);
+    TouchCompliance surface = condense_for_sweep(layout, body, settings);
+    run_linear_sweep(layout, surface, protocol, settings);
+    return since(t);
+  };
+  const double cold_s = evaluate(false), cached_mesh_s = evaluate(true);
+  const MeshResult meshed = mesh_layout(MeshRequest{layout, {}});
+  const LinearBody body = make_linear_body(meshed.mesh, layout.material, Volumetric::mean);
+  TouchCompliance surface = condense_for_sweep(layout, body, settings);
+  auto t = Clock::now();
+  surface.set_youngs_modulus(2 * layout.material.youngs_modulus_MPa);
+  Layout stiffer = layout;
+  stiffer.material.youngs_modulus_MPa *= 2;
+  run_linear_sweep(stiffer, surface, protocol, settings);
+  const double material_s = since(t);
+  t = Clock::now();
+  run_linear_sweep(stiffer, surface, other, settings);
+  const double protocol_s = since(t);
+  std::printf("\n### Reuse paths of one pad design (%d nodes)\n\n| evaluation | s | speed-up |\n|---|---|---|\n", meshed.mesh.node_count());
+  std::printf("| cold (mesh, assemble, factorise + condense, sweep) | %.2f | 1 |\n", cold_s);
+  std::printf("| cached mesh | %.2f | %.1f |\n", cached_mesh_s, cold_s / cached_mesh_s);
+  std::printf("| material only (E scaled, no refactorisation) | %.2f | %.0f |\n", material_s, cold_s / material_s);
+  std::printf("| protocol only (7x7 at 3 and 9 N on the same factorisation) | %.2f | %.0f |\n", protocol_s, cold_s / protocol_s);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   if (const auto worker = start_process(argc, argv)) return *worker;
   const std::string which = argc > 1 ? argv[1] : "all";
+  if (which == "reuse" || which == "all") reuse_benchmark();
   if (which == "pad" || which == "all") pad_series();
   if (which == "sphere" || which == "all") sphere_series();
   if (which == "indent" || which == "all") indent_end_to_end();
