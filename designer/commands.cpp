@@ -176,20 +176,31 @@ nlohmann::json run_indent(const IndentCommand& command) {
   };
   if (!command.deformed_path.empty() && !has_suffix(".vtu") && !has_suffix(".msh"))
     throw InputError("--deformed: " + command.deformed_path + ": expected a .vtu or .msh file name");
-  const double radius = layout.indenter.diameter_mm / 2;
-  MeshRequest request{layout, {Footprint{command.at_mm, radius, 0}}};
+  const Indenter& shape = layout.indenter;
+  const RigidIndenter indenter = shape.shape == Indenter::Shape::sphere ? RigidIndenter::sphere(shape.radius_mm)
+                                                                         : RigidIndenter::flat(shape.diameter_mm / 2, shape.edge_radius_mm);
+  // The mesh follows the rim of a flat punch; under a sphere it is refined out to a little
+  // beyond the Hertz contact radius expected for the load.
+  double refined_radius = indenter.radius_mm;
+  if (shape.shape == Indenter::Shape::sphere) {
+    const double modulus = layout.material.youngs_modulus_MPa / (1 - layout.material.poisson_ratio * layout.material.poisson_ratio);
+    const double hertz_radius = command.depth_mm ? std::sqrt(indenter.radius_mm * value) : std::cbrt(0.75 * value * indenter.radius_mm / modulus);
+    refined_radius = std::clamp(1.25 * hertz_radius, 0.05 * indenter.radius_mm, indenter.radius_mm);
+  }
+  MeshRequest request{layout, {Footprint{command.at_mm, refined_radius, 0}}};
   const MeshResult meshed = mesh_layout(request, command.mesh.use_cache);
   const auto solve_start = Clock::now();
   const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
   const IndentControl control{command.depth_mm ? IndentControl::Kind::depth : IndentControl::Kind::force, value};
   IndentResult result;
   StressField stress;
-  if (model == Model::linear) {
-    result = indent_flat_punch(make_linear_body(meshed.mesh, layout.material, volumetric), command.at_mm, radius, control);
+  if (model == Model::linear && indenter.sharp()) {
+    // The sharp flat punch on the linear model: its contact set is the footprint, one solve.
+    result = indent_flat_punch(make_linear_body(meshed.mesh, layout.material, volumetric), command.at_mm, indenter.radius_mm, control);
     if (!command.deformed_path.empty()) stress = linear_element_stress(meshed.mesh, layout.material, volumetric, result.displacement_mm);
   } else {
     const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
-    result = indent_flat_punch_nonlinear(body, command.at_mm, radius, control);
+    result = indent_rigid_nonlinear(body, command.at_mm, indenter, control);
     if (!command.deformed_path.empty()) stress = body.element_stress(result.displacement_mm);
   }
   if (!command.deformed_path.empty()) {

@@ -7,11 +7,13 @@
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "reports/output_files.hpp"
+#include "sim/indentation_sweep.hpp"
 #include "sim/touch_compliance.hpp"
 
 namespace cavsim {
 
 CachedResponse response_for(const Layout& layout, int lattice, bool use_cache) {
+  require_sharp_flat_indenter(layout);
   const auto start = std::chrono::steady_clock::now();
   const MeshRequest request{layout, {}};
   std::ostringstream key;

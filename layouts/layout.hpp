@@ -42,11 +42,14 @@ struct Cavity {
   bool round_ends = true;  // cylinder only: capsule (true) or flat-ended cylinder
 };
 
-// The rigid load button. A flat cylinder of diameter_mm (the paper's is 12.5 mm).
+// The rigid indenter. A flat cylinder of diameter_mm (the paper's load button, 12.5 mm),
+// optionally with its rim rounded by edge_radius_mm, or a sphere of radius_mm.
 struct Indenter {
-  enum class Shape { flat };
+  enum class Shape { flat, sphere };
   Shape shape = Shape::flat;
-  double diameter_mm = 12.5;
+  double diameter_mm = 12.5;   // flat
+  double edge_radius_mm = 0;   // flat: 0 is a sharp rim
+  double radius_mm = 0;        // sphere
 };
 
 // Mesh settings; every size is an element edge length target in mm.

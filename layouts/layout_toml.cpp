@@ -268,9 +268,17 @@ Layout parse_layout(const std::string& toml_text, const std::string& source) {
 
   if (top["indenter"].present()) {
     const Section indenter = top["indenter"].table();
-    indenter.allow_only({"shape", "diameter_mm"});
-    indenter["shape"].choice_or({"flat"}, "flat");  // checked only: flat is the one shape so far
-    layout.indenter.diameter_mm = indenter["diameter_mm"].number_or(layout.indenter.diameter_mm);
+    indenter.allow_only({"shape", "diameter_mm", "edge_radius_mm", "radius_mm"});
+    if (indenter["shape"].choice_or({"flat", "sphere"}, "flat") == "sphere") {
+      layout.indenter.shape = Indenter::Shape::sphere;
+      if (indenter["diameter_mm"].present()) indenter["diameter_mm"].fail("a sphere has radius_mm, not diameter_mm");
+      if (indenter["edge_radius_mm"].present()) indenter["edge_radius_mm"].fail("only a flat indenter has an edge radius");
+      layout.indenter.radius_mm = indenter["radius_mm"].number();
+    } else {
+      if (indenter["radius_mm"].present()) indenter["radius_mm"].fail("a flat indenter has diameter_mm (and edge_radius_mm), not radius_mm");
+      layout.indenter.diameter_mm = indenter["diameter_mm"].number_or(layout.indenter.diameter_mm);
+      layout.indenter.edge_radius_mm = indenter["edge_radius_mm"].number_or(0.0);
+    }
   }
   // An explicit [sampling] also overrides the region a generator sets.
   if (top["sampling"].present()) {

@@ -128,7 +128,13 @@ void validate_settings(const Layout& layout, const std::vector<Vec2>& outline) {
   if (mesh.volumetric != "mean" && mesh.volumetric != "full")
     throw input_error(source, "mesh.volumetric",
                       "must be \"mean\" or \"full\", got \"" + mesh.volumetric + "\"");
-  require_positive(source, "indenter.diameter_mm", layout.indenter.diameter_mm);
+  if (layout.indenter.shape == Indenter::Shape::sphere) {
+    require_positive(source, "indenter.radius_mm", layout.indenter.radius_mm);
+  } else {
+    require_positive(source, "indenter.diameter_mm", layout.indenter.diameter_mm);
+    if (!(layout.indenter.edge_radius_mm >= 0 && layout.indenter.edge_radius_mm < layout.indenter.diameter_mm / 2))
+      throw input_error(source, "indenter.edge_radius_mm", "must be >= 0 and smaller than half the diameter");
+  }
 
   const Sampling& sampling = layout.sampling;
   for (double size : sampling.size_mm) require_positive(source, "sampling.size_mm", size);
@@ -168,7 +174,8 @@ MeshSettings default_mesh_settings(const Layout& layout) {
   // 0.3·r keeps the P2 cavity-pressure error near 1 % (measured on the sphere test).
   for (const Cavity& cavity : layout.cavities)
     mesh.cavity_size_mm = std::min(mesh.cavity_size_mm, 0.3 * cavity.radius_mm);
-  mesh.surface_size_mm = std::min(layout.indenter.diameter_mm / 8, mesh.size_mm);
+  const double contact_scale_mm = layout.indenter.shape == Indenter::Shape::sphere ? layout.indenter.radius_mm / 2 : layout.indenter.diameter_mm;
+  mesh.surface_size_mm = std::min(contact_scale_mm / 8, mesh.size_mm);
   return mesh;
 }
 

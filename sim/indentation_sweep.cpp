@@ -51,7 +51,14 @@ Vec2 lattice_point_mm(const Sampling& s, int nx, int ny, int i, int j) {
   return {along(s.origin_mm[0], s.size_mm[0], nx, i), along(s.origin_mm[1], s.size_mm[1], ny, j)};
 }
 
+void require_sharp_flat_indenter(const Layout& layout) {
+  if (layout.indenter.shape != Indenter::Shape::flat || layout.indenter.edge_radius_mm > 0)
+    throw InputError(layout.source + ": indenter: sweeps, inversions and explorations press a sharp flat indenter only (shape = \"flat\", no "
+                     "edge_radius_mm); `cavsim indent` takes any indenter");
+}
+
 TouchCompliance condense_for_sweep(const Layout& layout, const LinearBody& body, const SweepSettings& settings) {
+  require_sharp_flat_indenter(layout);
   report(settings, "sweep: factorising and condensing the touch surface");
   const Sampling& region = layout.sampling;
   // The maps' lattice reaches one spacing beyond the region (for derivatives at its edge).

@@ -86,6 +86,10 @@ void validate_sweep(const SweepProtocol& protocol, const SweepSettings& settings
 // Point (i, j) of an nx × ny lattice spanning the sampling region.
 Vec2 lattice_point_mm(const Sampling& sampling, int nx, int ny, int i, int j);
 
+// Throws InputError unless the layout's indenter is a sharp flat punch: the condensed fast
+// path (sweeps, response tables) couples the punch face over its disk, without a contact set.
+void require_sharp_flat_indenter(const Layout& layout);
+
 // The touch-surface condensation a sweep of `layout` needs: the sampling region grown by
 // the punch radius and one map spacing (one factorisation).
 TouchCompliance condense_for_sweep(const Layout& layout, const LinearBody& body, const SweepSettings& settings);

@@ -226,6 +226,7 @@ Eigen::Matrix3d finite_strain_mean_stress(const TetMesh& mesh, int t, const Elas
 }  // namespace
 
 StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
+  if (model_ == Model::linear) return linear_element_stress(*mesh_, material_, volumetric_, u);
   const bool mean = volumetric_ == Volumetric::mean && mesh_->order == 2;
   StressField stress(6, mesh_->tet_count());
 #pragma omp parallel for
@@ -238,13 +239,15 @@ StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
 }
 
 NonlinearBody::NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model)
-    : mesh_(&mesh), constants_(elastic_constants(material)), volumetric_(volumetric), model_(model), pattern_(block_pattern(mesh)) {
-  if (model == Model::linear) throw InputError("NonlinearBody: the linear model uses LinearBody");
-}
+    : mesh_(&mesh), material_(material), constants_(elastic_constants(material)), volumetric_(volumetric), model_(model), pattern_(block_pattern(mesh)) {}
 
 void NonlinearBody::element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const {
   const bool mean = volumetric_ == Volumetric::mean;
-  if (model_ == Model::neohookean) {
+  if (model_ == Model::linear) {
+    const Eigen::MatrixXd k = element_stiffness(*mesh_, t, constants_, volumetric_);
+    if (fe.size()) fe = k * ue;
+    if (ke.size()) ke = k;
+  } else if (model_ == Model::neohookean) {
     if (mesh_->order == 1)
       neohookean_element<4>(*mesh_, t, constants_, mean, ue, fe, ke);
     else
@@ -258,6 +261,7 @@ void NonlinearBody::element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::
 }
 
 double NonlinearBody::element_energy(int t, const Eigen::VectorXd& ue) const {
+  if (model_ == Model::linear) return 0.5 * ue.dot(element_stiffness(*mesh_, t, constants_, volumetric_) * ue);
   Eigen::VectorXd no_force;
   Eigen::MatrixXd no_tangent;
   const bool mean = volumetric_ == Volumetric::mean;

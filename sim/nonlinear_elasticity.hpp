@@ -23,8 +23,9 @@ enum class Model { linear, corotational, neohookean };
 Model parse_model(const std::string& name);  // "linear" | "corotational" | "neohookean"
 std::string model_name(Model model);
 
-// A nonlinear elastic body: element kernels for internal forces and tangents at a
-// displacement u (3n, mm).
+// An elastic body of any model: element kernels for internal forces and tangents at a
+// displacement u (3n, mm). With Model::linear the force is K u (the element of
+// sim/elasticity.hpp): the contact solver then runs the linear model.
 class NonlinearBody {
  public:
   NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model);
@@ -47,6 +48,7 @@ class NonlinearBody {
 
  private:
   const TetMesh* mesh_;
+  Material material_;
   ElasticConstants constants_;
   Volumetric volumetric_;
   Model model_;

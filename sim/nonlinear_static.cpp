@@ -74,8 +74,8 @@ std::vector<int> touch_nodes(const TetMesh& mesh) {
 
 class PunchSolver {
  public:
-  PunchSolver(const NonlinearBody& body, const Vec2& center, double radius, const NewtonSettings& settings)
-      : body_(body), mesh_(body.mesh()), center_(center), radius_(radius), settings_(settings), touch_(touch_nodes(mesh_)) {
+  PunchSolver(const NonlinearBody& body, const Vec2& center, const RigidIndenter& indenter, const NewtonSettings& settings)
+      : body_(body), mesh_(body.mesh()), center_(center), indenter_(indenter), radius_(indenter.radius_mm), settings_(settings), touch_(touch_nodes(mesh_)) {
     const int n = 3 * mesh_.node_count();
     is_bottom_.assign(n, false);
     for (int dof : bottom_dofs(mesh_)) is_bottom_[dof] = true;
@@ -140,10 +140,40 @@ class PunchSolver {
     return force;
   }
 
+  // Where the undeformed surface overlaps the indenter at `depth` (a sharp flat punch: its
+  // footprint, whatever the depth).
+  std::vector<int> initial_contact(double depth) const {
+    if (indenter_.sharp()) return nodes_under_punch(mesh_, center_, radius_);
+    std::vector<int> nodes;
+    for (int v : touch_) {
+      const double r = radial_mm(mesh_.nodes_mm.col(v));
+      if (r < radius_ && mesh_.nodes_mm(2, v) > top_z_ - depth + indenter_.height_mm(r)) nodes.push_back(v);
+    }
+    return nodes;
+  }
+
+  // The smallest depth at which the undeformed surface touches the indenter.
+  double first_touch_depth() const {
+    double depth = indenter_.sharp() ? 0.0 : 1e300;
+    if (!indenter_.sharp())
+      for (int v : touch_)
+        if (const double r = radial_mm(mesh_.nodes_mm.col(v)); r < radius_) depth = std::min(depth, indenter_.height_mm(r) + top_z_ - mesh_.nodes_mm(2, v));
+    return depth;
+  }
+
  private:
+  double radial_mm(const Eigen::Vector3d& x) const { return std::hypot(x[0] - center_[0], x[1] - center_[1]); }
+
+  // Height of the indenter surface over its lowest point where contact node v now is.
+  double surface_height_mm(int v, const Eigen::VectorXd& u) const {
+    if (indenter_.sharp()) return 0.0;
+    const Eigen::Vector3d x = mesh_.nodes_mm.col(v) + u.segment<3>(3 * v);
+    return indenter_.height_mm(std::min(radial_mm(x), radius_));
+  }
+
   // Newton for a fixed contact set, then contact updates; false when Newton fails.
   bool equilibrate_with_contact(PunchState& state, int& used) {
-    if (state.contact.empty()) state.contact = nodes_under_punch(mesh_, center_, radius_);
+    if (state.contact.empty()) state.contact = initial_contact(state.depth_mm);
     for (int update = 0; update <= settings_.max_contact_updates; ++update) {
       if (!newton(state, used)) return false;
       if (!update_contact(state)) return true;
@@ -173,12 +203,15 @@ class PunchSolver {
         double patch_compression = 0;
         for (int w : ring_[v])
           if (active[w]) patch_compression -= force_[3 * w + 2];
-        keep = r <= radius_ + 0.25 * spacing_[v] && patch_compression >= 0;
-      } else {
+        const double reach = indenter_.sharp() ? radius_ + 0.25 * spacing_[v] : radius_;
+        keep = r <= reach && patch_compression >= 0;
+      } else if (indenter_.sharp()) {
         // A footprint node back above the punch face penetrates it. Nodes from outside the
         // footprint that wrap around the rim at large depth meet the punch's side wall,
         // which is not a contact surface here: pressing them onto the face would be wrong.
         keep = in_footprint_[v] && r <= radius_ && x[2] > plane + tolerance;
+      } else {
+        keep = r < radius_ && x[2] > plane + indenter_.height_mm(r) + tolerance;
       }
       if (keep) next.push_back(v);
       changed |= keep != active[v];
@@ -195,7 +228,9 @@ class PunchSolver {
     for (int v : state.contact) {
       if (is_bottom_[3 * v + 2]) continue;
       constrained[3 * v + 2] = true;
-      target[3 * v + 2] = plane - mesh_.nodes_mm(2, v);
+      // A curved indenter: the node follows the surface at the radius it had when this
+      // Newton solve began; the contact update repeats until that is consistent.
+      target[3 * v + 2] = plane + surface_height_mm(v, state.u) - mesh_.nodes_mm(2, v);
     }
     try {
       body_.evaluate(state.u, force_, &tangent_);
@@ -271,6 +306,7 @@ class PunchSolver {
   const NonlinearBody& body_;
   const TetMesh& mesh_;
   Vec2 center_;
+  RigidIndenter indenter_;
   double radius_;
   NewtonSettings settings_;
   std::vector<int> touch_;
@@ -294,11 +330,24 @@ void check_cavities(const TetMesh& mesh, const std::vector<double>& reference, c
 
 }  // namespace
 
+double RigidIndenter::height_mm(double r) const {
+  if (shape == Shape::sphere) return radius_mm - std::sqrt(std::max(0.0, radius_mm * radius_mm - r * r));
+  const double flat_end = radius_mm - edge_radius_mm;
+  if (r <= flat_end) return 0.0;
+  const double s = std::min(r - flat_end, edge_radius_mm);
+  return edge_radius_mm - std::sqrt(edge_radius_mm * edge_radius_mm - s * s);
+}
+
 IndentResult indent_flat_punch_nonlinear(const NonlinearBody& body, const Vec2& center, double radius, const IndentControl& control,
                                          const NewtonSettings& settings) {
+  return indent_rigid_nonlinear(body, center, RigidIndenter::flat(radius), control, settings);
+}
+
+IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& center, const RigidIndenter& indenter, const IndentControl& control,
+                                    const NewtonSettings& settings) {
   const TetMesh& mesh = body.mesh();
-  if (nodes_under_punch(mesh, center, radius).empty()) throw InputError("indent: no touch-surface node lies under the punch");
-  PunchSolver solver(body, center, radius, settings);
+  if (nodes_under_punch(mesh, center, indenter.radius_mm).empty()) throw InputError("indent: no touch-surface node lies under the indenter");
+  PunchSolver solver(body, center, indenter, settings);
   PunchState state;
   state.u = Eigen::VectorXd::Zero(3 * mesh.node_count());
   double force = 0;
@@ -307,7 +356,8 @@ IndentResult indent_flat_punch_nonlinear(const NonlinearBody& body, const Vec2& 
     force = solver.punch_force(state);
   } else {
     // Secant iteration on the depth; every solve continues from the last equilibrium.
-    double d0 = 0, f0 = 0, d1 = 1e-3 * (mesh.nodes_mm.row(2).maxCoeff());
+    // The first trial depth must already press: a curved indenter first touches one node.
+    double d0 = 0, f0 = 0, d1 = std::max(1e-3 * mesh.nodes_mm.row(2).maxCoeff(), 1.5 * solver.first_touch_depth());
     solver.press_to(state, d1);
     double f1 = solver.punch_force(state);
     for (int it = 0; it < 50 && std::abs(f1 - control.value) > 1e-9 * std::max(control.value, 1e-9); ++it) {

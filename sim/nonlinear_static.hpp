@@ -18,6 +18,33 @@ struct NewtonSettings {
   int max_contact_updates = 30;
 };
 
+// A rigid axisymmetric indenter: its lower surface lies height_mm(r) above its lowest point
+// at radial distance r (mm) from its axis.
+struct RigidIndenter {
+  enum class Shape { flat, sphere };
+  Shape shape = Shape::flat;
+  double radius_mm = 0;       // flat: face radius (diameter / 2); sphere: sphere radius
+  double edge_radius_mm = 0;  // flat: rim rounding (0: sharp)
+  static RigidIndenter flat(double radius_mm, double edge_radius_mm = 0) { return {Shape::flat, radius_mm, edge_radius_mm}; }
+  static RigidIndenter sphere(double radius_mm) { return {Shape::sphere, radius_mm, 0}; }
+  bool sharp() const { return shape == Shape::flat && edge_radius_mm == 0; }
+  // Height (mm) of the surface at r <= radius_mm; 0 on a flat face.
+  double height_mm(double r_mm) const;
+};
+
+// Solves the contact problem of a rigid frictionless indenter pressed along −z with any
+// model of `body` (linear, corotational or neo-Hookean). Depth control moves the
+// indenter's lowest point to depth_mm below the undeformed touch surface; force control
+// finds the depth whose reaction is force_N. The contact set is found: it starts as the
+// nodes the undeformed surface overlaps (a sharp flat punch: its footprint) and is
+// updated until no contact node pulls on the indenter and no free node penetrates it;
+// a contact node follows the indenter surface at its current radial position. Fills
+// newton_iterations, residual, depth_steps, contact_area_mm2. Throws NumericalError
+// when Newton does not converge after the allowed cut-backs, or when a cavity collapses
+// (self-contact is not modelled).
+IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& center_mm, const RigidIndenter& indenter, const IndentControl& control,
+                                    const NewtonSettings& settings = {});
+
 // Solves the punch problem with the finite-strain model of `body` (corotational or
 // neo-Hookean). Depth control presses the punch face to depth_mm below the undeformed
 // touch surface; force control finds the depth whose reaction is force_N. The contact set

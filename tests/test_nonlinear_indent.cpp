@@ -71,3 +71,51 @@ TEST_CASE("unilateral contact: a punch partly off the body presses only the surf
   CHECK(r.contact_area_mm2 == Approx(covered).epsilon(0.05));
   CHECK(r.contact_area_mm2 < covered * 1.001);
 }
+
+TEST_CASE("a rigid sphere on a thick block follows Hertz: force, exponent and contact radius", "[sim][validation][slow]") {
+  // Hertz: F = 4/3 E* R^1/2 δ^3/2, contact radius a = (R δ)^1/2, E* = E / (1 − ν²). The
+  // block is 33 contact radii thick, so the bonded base changes F by about 1 %.
+  Layout layout = test::block_with_sphere(26, 1.0, 1.0, 0.3);
+  layout.body.size_mm[2] = 13;
+  layout.cavities[0].from_mm = layout.cavities[0].to_mm = {4, 4, 3};  // far from the contact
+  layout.indenter = {Indenter::Shape::sphere, 12.5, 0, 4.0};
+  layout.mesh.size_mm = 4;
+  layout.mesh.surface_size_mm = 2;
+  layout.mesh.cavity_size_mm = 1;
+  validate_layout(layout);
+  const double radius = 4.0, modulus = 1.0 / (1 - 0.3 * 0.3);
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{13, 13}, 0.3, 0.04}, Footprint{{13, 13}, 0.6, 0.04}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::linear);
+  const RigidIndenter sphere = RigidIndenter::sphere(radius);
+  double force[2];
+  const double depths[2] = {0.02, 0.04};
+  for (int i = 0; i < 2; ++i) {
+    const IndentResult r = indent_rigid_nonlinear(body, {13, 13}, sphere, {IndentControl::Kind::depth, depths[i]});
+    force[i] = r.force_N;
+    const double hertz = 4.0 / 3.0 * modulus * std::sqrt(radius) * std::pow(depths[i], 1.5);
+    INFO("depth " << depths[i] << ": force " << r.force_N << " N, Hertz " << hertz << " N, contact area " << r.contact_area_mm2 << " mm2");
+    CHECK(r.force_N == Approx(hertz).epsilon(0.05));
+    // The contact set is found node by node: its area brackets π a² within the node spacing.
+    CHECK(r.contact_area_mm2 == Approx(test::kPi * radius * depths[i]).epsilon(0.25));
+  }
+  CHECK(std::log(force[1] / force[0]) / std::log(2.0) == Approx(1.5).epsilon(0.03));
+}
+
+TEST_CASE("a rounded punch rim presses between the sharp punches of its flat and full radius", "[sim][nonlinear][slow]") {
+  const Layout layout = punch_block();
+  // Rim rounded by 1.5 mm: flat out to 1.5 mm, in contact further out as it presses 0.3 mm.
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}, Footprint{{10, 10}, 1.5, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::linear);
+  const IndentControl control{IndentControl::Kind::depth, 0.3};
+  const IndentResult rounded = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::flat(3, 1.5), control);
+  const double inner = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::flat(1.5), control).force_N;
+  const double outer = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::flat(3), control).force_N;
+  INFO("sharp 1.5 mm: " << inner << " N, rounded: " << rounded.force_N << " N, sharp 3 mm: " << outer << " N, rounded contact " << rounded.contact_area_mm2 << " mm2");
+  CHECK(1.05 * inner < rounded.force_N);
+  CHECK(rounded.force_N < 0.95 * outer);
+  CHECK(rounded.contact_area_mm2 > test::kPi * 1.5 * 1.5);
+  CHECK(rounded.contact_area_mm2 < test::kPi * 3 * 3);
+  // The contact-set solver on the linear model reproduces the one-solve nodal punch.
+  const LinearBody linear = make_linear_body(mesh, layout.material, Volumetric::mean);
+  CHECK(outer == Approx(indent_flat_punch(linear, {10, 10}, 3, control).force_N).epsilon(1e-6));
+}
