@@ -258,6 +258,8 @@ class PunchSolver {
       const double before = free_norm(force_, constrained);
       // Backtracking on the free-DOF residual; elements that invert reject a trial. The
       // first iteration moves the constraints and may raise the residual: accept it.
+      // A trial at the converged level is accepted too: near round-off a full step need not
+      // lower the residual, and halving it then only stalls Newton.
       double alpha = 1;
       Eigen::VectorXd trial;
       bool accepted = false;
@@ -269,9 +271,12 @@ class PunchSolver {
         } catch (const NumericalError&) {
           evaluated = false;
         }
-        if (evaluated && (free_norm(force_, constrained) < before || cut == 5 || it == 0)) {
-          accepted = true;
-          break;
+        if (evaluated) {
+          const double after = free_norm(force_, constrained);
+          if (after < before || after <= settings_.residual_tolerance * reaction_scale(constrained) || cut == 5 || it == 0) {
+            accepted = true;
+            break;
+          }
         }
         alpha *= 0.5;
       }
@@ -283,13 +288,9 @@ class PunchSolver {
         return false;
       }
       residual = free_norm(force_, constrained);
-      double reaction = 0;
-      for (int dof = 0; dof < n; ++dof)
-        if (constrained[dof]) reaction += force_[dof] * force_[dof];
-      const double scale = std::max(std::sqrt(reaction), 1e-12 * body_scale_force());
-      const bool converged = residual <= settings_.residual_tolerance * scale &&
+      const bool converged = residual <= settings_.residual_tolerance * reaction_scale(constrained) &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
-      if (converged && alpha == 1) return true;
+      if (converged) return true;
     }
     return false;
   }
@@ -299,6 +300,14 @@ class PunchSolver {
     for (int dof = 0; dof < r.size(); ++dof)
       if (!constrained[dof]) sum += r[dof] * r[dof];
     return std::sqrt(sum);
+  }
+
+  // The force scale of the residual test: the reaction on the constrained DOFs (N).
+  double reaction_scale(const std::vector<bool>& constrained) const {
+    double reaction = 0;
+    for (int dof = 0; dof < force_.size(); ++dof)
+      if (constrained[dof]) reaction += force_[dof] * force_[dof];
+    return std::max(std::sqrt(reaction), 1e-12 * body_scale_force());
   }
 
   double body_scale_force() const { return tangent_.diagonal().cwiseAbs().maxCoeff() * size_mm_; }

@@ -87,6 +87,30 @@ TEST_CASE("cavsim mesh --json reports the documented keys", "[cli]") {
   CHECK(std::filesystem::file_size(scratch_dir() + "/small.msh") > 0);
 }
 
+TEST_CASE("cavsim indent presses a sphere: the contact set grows with the depth", "[cli]") {
+  std::string text = kSmallLayout;
+  text.replace(text.find("[indenter]\ndiameter_mm = 6\n"), std::string("[indenter]\ndiameter_mm = 6\n").size(), "[indenter]\nshape = \"sphere\"\nradius_mm = 5\n");
+  const std::string layout = write_layout("sphere-press.toml", text);
+  double area[2], force[2];
+  const double depths[2] = {0.1, 0.3};
+  for (int i = 0; i < 2; ++i) {
+    const Run run = run_cavsim("indent " + layout + " --at 10,10 --depth " + std::to_string(depths[i]) + " --json");
+    INFO(run.err);
+    REQUIRE(run.status == 0);
+    const auto j = nlohmann::json::parse(run.out);
+    area[i] = j["contact_area_mm2"].get<double>();
+    force[i] = j["force_N"].get<double>();
+    CHECK(j["volume_change_uL"]["a"].get<double>() < 0);
+    CHECK(j["newton_iterations"].get<int>() >= 1);
+  }
+  // The contact set is found, not assumed: it grows with the depth, and so the force grows
+  // faster than the depth (Hertz: 5.2 × for 3 × the depth; validated on a refined mesh in
+  // the sim tests).
+  CHECK(area[0] > 0);
+  CHECK(area[1] > area[0]);
+  CHECK(force[1] > 3 * force[0]);
+}
+
 TEST_CASE("cavsim indent and pressurize give signed volume changes", "[cli]") {
   const std::string layout = write_layout("small.toml", kSmallLayout);
   const Run indent = run_cavsim("indent " + layout + " --at 10,10 --depth 0.2 --json");
@@ -128,7 +152,18 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
   };
   const std::string bad_nu = write_layout("bad-nu.toml", std::string(kSmallLayout).replace(kSmallLayout.find("0.45"), 4, "0.5"));
   const std::string unknown = write_layout("unknown-key.toml", kSmallLayout + "colour = \"red\"\n");
+  const auto with_indenter = [&](const std::string& name, const std::string& table) {
+    std::string text = kSmallLayout;
+    text.replace(text.find("[indenter]\ndiameter_mm = 6\n"), std::string("[indenter]\ndiameter_mm = 6\n").size(), table);
+    return write_layout(name, text);
+  };
+  const std::string sphere = with_indenter("sphere.toml", "[indenter]\nshape = \"sphere\"\nradius_mm = 5\n");
   const std::vector<Case> cases = {
+      {"mesh " + with_indenter("sphere-diameter.toml", "[indenter]\nshape = \"sphere\"\nradius_mm = 5\ndiameter_mm = 6\n"), "sphere-diameter.toml: indenter.diameter_mm: a sphere has radius_mm"},
+      {"mesh " + with_indenter("sphere-no-radius.toml", "[indenter]\nshape = \"sphere\"\n"), "sphere-no-radius.toml: indenter.radius_mm"},
+      {"mesh " + with_indenter("big-edge.toml", "[indenter]\ndiameter_mm = 6\nedge_radius_mm = 3\n"), "big-edge.toml: indenter.edge_radius_mm: must be >= 0 and smaller than half the diameter"},
+      {"mesh " + with_indenter("cone.toml", "[indenter]\nshape = \"cone\"\n"), "cone.toml: indenter.shape"},
+      {"sweep " + sphere + " --grid 3x3 --out " + scratch_dir() + "/no-sweep", "sweeps, inversions and explorations press a sharp flat indenter only"},
       {"indent " + good + " --at 30,10 --depth 1", "off the touch surface"},
       {"indent " + good + " --at 10,10", "--depth"},
       {"indent " + good + " --at 10,10 --depth -1", "--depth"},
