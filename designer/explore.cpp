@@ -15,6 +15,7 @@
 #include <map>
 #include <memory>
 #include <optional>
+#include <random>
 #include <thread>
 
 #include <sys/wait.h>
@@ -30,6 +31,8 @@
 #include "reports/sweep_report.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/indentation_sweep.hpp"
+#include "sim/inverse.hpp"
+#include "sim/response_table.hpp"
 #include "sim/sparse_solver.hpp"
 
 namespace cavsim {
@@ -38,6 +41,49 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::now() - t).count(); }
+
+// Model-based inversion on a held-out set: presses at the centres of the sweep grid's cells
+// (between the presses and the map lattice), at every level's nominal force, read through
+// the sensor's noise (seeded, the same draws for every design) and located by the
+// model-based inversion on the design's map lattice. Adds
+// inversion_{position_error_mm,force_error_percent}.{mean,worst}.
+void add_inversion_metrics(nlohmann::json& metrics, const Layout& layout, const TouchCompliance& surface, const SweepData& data, const SweepProtocol& protocol,
+                           const SweepSettings& settings) {
+  const ResponseTable table = response_table_from_map(data.map, surface.youngs_modulus_MPa());
+  const SweepGrid& grid = protocol.grids.front();
+  std::mt19937 random(20261214);
+  std::normal_distribution<double> gauss;
+  std::vector<double> position, force;
+  for (double level : grid.levels_N)
+    for (int j = 0; j + 1 < grid.ny; ++j)
+      for (int i = 0; i + 1 < grid.nx; ++i) {
+        const Vec2 a = lattice_point_mm(layout.sampling, grid.nx, grid.ny, i, j), b = lattice_point_mm(layout.sampling, grid.nx, grid.ny, i + 1, j + 1);
+        const Vec2 at{(a[0] + b[0]) / 2, (a[1] + b[1]) / 2};
+        if (!on_touch_surface(layout, at)) continue;
+        const PunchResponse response = surface.flat_punch(at, layout.indenter.diameter_mm / 2);
+        Eigen::VectorXd volumes(response.volume_change_uL_per_mm.size());
+        for (int c = 0; c < volumes.size(); ++c) {
+          const double v = level * response.volume_change_uL_per_mm[c] / response.force_N_per_mm;
+          volumes[c] = v + (settings.noise.relative * std::abs(v) + settings.noise.floor_uL) * gauss(random);
+        }
+        const Inversion found = locate(table, layout, volumes, settings.noise);
+        position.push_back(std::hypot(found.at_mm[0] - at[0], found.at_mm[1] - at[1]));
+        force.push_back(100 * std::abs(found.force_N - level) / level);
+      }
+  const auto put = [&](const std::string& key, const std::vector<double>& v) {
+    if (v.empty()) {
+      metrics[key + ".mean"] = nullptr;
+      metrics[key + ".worst"] = nullptr;
+      return;
+    }
+    double sum = 0;
+    for (double x : v) sum += x;
+    metrics[key + ".mean"] = sum / static_cast<double>(v.size());
+    metrics[key + ".worst"] = *std::max_element(v.begin(), v.end());
+  };
+  put("inversion_position_error_mm", position);
+  put("inversion_force_error_percent", force);
+}
 
 std::string read_text(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
@@ -110,6 +156,8 @@ class DesignEvaluator {
       const SweepData data = run_linear_sweep(layout, *shared_.surface, protocol_, settings_);
       result["status"] = "ok";
       result["metrics"] = design_metrics(layout, shared_.meshed.mesh, data, settings_.map_force_N);
+      result["metrics"]["min_wall_mm"] = thinnest_wall_mm(layout);
+      add_inversion_metrics(result["metrics"], layout, *shared_.surface, data, protocol_, settings_);
       result["nodes"] = shared_.meshed.mesh.node_count();
       const std::string maps = dir_ + "/designs/design-" + std::to_string(design.index);
       for (const MapLayer& layer : sensing_layers(layout, data.map))
@@ -301,8 +349,9 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     } catch (const InputError&) {
       continue;
     }
-    std::vector<std::string> known = {"dead_zone_fraction", "total_cavity_volume_uL"};
-    std::vector<std::string> maps = {"sensitivity_total_uL_per_N", "min_detectable_force_N", "position_bound_mm", "force_bound_percent"};
+    std::vector<std::string> known = {"dead_zone_fraction", "total_cavity_volume_uL", "min_wall_mm"};
+    std::vector<std::string> maps = {"sensitivity_total_uL_per_N", "min_detectable_force_N", "position_bound_mm", "force_bound_percent",
+                                     "inversion_position_error_mm", "inversion_force_error_percent"};
     for (const Cavity& c : first.cavities) maps.push_back("sensitivity_" + c.name + "_uL_per_N");
     for (const std::string& m : maps) known.push_back(m + ".mean"), known.push_back(m + ".worst");
     for (const Objective& o : space.objectives)

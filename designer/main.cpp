@@ -70,7 +70,7 @@ int main(int argc, char** argv) {
 
   cavsim::IndentCommand indent;
   std::string at_text;
-  CLI::App* indent_cmd = app.add_subcommand("indent", "press the flat load button at X,Y -> force and cavity volume changes (linear)");
+  CLI::App* indent_cmd = app.add_subcommand("indent", "press the layout's indenter (flat, rounded rim or sphere) at X,Y -> force, contact area and cavity volume changes");
   indent_cmd->add_option("layout", indent.layout_path, "layout TOML file")->required();
   indent_cmd->add_option("--at", at_text, "indentation point X,Y in the layout frame (mm)")->required();
   auto* depth = indent_cmd->add_option("--depth", indent.depth_mm, "indentation depth (mm), depth-controlled");

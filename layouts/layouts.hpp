@@ -21,6 +21,10 @@ Layout parse_layout(const std::string& toml_text, const std::string& source);
 // layout.min_wall_mm, a cavity breaking the touch surface, non-positive sizes, ...
 void validate_layout(const Layout& layout);
 
+// The thinnest wall (mm) of a valid layout: between cavities, and between a cavity and the
+// touch surface, the bottom or a side (the quantity min_wall_mm bounds).
+double thinnest_wall_mm(const Layout& layout);
+
 // 16-hex-digit FNV-1a digest of a text (cache file names, space identity; not cryptographic).
 std::string hex_digest(const std::string& text);
 

@@ -25,12 +25,14 @@ std::string thin_wall(const std::string& to_what, double wall_mm, double min_wal
 
 // One wall of a cavity: a negative thickness means the cavity leaves the body (or meets
 // another cavity), a positive one below min_wall_mm is too fragile to cast.
-void check_wall(const Layout& layout, std::size_t cavity, double wall_mm, const std::string& to_what,
-                const std::string& when_negative) {
+// Returns the wall.
+double check_wall(const Layout& layout, std::size_t cavity, double wall_mm, const std::string& to_what,
+                  const std::string& when_negative) {
   const std::string source = message_source(layout);
   if (wall_mm < -wall_tolerance_mm) throw input_error(source, cavity_label(layout, cavity), when_negative);
   if (wall_mm < layout.min_wall_mm - wall_tolerance_mm)
     throw input_error(source, cavity_label(layout, cavity), thin_wall(to_what, wall_mm, layout.min_wall_mm));
+  return wall_mm;
 }
 
 // Returns the validated outline polygon, which the later checks work on.
@@ -84,17 +86,19 @@ void validate_cavity_fields(const Layout& layout) {
 
 // Every cavity is checked as a capsule around its axis segment. A flat-ended cylinder lies
 // inside the capsule of the same axis and radius, so its checks are conservative.
-void validate_cavity_walls(const Layout& layout, const std::vector<Vec2>& outline) {
+// Checks every wall and returns the thinnest (mm).
+double validate_cavity_walls(const Layout& layout, const std::vector<Vec2>& outline) {
   const double top_z = layout.body.top_z_mm();
+  double thinnest = std::numeric_limits<double>::infinity();
   for (std::size_t i = 0; i < layout.cavities.size(); ++i) {
     const Cavity& cavity = layout.cavities[i];
     const double r = cavity.radius_mm;
     const double top = std::max(cavity.from_mm[2], cavity.to_mm[2]) + r;
-    check_wall(layout, i, top_z - top, "the touch surface",
+    thinnest = std::min(thinnest, check_wall(layout, i, top_z - top, "the touch surface",
                "breaks the touch surface (top of cavity at z = " + format_number(top) +
-                   " mm, surface at z = " + format_number(top_z) + " mm)");
-    check_wall(layout, i, std::min(cavity.from_mm[2], cavity.to_mm[2]) - r, "the bottom face",
-               "not fully inside the body (it reaches below the bottom face z = 0)");
+                   " mm, surface at z = " + format_number(top_z) + " mm)"));
+    thinnest = std::min(thinnest, check_wall(layout, i, std::min(cavity.from_mm[2], cavity.to_mm[2]) - r, "the bottom face",
+                                             "not fully inside the body (it reaches below the bottom face z = 0)"));
 
     const Vec2 from{cavity.from_mm[0], cavity.from_mm[1]}, to{cavity.to_mm[0], cavity.to_mm[1]};
     double side_wall = -r;  // an axis end outside the outline counts as leaving the body
@@ -105,16 +109,16 @@ void validate_cavity_walls(const Layout& layout, const std::vector<Vec2>& outlin
             std::min(distance, segment_distance<2>(from, to, outline[e], outline[(e + 1) % outline.size()]));
       side_wall = distance - r;
     }
-    check_wall(layout, i, side_wall, "the side of the body",
-               "not fully inside the body (it crosses the side)");
+    thinnest = std::min(thinnest, check_wall(layout, i, side_wall, "the side of the body", "not fully inside the body (it crosses the side)"));
 
     for (std::size_t j = 0; j < i; ++j) {
       const Cavity& other = layout.cavities[j];
       const double wall =
           segment_distance<3>(cavity.from_mm, cavity.to_mm, other.from_mm, other.to_mm) - r - other.radius_mm;
-      check_wall(layout, i, wall, cavity_label(layout, j), "overlaps " + cavity_label(layout, j));
+      thinnest = std::min(thinnest, check_wall(layout, i, wall, cavity_label(layout, j), "overlaps " + cavity_label(layout, j)));
     }
   }
+  return thinnest;
 }
 
 void validate_settings(const Layout& layout, const std::vector<Vec2>& outline) {
@@ -164,6 +168,8 @@ void validate_layout(const Layout& layout) {
   validate_cavity_walls(layout, outline);
   validate_settings(layout, outline);
 }
+
+double thinnest_wall_mm(const Layout& layout) { return validate_cavity_walls(layout, validate_body(layout)); }
 
 MeshSettings default_mesh_settings(const Layout& layout) {
   MeshSettings mesh;

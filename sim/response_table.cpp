@@ -12,6 +12,29 @@ namespace cavsim {
 
 Vec2 ResponseTable::point_mm(int i, int j) const { return {origin_mm[0] + spacing_mm(0) * i, origin_mm[1] + spacing_mm(1) * j}; }
 
+namespace {
+// Off-body points take the nearest on-body value (the interpolant's stencil reaches them).
+void fill_off_body(ResponseTable& table) {
+  const int nx = table.nx, ny = table.ny;
+  if (std::find(table.on_body.begin(), table.on_body.end(), 1) == table.on_body.end())
+    throw InputError("response table: no lattice point lies on the touch surface");
+  std::vector<double> filled = table.uL_per_N;
+  for (int cell = 0; cell < nx * ny; ++cell) {
+    if (table.on_body[cell]) continue;
+    int best = -1;
+    double best_d = 1e300;
+    for (int other = 0; other < nx * ny; ++other) {
+      if (!table.on_body[other]) continue;
+      const double d = std::hypot((cell % nx - other % nx) * table.spacing_mm(0), (cell / nx - other / nx) * table.spacing_mm(1));
+      if (d < best_d) best_d = d, best = other;
+    }
+    std::copy_n(table.uL_per_N.begin() + best * table.cavities, table.cavities, filled.begin() + cell * table.cavities);
+    table.stiffness_N_per_mm[cell] = table.stiffness_N_per_mm[best];
+  }
+  table.uL_per_N = std::move(filled);
+}
+}  // namespace
+
 ResponseTable build_response_table(const Layout& layout, const TouchCompliance& surface, int nx, int ny) {
   if (nx < 4 || ny < 4) throw InputError("response table: needs at least 4 × 4 lattice points");
   ResponseTable table;
@@ -33,23 +56,24 @@ ResponseTable build_response_table(const Layout& layout, const TouchCompliance& 
     table.stiffness_N_per_mm[cell] = r.force_N_per_mm;
     table.on_body[cell] = 1;
   });
-  if (std::find(table.on_body.begin(), table.on_body.end(), 1) == table.on_body.end())
-    throw InputError("response table: no lattice point lies on the touch surface");
-  // Off-body points take the nearest on-body value (the interpolant's stencil reaches them).
-  std::vector<double> filled = table.uL_per_N;
-  for (int cell = 0; cell < nx * ny; ++cell) {
-    if (table.on_body[cell]) continue;
-    int best = -1;
-    double best_d = 1e300;
-    for (int other = 0; other < nx * ny; ++other) {
-      if (!table.on_body[other]) continue;
-      const double d = std::hypot((cell % nx - other % nx) * table.spacing_mm(0), (cell / nx - other / nx) * table.spacing_mm(1));
-      if (d < best_d) best_d = d, best = other;
-    }
-    std::copy_n(table.uL_per_N.begin() + best * table.cavities, table.cavities, filled.begin() + cell * table.cavities);
-    table.stiffness_N_per_mm[cell] = table.stiffness_N_per_mm[best];
-  }
-  table.uL_per_N = std::move(filled);
+  fill_off_body(table);
+  return table;
+}
+
+ResponseTable response_table_from_map(const SensingMap& map, double youngs_modulus_MPa) {
+  ResponseTable table;
+  table.nx = map.nx;
+  table.ny = map.ny;
+  table.cavities = static_cast<int>(map.compression_uL_per_N.size());
+  table.origin_mm = map.origin_mm;
+  table.size_mm = map.size_mm;
+  table.youngs_modulus_MPa = youngs_modulus_MPa;
+  table.on_body.assign(map.on_body.begin(), map.on_body.end());
+  table.stiffness_N_per_mm.assign(map.nx * map.ny, 0.0);
+  table.uL_per_N.assign(map.nx * map.ny * table.cavities, 0.0);
+  for (int cell = 0; cell < map.nx * map.ny; ++cell)
+    for (int c = 0; c < table.cavities; ++c) table.uL_per_N[cell * table.cavities + c] = -map.compression_uL_per_N[c][cell];
+  fill_off_body(table);
   return table;
 }
 

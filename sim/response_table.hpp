@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "layouts/layout.hpp"
+#include "sim/indentation_sweep.hpp"
 #include "sim/touch_compliance.hpp"
 
 namespace cavsim {
@@ -27,6 +28,11 @@ struct ResponseTable {
 // Presses the punch (unit force, weak contact) at every lattice point of an nx × ny lattice
 // (>= 4 × 4) spanning the sampling region, in parallel.
 ResponseTable build_response_table(const Layout& layout, const TouchCompliance& surface, int nx, int ny);
+
+// The same table from a sweep's sensing map (its lattice and per-cavity sensitivities), with
+// no further solve; stiffness_N_per_mm is left 0. Throws InputError when no map point is
+// on the body.
+ResponseTable response_table_from_map(const SensingMap& map, double youngs_modulus_MPa);
 
 // The same table for another Young's modulus (linear elasticity: the response scales as 1/E).
 ResponseTable scaled_to_modulus(ResponseTable table, double youngs_modulus_MPa);

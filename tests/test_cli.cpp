@@ -472,6 +472,9 @@ TEST_CASE("cavsim explore scores a design space, records infeasible designs and 
   CHECK(design(2)["reason"].get<std::string>().find("poisson_ratio") != std::string::npos);
   CHECK(j["pareto"] == nlohmann::json::array({0}));  // the softer material is better on both
   CHECK(j["ranking"] == nlohmann::json::array({0, 1}));
+  // The sphere (r = 1.5 at z = 4 in an 8 mm block) has 2.5 mm walls to the top and bottom.
+  CHECK(design(0)["metrics"]["min_wall_mm"].get<double>() == Approx(2.5).epsilon(1e-12));
+  CHECK(design(0)["metrics"]["inversion_force_error_percent.mean"].is_number());
   CHECK(std::filesystem::exists(dir + "/pareto.svg"));
   CHECK(std::filesystem::exists(dir + "/designs/design-0/position_bound_mm.svg"));
   CHECK(read_all(dir + "/index.html").find("designs/design-0/min_detectable_force_N.svg") != std::string::npos);
@@ -526,6 +529,10 @@ direction = "minimize"
   INFO(merged.err);
   REQUIRE(merged.status == 0);
   CHECK(nlohmann::json::parse(merged.out)["missing"].empty());
+  // Four cavities locate a press: the held-out inversion is scored.
+  const auto small_pad = nlohmann::json::parse(read_all(root + "/whole/designs/design-0.json"))["metrics"];
+  CHECK(small_pad["inversion_position_error_mm.mean"].get<double>() >= 0);
+  CHECK(small_pad["inversion_position_error_mm.mean"].get<double>() < 5);
   const auto whole = folder_files(root + "/whole");
   CHECK(whole.size() > 10);
   CHECK(folder_files(root + "/again") == whole);
