@@ -177,8 +177,8 @@ nlohmann::json run_indent(const IndentCommand& command) {
   if (!command.deformed_path.empty() && !has_suffix(".vtu") && !has_suffix(".msh"))
     throw InputError("--deformed: " + command.deformed_path + ": expected a .vtu or .msh file name");
   const Indenter& shape = layout.indenter;
-  const RigidIndenter indenter = shape.shape == Indenter::Shape::sphere ? RigidIndenter::sphere(shape.radius_mm)
-                                                                         : RigidIndenter::flat(shape.diameter_mm / 2, shape.edge_radius_mm);
+  const RigidIndenter indenter = shape.shape == Indenter::Shape::sphere ? RigidIndenter::sphere(shape.radius_mm, shape.bonded)
+                                                                         : RigidIndenter::flat(shape.diameter_mm / 2, shape.edge_radius_mm, shape.bonded);
   // The mesh follows the rim of a flat punch; under a sphere it is refined out to a little
   // beyond the Hertz contact radius expected for the load.
   double refined_radius = indenter.radius_mm;
@@ -194,7 +194,7 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const IndentControl control{command.depth_mm ? IndentControl::Kind::depth : IndentControl::Kind::force, value};
   IndentResult result;
   StressField stress;
-  if (model == Model::linear && indenter.sharp()) {
+  if (model == Model::linear && indenter.sharp() && !indenter.bonded) {
     // The sharp flat punch on the linear model: its contact set is the footprint, one solve.
     result = indent_flat_punch(make_linear_body(meshed.mesh, layout.material, volumetric), command.at_mm, indenter.radius_mm, control);
     if (!command.deformed_path.empty()) stress = linear_element_stress(meshed.mesh, layout.material, volumetric, result.displacement_mm);

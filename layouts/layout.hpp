@@ -50,6 +50,7 @@ struct Indenter {
   double diameter_mm = 12.5;   // flat
   double edge_radius_mm = 0;   // flat: 0 is a sharp rim
   double radius_mm = 0;        // sphere
+  bool bonded = false;         // contact: frictionless (false) or bonded (no slip, no separation)
 };
 
 // Mesh settings; every size is an element edge length target in mm.

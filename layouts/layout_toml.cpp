@@ -268,7 +268,8 @@ Layout parse_layout(const std::string& toml_text, const std::string& source) {
 
   if (top["indenter"].present()) {
     const Section indenter = top["indenter"].table();
-    indenter.allow_only({"shape", "diameter_mm", "edge_radius_mm", "radius_mm"});
+    indenter.allow_only({"shape", "diameter_mm", "edge_radius_mm", "radius_mm", "contact"});
+    layout.indenter.bonded = indenter["contact"].choice_or({"frictionless", "bonded"}, "frictionless") == "bonded";
     if (indenter["shape"].choice_or({"flat", "sphere"}, "flat") == "sphere") {
       layout.indenter.shape = Indenter::Shape::sphere;
       if (indenter["diameter_mm"].present()) indenter["diameter_mm"].fail("a sphere has radius_mm, not diameter_mm");

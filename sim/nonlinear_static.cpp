@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <map>
 #include <string>
 
 #include "layouts/errors.hpp"
@@ -63,6 +64,7 @@ struct PunchState {
   double depth_mm = 0;
   Eigen::VectorXd u;
   std::vector<int> contact;  // active touch-surface nodes
+  std::map<int, Eigen::Vector2d> stuck_xy_mm;  // bonded contact: each contact node's x, y displacement since it touched
 };
 
 std::vector<int> touch_nodes(const TetMesh& mesh) {
@@ -173,7 +175,10 @@ class PunchSolver {
 
   // Newton for a fixed contact set, then contact updates; false when Newton fails.
   bool equilibrate_with_contact(PunchState& state, int& used) {
-    if (state.contact.empty()) state.contact = initial_contact(state.depth_mm);
+    if (state.contact.empty()) {
+      state.contact = initial_contact(state.depth_mm);
+      for (int v : state.contact) state.stuck_xy_mm[v] = state.u.segment<2>(3 * v);
+    }
     for (int update = 0; update <= settings_.max_contact_updates; ++update) {
       if (!newton(state, used)) return false;
       if (!update_contact(state)) return true;
@@ -199,7 +204,9 @@ class PunchSolver {
       const Eigen::Vector3d x = mesh_.nodes_mm.col(v) + state.u.segment<3>(3 * v);
       const double r = std::hypot(x[0] - center_[0], x[1] - center_[1]);
       bool keep = false;
-      if (active[v]) {
+      if (active[v] && indenter_.bonded) {
+        keep = true;  // bonded: a node that touched stays, and stays where it touched
+      } else if (active[v]) {
         double patch_compression = 0;
         for (int w : ring_[v])
           if (active[w]) patch_compression -= force_[3 * w + 2];
@@ -214,6 +221,7 @@ class PunchSolver {
         keep = r < radius_ && x[2] > plane + indenter_.height_mm(r) + tolerance;
       }
       if (keep) next.push_back(v);
+      if (keep && !active[v] && indenter_.bonded) state.stuck_xy_mm[v] = state.u.segment<2>(3 * v);
       changed |= keep != active[v];
     }
     state.contact = next;
@@ -231,6 +239,11 @@ class PunchSolver {
       // A curved indenter: the node follows the surface at the radius it had when this
       // Newton solve began; the contact update repeats until that is consistent.
       target[3 * v + 2] = plane + surface_height_mm(v, state.u) - mesh_.nodes_mm(2, v);
+      if (!indenter_.bonded) continue;
+      for (int k = 0; k < 2; ++k) {
+        constrained[3 * v + k] = true;
+        target[3 * v + k] = state.stuck_xy_mm.at(v)[k];
+      }
     }
     try {
       body_.evaluate(state.u, force_, &tangent_);

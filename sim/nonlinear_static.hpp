@@ -25,14 +25,15 @@ struct RigidIndenter {
   Shape shape = Shape::flat;
   double radius_mm = 0;       // flat: face radius (diameter / 2); sphere: sphere radius
   double edge_radius_mm = 0;  // flat: rim rounding (0: sharp)
-  static RigidIndenter flat(double radius_mm, double edge_radius_mm = 0) { return {Shape::flat, radius_mm, edge_radius_mm}; }
-  static RigidIndenter sphere(double radius_mm) { return {Shape::sphere, radius_mm, 0}; }
+  bool bonded = false;        // false: frictionless; true: no slip and no separation once touched
+  static RigidIndenter flat(double radius_mm, double edge_radius_mm = 0, bool bonded = false) { return {Shape::flat, radius_mm, edge_radius_mm, bonded}; }
+  static RigidIndenter sphere(double radius_mm, bool bonded = false) { return {Shape::sphere, radius_mm, 0, bonded}; }
   bool sharp() const { return shape == Shape::flat && edge_radius_mm == 0; }
   // Height (mm) of the surface at r <= radius_mm; 0 on a flat face.
   double height_mm(double r_mm) const;
 };
 
-// Solves the contact problem of a rigid frictionless indenter pressed along −z with any
+// Solves the contact problem of a rigid indenter (frictionless or bonded) pressed along −z with any
 // model of `body` (linear, corotational or neo-Hookean). Depth control moves the
 // indenter's lowest point to depth_mm below the undeformed touch surface; force control
 // finds the depth whose reaction is force_N. The contact set is found: it starts as the

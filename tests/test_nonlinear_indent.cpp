@@ -119,3 +119,27 @@ TEST_CASE("a rounded punch rim presses between the sharp punches of its flat and
   const LinearBody linear = make_linear_body(mesh, layout.material, Volumetric::mean);
   CHECK(outer == Approx(indent_flat_punch(linear, {10, 10}, 3, control).force_N).epsilon(1e-6));
 }
+
+TEST_CASE("a bonded flat punch is stiffer than a frictionless one by Mossakovskii's factor", "[sim][validation][slow]") {
+  // Rigid flat punch on a half-space: bonded (no slip) over frictionless force at equal
+  // depth is (1 − ν) ln(3 − 4ν) / (1 − 2ν): ln 3 = 1.0986 at ν = 0, 1 as ν → 0.5. A punch of
+  // radius 1.5 mm on a 15 mm block approximates the half-space.
+  Layout layout = test::block_with_sphere(30, 1.0, 1.0, 0.0);
+  layout.body.size_mm[2] = 15;
+  layout.cavities[0].from_mm = layout.cavities[0].to_mm = {4, 4, 3};
+  layout.mesh.size_mm = 4;
+  layout.mesh.surface_size_mm = 2;
+  layout.mesh.cavity_size_mm = 1;
+  validate_layout(layout);
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{15, 15}, 1.5, 0.08}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::linear);
+  const IndentControl control{IndentControl::Kind::depth, 0.01};
+  const double slipping = indent_rigid_nonlinear(body, {15, 15}, RigidIndenter::flat(1.5), control).force_N;
+  const double bonded = indent_rigid_nonlinear(body, {15, 15}, RigidIndenter::flat(1.5, 0, true), control).force_N;
+  INFO("frictionless " << slipping << " N, bonded " << bonded << " N");
+  CHECK(bonded / slipping == Approx(std::log(3.0)).epsilon(0.03));
+  // Sneddon's half-space force 2 a E δ / (1 − ν²) is a lower bound: the fixed base of a
+  // finite block can only stiffen it (measured +8 % at a/h = 0.1).
+  CHECK(slipping > 2 * 1.5 * 1.0 * 0.01);
+  CHECK(slipping < 1.15 * 2 * 1.5 * 1.0 * 0.01);
+}
