@@ -164,7 +164,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"mesh " + with_indenter("big-edge.toml", "[indenter]\ndiameter_mm = 6\nedge_radius_mm = 3\n"), "big-edge.toml: indenter.edge_radius_mm: must be >= 0 and smaller than half the diameter"},
       {"mesh " + with_indenter("cone.toml", "[indenter]\nshape = \"cone\"\n"), "cone.toml: indenter.shape"},
       {"mesh " + with_indenter("sticky.toml", "[indenter]\ndiameter_mm = 6\ncontact = \"sticky\"\n"), "sticky.toml: indenter.contact"},
-      {"sweep " + sphere + " --grid 3x3 --out " + scratch_dir() + "/no-sweep", "sweeps, inversions and explorations press a sharp flat indenter only"},
+      {"sweep " + sphere + " --grid 3x3 --out " + scratch_dir() + "/no-sweep", "sweeps, inversions and explorations press a sharp frictionless flat indenter only"},
       {"indent " + good + " --at 30,10 --depth 1", "off the touch surface"},
       {"indent " + good + " --at 10,10", "--depth"},
       {"indent " + good + " --at 10,10 --depth -1", "--depth"},
