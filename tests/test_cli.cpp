@@ -436,6 +436,12 @@ size_mm = 5
 cavity_size_mm = 1.2
 surface_size_mm = 2.5
 )";
+// The sweep every test design space asks for: small and quick.
+const std::string kSmallSweep = R"([sweep]
+grid = "3x3"
+levels_N = [0.5]
+map_grid = "5x5"
+)";
 const std::string kMaterialSpace = R"(name = "small-material"
 base = "small.toml"
 [[parameter]]
@@ -444,11 +450,7 @@ values = [0.5, 1.0]
 [[parameter]]
 key = "material.poisson_ratio"
 values = [0.45, 0.5]
-[sweep]
-grid = "3x3"
-levels_N = [0.5]
-map_grid = "5x5"
-[[objective]]
+)" + kSmallSweep + R"([[objective]]
 metric = "sensitivity_total_uL_per_N.mean"
 direction = "maximize"
 [[objective]]
@@ -510,11 +512,7 @@ values = [0.5, 1.0]
 [[parameter]]
 key = "generator.cavity_radius_mm"
 values = [1.2, 1.5]
-[sweep]
-grid = "3x3"
-levels_N = [0.5]
-map_grid = "5x5"
-[[objective]]
+)" + kSmallSweep + R"([[objective]]
 metric = "sensitivity_total_uL_per_N.mean"
 direction = "maximize"
 [[objective]]
@@ -553,11 +551,7 @@ base = "small-pad.toml"
 key = "generator.cavity_radius_mm"
 range = [1.0, 2.0]
 steps = 2
-[sweep]
-grid = "3x3"
-levels_N = [0.5]
-map_grid = "5x5"
-[[objective]]
+)" + kSmallSweep + R"([[objective]]
 metric = "position_bound_mm.mean"
 direction = "minimize"
 [refine]
