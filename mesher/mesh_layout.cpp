@@ -372,8 +372,12 @@ void mesh_in_worker(const std::string& request_text, const std::string& base) {
   std::vector<char> exe(worker.executable.begin(), worker.executable.end());
   exe.push_back('\0');
   char* argv[] = {exe.data(), flag, nullptr};
+  // A fixed environment: the caller's variables sit on the worker's stack and in what the C
+  // library copies at start-up, and gmsh's result was seen to change with their length.
+  char tunables[] = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1";
+  char* environment[] = {tunables, nullptr};
   pid_t pid = 0;
-  const int spawned = posix_spawn(&pid, exe.data(), &actions, nullptr, argv, environ);
+  const int spawned = posix_spawn(&pid, exe.data(), &actions, nullptr, argv, environment);
   posix_spawn_file_actions_destroy(&actions);
   ::close(input[0]);
   ::close(errors[1]);

@@ -275,13 +275,16 @@ TEST_CASE("cavsim sweep writes points, maps and a report that agree", "[cli]") {
 }
 
 TEST_CASE("meshing is reproducible: runs from different environments write identical files", "[cli]") {
-  // gmsh's result follows its heap layout; the mesh worker makes that depend on the request
-  // alone, so neither the cache directory's name nor the environment shows in the mesh.
+  // gmsh's result follows its heap layout; the mesh worker (fixed environment, request read
+  // into a fixed buffer) makes that depend on the request alone, so neither the cache
+  // directory's name nor the caller's environment shows in the mesh.
   const std::string layout = write_layout("small.toml", kSmallLayout);
   const std::string a = scratch_dir() + "/first.msh", b = scratch_dir() + "/second.msh";
   REQUIRE(run_cavsim("mesh " + layout + " --no-cache -o " + a).status == 0);
   const std::string other_cache = scratch_dir() + "/a-cache-directory-with-a-much-longer-name";
-  REQUIRE(run_cavsim_with("CAVSIM_CACHE_DIR=" + other_cache + " UNRELATED_SETTING=abcdefghijklmnopqrstuvwxyz", "mesh " + layout + " --no-cache -o " + b).status == 0);
+  // A long variable moves everything the process start-up lays out after the environment.
+  const std::string long_setting = " UNRELATED_SETTING=" + std::string(5000, 'x');
+  REQUIRE(run_cavsim_with("CAVSIM_CACHE_DIR=" + other_cache + long_setting, "mesh " + layout + " --no-cache -o " + b).status == 0);
   std::ifstream fa(a, std::ios::binary), fb(b, std::ios::binary);
   const std::string ta((std::istreambuf_iterator<char>(fa)), {}), tb((std::istreambuf_iterator<char>(fb)), {});
   CHECK(!ta.empty());
