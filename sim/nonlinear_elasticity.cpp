@@ -1,8 +1,11 @@
 #include "sim/nonlinear_elasticity.hpp"
 
+#include <Eigen/Cholesky>
+#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <array>
 #include <cmath>
+#include <numeric>
 
 #include "layouts/errors.hpp"
 #include "sim/tet_element.hpp"
@@ -241,41 +244,49 @@ StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
 NonlinearBody::NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model)
     : mesh_(&mesh), material_(material), constants_(elastic_constants(material)), volumetric_(volumetric), model_(model), pattern_(block_pattern(mesh)) {}
 
-void NonlinearBody::element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const {
+double NonlinearBody::element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const {
   const bool mean = volumetric_ == Volumetric::mean;
   if (model_ == Model::linear) {
     const Eigen::MatrixXd k = element_stiffness(*mesh_, t, constants_, volumetric_);
-    if (fe.size()) fe = k * ue;
+    const Eigen::VectorXd f = k * ue;
+    if (fe.size()) fe = f;
     if (ke.size()) ke = k;
-  } else if (model_ == Model::neohookean) {
-    if (mesh_->order == 1)
-      neohookean_element<4>(*mesh_, t, constants_, mean, ue, fe, ke);
-    else
-      neohookean_element<10>(*mesh_, t, constants_, mean, ue, fe, ke);
-  } else {
-    if (mesh_->order == 1)
-      corotational_element<4>(*mesh_, t, constants_, mean, ue, fe, ke);
-    else
-      corotational_element<10>(*mesh_, t, constants_, mean, ue, fe, ke);
+    return 0.5 * ue.dot(f);
   }
+  if (model_ == Model::neohookean)
+    return mesh_->order == 1 ? neohookean_element<4>(*mesh_, t, constants_, mean, ue, fe, ke) : neohookean_element<10>(*mesh_, t, constants_, mean, ue, fe, ke);
+  return mesh_->order == 1 ? corotational_element<4>(*mesh_, t, constants_, mean, ue, fe, ke) : corotational_element<10>(*mesh_, t, constants_, mean, ue, fe, ke);
 }
 
 double NonlinearBody::element_energy(int t, const Eigen::VectorXd& ue) const {
-  if (model_ == Model::linear) return 0.5 * ue.dot(element_stiffness(*mesh_, t, constants_, volumetric_) * ue);
   Eigen::VectorXd no_force;
   Eigen::MatrixXd no_tangent;
-  const bool mean = volumetric_ == Volumetric::mean;
-  if (model_ == Model::neohookean)
-    return mesh_->order == 1 ? neohookean_element<4>(*mesh_, t, constants_, mean, ue, no_force, no_tangent)
-                             : neohookean_element<10>(*mesh_, t, constants_, mean, ue, no_force, no_tangent);
-  return mesh_->order == 1 ? corotational_element<4>(*mesh_, t, constants_, mean, ue, no_force, no_tangent)
-                           : corotational_element<10>(*mesh_, t, constants_, mean, ue, no_force, no_tangent);
+  return element(t, ue, no_force, no_tangent);
 }
 
+namespace {
+// Replaces a symmetric matrix by its nearest positive semi-definite one. The LDLᵀ
+// inertia test is cheap; the eigen-decomposition runs only on indefinite elements.
+void project_to_psd(Eigen::Ref<Eigen::MatrixXd> k) {
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(k);
+  const Eigen::VectorXd d = ldlt.vectorD();
+  if (d.minCoeff() >= -1e-12 * d.cwiseAbs().maxCoeff()) return;
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eigen(k);
+  k = eigen.eigenvectors() * eigen.eigenvalues().cwiseMax(0.0).asDiagonal() * eigen.eigenvectors().transpose();
+}
+}  // namespace
 
-void NonlinearBody::evaluate(const Eigen::VectorXd& u, Eigen::VectorXd& force, SparseMatrix* tangent) const {
-  const ElementKernel kernel = [&](int t, Eigen::Ref<Eigen::MatrixXd> ke, Eigen::Ref<Eigen::VectorXd> fe) { element(t, gather(*mesh_, t, u), fe, ke); };
+void NonlinearBody::evaluate(const Eigen::VectorXd& u, Eigen::VectorXd& force, SparseMatrix* tangent, double* energy, bool psd_tangent) const {
+  std::vector<double> element_energies(energy ? mesh_->tet_count() : 0);
+  const ElementKernel kernel = [&](int t, Eigen::Ref<Eigen::MatrixXd> ke, Eigen::Ref<Eigen::VectorXd> fe) {
+    const double e = element(t, gather(*mesh_, t, u), fe, ke);
+    if (energy) element_energies[t] = e;
+    if (psd_tangent && ke.size()) project_to_psd(ke);
+  };
   assemble(*mesh_, pattern_, kernel, tangent, &force);
+  // Summed in element order, whatever the thread schedule: the line search compares
+  // energies that differ in their last digits.
+  if (energy) *energy = std::accumulate(element_energies.begin(), element_energies.end(), 0.0);
 }
 
 }  // namespace cavsim

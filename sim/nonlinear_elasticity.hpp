@@ -30,10 +30,14 @@ class NonlinearBody {
  public:
   NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model);
 
-  // Internal force f(u) (3n, N) and, when tangent is not null, the tangent ∂f/∂u
-  // (3n × 3n, the mesh's block pattern). Throws NumericalError on an inverted element
+  // Internal force f(u) (3n, N); when tangent is not null, the tangent ∂f/∂u (3n × 3n,
+  // the mesh's block pattern); when energy is not null, the strain energy (N·mm). With
+  // psd_tangent every element tangent that is not positive semi-definite is replaced by
+  // its projection onto that cone (negative eigenvalues set to zero): the sum is then a
+  // positive semi-definite approximation of the tangent, for Newton steps from states
+  // where the exact one is indefinite. Throws NumericalError on an inverted element
   // (neo-Hookean only; corotational elements survive inversion).
-  void evaluate(const Eigen::VectorXd& u_mm, Eigen::VectorXd& force_N, SparseMatrix* tangent) const;
+  void evaluate(const Eigen::VectorXd& u_mm, Eigen::VectorXd& force_N, SparseMatrix* tangent, double* energy_Nmm = nullptr, bool psd_tangent = false) const;
   // Element-mean Cauchy stress σ = P Fᵀ / J (MPa) at u.
   StressField element_stress(const Eigen::VectorXd& u_mm) const;
 
@@ -42,8 +46,9 @@ class NonlinearBody {
   const BlockPattern& pattern() const { return pattern_; }
 
   // Element-level evaluation (exposed for finite-difference tests): element force (3N) and
-  // tangent (3N × 3N) of tet t at nodal displacements ue (3N).
-  void element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const;
+  // tangent (3N × 3N; each skipped when empty) of tet t at nodal displacements ue (3N);
+  // returns the element's strain energy (N·mm).
+  double element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const;
   double element_energy(int t, const Eigen::VectorXd& ue) const;
 
  private:

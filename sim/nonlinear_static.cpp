@@ -30,16 +30,10 @@ class FixedPatternSolver {
     solver_.analyze_pattern(lower_, group);
   }
 
-  // Solves (K + shift·diag|K|) du = rhs with du fixed to `prescribed` on DOFs where
-  // constrained is true. A positive shift regularises an indefinite tangent.
-  Eigen::VectorXd solve(const SparseMatrix& k, const std::vector<bool>& constrained, const Eigen::VectorXd& rhs, const Eigen::VectorXd& prescribed,
-                        double shift = 0) {
+  // Factorises K + shift·diag|K| with the rows and columns of constrained DOFs replaced by
+  // the identity. A positive shift regularises an indefinite tangent. Keeps a reference to k.
+  void factorize(const SparseMatrix& k, const std::vector<bool>& constrained, double shift = 0) {
     const int n = static_cast<int>(k.rows());
-    Eigen::VectorXd b = rhs;
-    for (int col = 0; col < n; ++col) {
-      if (!constrained[col] || prescribed[col] == 0) continue;
-      for (SparseMatrix::InnerIterator it(k, col); it; ++it) b[it.row()] -= it.value() * prescribed[col];
-    }
     for (int col = 0; col < n; ++col) {
       double* value = lower_.valuePtr() + lower_.outerIndexPtr()[col];
       SparseMatrix::InnerIterator it(k, col);
@@ -48,20 +42,37 @@ class FixedPatternSolver {
         const int row = lower_.innerIndexPtr()[p];
         *value = constrained[row] || constrained[col] ? (row == col ? 1.0 : 0.0) : it.value() * (row == col ? 1 + shift : 1.0);
       }
-      if (constrained[col]) b[col] = prescribed[col];
     }
     solver_.factorize(lower_);
-    return solver_.solve(b);
+    k_ = &k;
+    constrained_ = constrained;
+  }
+
+  // Solves the factorised system for each column of rhs (n × m), the constrained DOFs fixed to
+  // the matching column of prescribed.
+  Eigen::MatrixXd solve(Eigen::MatrixXd rhs, const Eigen::MatrixXd& prescribed) const {
+    const int n = static_cast<int>(k_->rows());
+    for (int col = 0; col < n; ++col) {
+      if (!constrained_[col]) continue;
+      for (SparseMatrix::InnerIterator it(*k_, col); it; ++it)
+        if (!constrained_[it.row()]) rhs.row(it.row()) -= it.value() * prescribed.row(col);
+    }
+    for (int dof = 0; dof < n; ++dof)
+      if (constrained_[dof]) rhs.row(dof) = prescribed.row(dof);
+    return solver_.solve(rhs);
   }
 
  private:
   std::vector<int> inner_;
   SparseMatrix lower_;
   SparseSpdSolver solver_;
+  const SparseMatrix* k_ = nullptr;
+  std::vector<bool> constrained_;
 };
 
 struct PunchState {
   double depth_mm = 0;
+  double force_N = 0;  // the punch reaction at equilibrium
   Eigen::VectorXd u;
   std::vector<int> contact;  // active touch-surface nodes
   std::map<int, Eigen::Vector2d> stuck_xy_mm;  // bonded contact: each contact node's x, y displacement since it touched
@@ -109,37 +120,49 @@ class PunchSolver {
   int iterations = 0, steps = 0;
   double residual = 0;
 
-  // Moves the punch from state.depth_mm to `depth`, in adaptive increments.
-  void press_to(PunchState& state, double depth) {
-    double step = depth - state.depth_mm;
+  // Moves the load from its current value to `goal` in adaptive increments: the depth
+  // (mm) or, when force_controlled, the punch force (N), the depth then being an unknown.
+  void advance(PunchState& state, bool force_controlled, double goal) {
+    double reached = force_controlled ? state.force_N : state.depth_mm, previous_reached = reached;
+    double step = goal - reached;
     PunchState previous = state;
-    while (std::abs(depth - state.depth_mm) > 1e-14 * std::max(1.0, std::abs(depth))) {
+    while (std::abs(goal - reached) > 1e-14 * std::max(1.0, std::abs(goal))) {
       if (++attempts_ > settings_.max_depth_steps)
-        throw NumericalError("nonlinear indent: no convergence within " + std::to_string(settings_.max_depth_steps) + " depth steps (reached " +
-                             std::to_string(state.depth_mm) + " of " + std::to_string(depth) + " mm)");
-      const double target = std::abs(depth - state.depth_mm) < std::abs(step) ? depth : state.depth_mm + step;
+        throw NumericalError("nonlinear indent: no convergence within " + std::to_string(settings_.max_depth_steps) + " load steps (reached " +
+                             std::to_string(reached) + " of " + std::to_string(goal) + (force_controlled ? " N)" : " mm)"));
+      const double target = std::abs(goal - reached) < std::abs(step) ? goal : reached + step;
       PunchState trial = state;
-      // Predictor: extrapolate the last increment's displacement.
-      if (previous.depth_mm != state.depth_mm)
-        trial.u += (target - state.depth_mm) / (state.depth_mm - previous.depth_mm) * (state.u - previous.u);
-      trial.depth_mm = target;
+      // Predictor: extrapolate the last increment.
+      if (previous_reached != reached) {
+        const double ratio = (target - reached) / (reached - previous_reached);
+        trial.u += ratio * (state.u - previous.u);
+        trial.depth_mm += ratio * (state.depth_mm - previous.depth_mm);
+      }
+      if (!force_controlled) trial.depth_mm = target;
       int used = 0;
-      if (equilibrate_with_contact(trial, used)) {
+      if (equilibrate_with_contact(trial, used, force_controlled ? &target : nullptr)) {
         previous = state;
+        previous_reached = reached;
         state = trial;
+        reached = target;
         ++steps;
         if (used <= 4) step *= 1.5;  // easy step: lengthen
       } else {
         step *= 0.5;
+        // Steps that keep failing however short they get: the equilibrium path ends here
+        // (a limit point), and force or depth cannot be raised along it.
+        if (std::abs(step) < 1e-4 * std::abs(goal)) throw NumericalError(limit_point_message(state, force_controlled, goal));
       }
     }
   }
 
-  double punch_force(const PunchState& state) {
-    body_.evaluate(state.u, force_, nullptr);
-    double force = 0;
-    for (int v : state.contact) force -= force_[3 * v + 2];
-    return force;
+  std::string limit_point_message(const PunchState& state, bool force_controlled, double goal) const {
+    char text[400];
+    std::snprintf(text, sizeof text,
+                  "nonlinear indent: no equilibrium beyond depth %.4g mm, force %.4g N (asked: %.4g %s); load steps down to 1e-4 of the "
+                  "load failed to converge: the body buckles or elements fold at the indenter rim there",
+                  state.depth_mm, state.force_N, goal, force_controlled ? "N" : "mm");
+    return text;
   }
 
   // Where the undeformed surface overlaps the indenter at `depth` (a sharp flat punch: its
@@ -174,16 +197,27 @@ class PunchSolver {
   }
 
   // Newton for a fixed contact set, then contact updates; false when Newton fails.
-  bool equilibrate_with_contact(PunchState& state, int& used) {
+  // force_N: the punch force to reach (the depth is then solved for), or null.
+  bool equilibrate_with_contact(PunchState& state, int& used, const double* force_N) {
     if (state.contact.empty()) {
       state.contact = initial_contact(state.depth_mm);
       for (int v : state.contact) state.stuck_xy_mm[v] = state.u.segment<2>(3 * v);
     }
     for (int update = 0; update <= settings_.max_contact_updates; ++update) {
-      if (!newton(state, used)) return false;
-      if (!update_contact(state)) return true;
+      if (!newton(state, used, force_N)) return false;
+      if (!update_contact(state)) {
+        state.force_N = punch_reaction(state.contact);
+        return true;
+      }
     }
     return false;
+  }
+
+  // The punch force (N) of the last evaluated state: the reaction on the contact nodes.
+  double punch_reaction(const std::vector<int>& contact) const {
+    double force = 0;
+    for (int v : contact) force -= force_[3 * v + 2];
+    return force;
   }
 
   // Releases contact nodes under tension or slid past the rim, adds free nodes that
@@ -228,65 +262,94 @@ class PunchSolver {
     return changed;
   }
 
-  bool newton(PunchState& state, int& used) {
+  // Newton on a fixed contact set. Depth control: the contact nodes follow the indenter at
+  // state.depth_mm. Force control (force_N not null): the depth is one more unknown, and
+  // each iteration solves the tangent system for two right-hand sides, the residual and a
+  // unit depth increment, combined so that the linearised punch force equals force_N.
+  bool newton(PunchState& state, int& used, const double* force_N) {
     const int n = 3 * mesh_.node_count();
     std::vector<bool> constrained = is_bottom_;
-    Eigen::VectorXd target = Eigen::VectorXd::Zero(n);
-    const double plane = top_z_ - state.depth_mm;
+    // Prescribed values of the constrained DOFs at zero depth; a contact z DOF moves by −depth.
+    Eigen::VectorXd target = Eigen::VectorXd::Zero(n), depth_direction = Eigen::VectorXd::Zero(n);
+    std::vector<int> contact_z;
     for (int v : state.contact) {
       if (is_bottom_[3 * v + 2]) continue;
       constrained[3 * v + 2] = true;
+      contact_z.push_back(3 * v + 2);
+      depth_direction[3 * v + 2] = -1;
       // A curved indenter: the node follows the surface at the radius it had when this
       // Newton solve began; the contact update repeats until that is consistent.
-      target[3 * v + 2] = plane + surface_height_mm(v, state.u) - mesh_.nodes_mm(2, v);
+      target[3 * v + 2] = top_z_ + surface_height_mm(v, state.u) - mesh_.nodes_mm(2, v);
       if (!indenter_.bonded) continue;
       for (int k = 0; k < 2; ++k) {
         constrained[3 * v + k] = true;
         target[3 * v + k] = state.stuck_xy_mm.at(v)[k];
       }
     }
+    const bool force_controlled = force_N != nullptr;
+    if (force_controlled && contact_z.empty()) return false;  // nothing carries the force
+    const auto force_mismatch = [&] { return force_controlled ? punch_reaction(state.contact) - *force_N : 0.0; };
+    // The total potential: strain energy less the work of the force on the punch.
+    const auto potential = [&](double energy, double depth) { return energy - (force_controlled ? *force_N * depth : 0.0); };
+    double energy = 0, first_residual = 0;
     try {
-      body_.evaluate(state.u, force_, &tangent_);
+      body_.evaluate(state.u, force_, &tangent_, &energy);
     } catch (const NumericalError&) {
       return false;
     }
     for (int it = 0; it < settings_.max_iterations; ++it) {
       ++iterations;
       ++used;
-      Eigen::VectorXd prescribed = Eigen::VectorXd::Zero(n);
+      Eigen::MatrixXd prescribed = Eigen::MatrixXd::Zero(n, force_controlled ? 2 : 1), rhs = Eigen::MatrixXd::Zero(n, prescribed.cols());
       for (int dof = 0; dof < n; ++dof)
-        if (constrained[dof]) prescribed[dof] = target[dof] - state.u[dof];
-      // An indefinite tangent (large compression near the rim) is regularised by a growing
-      // diagonal shift; Newton then converges more slowly but to the same equilibrium.
-      Eigen::VectorXd du;
-      for (double shift : {0.0, 1e-6, 1e-4, 1e-2, 1.0}) {
-        try {
-          du = solver_->solve(tangent_, constrained, -force_, prescribed, shift);
-          break;
-        } catch (const NumericalError&) {
-          du.resize(0);
+        if (constrained[dof]) prescribed(dof, 0) = target[dof] + state.depth_mm * depth_direction[dof] - state.u[dof];
+      const bool on_constraints = prescribed.col(0).cwiseAbs().maxCoeff() <= 1e-12 * size_mm_;
+      rhs.col(0) = -force_;
+      if (force_controlled) prescribed.col(1) = depth_direction;
+      Eigen::MatrixXd solution;
+      if (!solve_tangent(state.u, rhs, prescribed, constrained, solution)) return false;
+      Eigen::VectorXd du = solution.col(0);
+      double depth_step = 0;
+      if (force_controlled) {
+        // Linearised reaction after the step: P − Σ_contact (K du)_z.
+        const Eigen::MatrixXd k_du = tangent_ * solution;
+        double from_residual = 0, per_depth = 0;
+        for (int dof : contact_z) {
+          from_residual -= k_du(dof, 0);
+          per_depth -= k_du(dof, 1);
         }
+        // A punch force that does not grow with depth: the body snaps through under force
+        // control; no step along this path reaches the force.
+        if (!(per_depth > 0)) return false;
+        depth_step = -(force_mismatch() + from_residual) / per_depth;
+        du += depth_step * solution.col(1);
       }
-      if (du.size() == 0) return false;
-      const double before = free_norm(force_, constrained);
-      // Backtracking on the free-DOF residual; elements that invert reject a trial. The
-      // first iteration moves the constraints and may raise the residual: accept it.
-      // A trial at the converged level is accepted too: near round-off a full step need not
-      // lower the residual, and halving it then only stalls Newton.
+      const double before = std::hypot(free_norm(force_, constrained), force_mismatch());
+      const double potential_before = potential(energy, state.depth_mm);
+      const double slope = force_.dot(du) - (force_controlled ? *force_N * depth_step : 0.0);
+      // Backtracking line search; elements that invert reject a trial. Once the
+      // constraints hold, a trial is accepted when it lowers the potential enough (Armijo)
+      // or the residual: far from equilibrium the energy is the better guide, near it the
+      // energy differences drown in round-off. Off the constraints (the first iteration of
+      // a step moves them) the step is taken whole. A trial at the converged level is
+      // accepted too: halving a step there only stalls Newton.
+      const double depth_before = state.depth_mm;
       double alpha = 1;
       Eigen::VectorXd trial;
       bool accepted = false;
-      for (int cut = 0; cut < 6; ++cut) {
+      for (int cut = 0; cut < 10; ++cut) {
         trial = state.u + alpha * du;
+        state.depth_mm = depth_before + alpha * depth_step;
         bool evaluated = true;
         try {
-          body_.evaluate(trial, force_, nullptr);
+          body_.evaluate(trial, force_, nullptr, &energy);
         } catch (const NumericalError&) {
           evaluated = false;
         }
         if (evaluated) {
-          const double after = free_norm(force_, constrained);
-          if (after < before || after <= settings_.residual_tolerance * reaction_scale(constrained) || cut == 5 || it == 0) {
+          const double after = std::hypot(free_norm(force_, constrained), force_mismatch());
+          const bool descent = on_constraints && slope < 0 && potential(energy, state.depth_mm) <= potential_before + 1e-4 * alpha * slope;
+          if (!on_constraints || descent || after < before || after <= settings_.residual_tolerance * reaction_scale(constrained)) {
             accepted = true;
             break;
           }
@@ -296,14 +359,40 @@ class PunchSolver {
       if (!accepted) return false;
       state.u = trial;
       try {
-        body_.evaluate(state.u, force_, &tangent_);
+        body_.evaluate(state.u, force_, &tangent_, &energy);
       } catch (const NumericalError&) {
         return false;
       }
       residual = free_norm(force_, constrained);
-      const bool converged = residual <= settings_.residual_tolerance * reaction_scale(constrained) &&
+      const double scale = reaction_scale(constrained);
+      const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
       if (converged) return true;
+      // A step that has not gained three digits after eight iterations is outside Newton's
+      // basin: a shorter load step is cheaper than iterating on.
+      if (it == 1) first_residual = before;
+      if (it >= 8 && before > 1e-3 * first_residual) return false;
+    }
+    return false;
+  }
+
+  // Solves the tangent system for the columns of rhs. When the exact tangent (in tangent_)
+  // is not positive definite, the element-wise positive semi-definite projection at u
+  // replaces it (a descent direction for the potential), with a small diagonal shift as
+  // the last resort. False when nothing factorises.
+  bool solve_tangent(const Eigen::VectorXd& u, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained,
+                     Eigen::MatrixXd& solution) {
+    for (double shift : {-1.0, 0.0, 1e-8, 1e-6, 1e-4, 1e-2}) {
+      try {
+        if (shift == 0) {
+          Eigen::VectorXd unused;
+          body_.evaluate(u, unused, &tangent_, nullptr, true);
+        }
+        solver_->factorize(tangent_, constrained, std::max(shift, 0.0));
+        solution = solver_->solve(rhs, prescribed);
+        return true;
+      } catch (const NumericalError&) {
+      }
     }
     return false;
   }
@@ -372,30 +461,17 @@ IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& cente
   PunchSolver solver(body, center, indenter, settings);
   PunchState state;
   state.u = Eigen::VectorXd::Zero(3 * mesh.node_count());
-  double force = 0;
   if (control.kind == IndentControl::Kind::depth) {
-    solver.press_to(state, control.value);
-    force = solver.punch_force(state);
+    solver.advance(state, false, control.value);
   } else {
-    // Secant iteration on the depth; every solve continues from the last equilibrium.
-    // The first trial depth must already press: a curved indenter first touches one node.
-    double d0 = 0, f0 = 0, d1 = std::max(1e-3 * mesh.nodes_mm.row(2).maxCoeff(), 1.5 * solver.first_touch_depth());
-    solver.press_to(state, d1);
-    double f1 = solver.punch_force(state);
-    for (int it = 0; it < 50 && std::abs(f1 - control.value) > 1e-9 * std::max(control.value, 1e-9); ++it) {
-      if (!(f1 > f0)) throw NumericalError("nonlinear indent: the punch force does not grow with depth");
-      const double next = d1 + (control.value - f1) * (d1 - d0) / (f1 - f0);
-      d0 = d1;
-      f0 = f1;
-      d1 = std::max(0.0, next);
-      solver.press_to(state, d1);
-      f1 = solver.punch_force(state);
-    }
-    force = f1;
+    // A curved indenter first touches one node: press by depth until a few nodes touch,
+    // then let the force lead.
+    solver.advance(state, false, std::max(1e-3 * mesh.nodes_mm.row(2).maxCoeff(), 1.5 * solver.first_touch_depth()));
+    solver.advance(state, true, control.value);
   }
   IndentResult result;
   result.depth_mm = state.depth_mm;
-  result.force_N = force;
+  result.force_N = state.force_N;
   result.displacement_mm = state.u;
   std::vector<double> v0, v1;
   for (const SurfacePatch& wall : mesh.cavities) {

@@ -58,6 +58,32 @@ TEST_CASE("force control finds the depth whose reaction is the requested force",
   CHECK(by_force.volume_change_uL[0] == Approx(by_depth.volume_change_uL[0]).epsilon(1e-5));
 }
 
+TEST_CASE("force control recovers the depth of a press at 15 % of the thickness, both models", "[sim][nonlinear]") {
+  // The depth is an unknown of the Newton solve (no secant on it), so the force-depth
+  // curve may bend either way.
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  for (Model model : {Model::corotational, Model::neohookean}) {
+    const NonlinearBody body(mesh, layout.material, Volumetric::mean, model);
+    const IndentResult shallow = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.6});
+    const IndentResult by_depth = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 1.2});
+    INFO(model_name(model) << ": F(0.6 mm) = " << shallow.force_N << " N, F(1.2 mm) = " << by_depth.force_N << " N");
+    const IndentResult by_force = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::force, by_depth.force_N});
+    CHECK(by_force.force_N == Approx(by_depth.force_N).epsilon(1e-8));
+    CHECK(by_force.depth_mm == Approx(1.2).epsilon(1e-6));
+    CHECK(by_force.volume_change_uL[0] == Approx(by_depth.volume_change_uL[0]).epsilon(1e-5));
+  }
+}
+
+TEST_CASE("a press beyond the limit point of the corotational path fails, naming where the path ends", "[sim][nonlinear][slow]") {
+  // Under the sharp rim the elements fold near 17 % of the thickness on this mesh.
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::corotational);
+  CHECK_THROWS_WITH(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 2.4}),
+                    Catch::Contains("no equilibrium beyond depth") && Catch::Contains("asked: 2.4 mm"));
+}
+
 TEST_CASE("unilateral contact: a punch partly off the body presses only the surface under it", "[sim][nonlinear]") {
   Layout layout = punch_block();
   const Vec2 at{18.5, 10};  // the 3 mm punch overhangs the x = 20 edge by 1.5 mm
