@@ -368,27 +368,31 @@ class PunchSolver {
       const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
       if (converged) return true;
-      // A step that has not gained three digits after eight iterations is outside Newton's
+      // A step that has not gained two digits after ten iterations is outside Newton's
       // basin: a shorter load step is cheaper than iterating on.
       if (it == 1) first_residual = before;
-      if (it >= 8 && before > 1e-3 * first_residual) return false;
+      if (it >= 10 && before > 1e-2 * first_residual) return false;
     }
     return false;
   }
 
   // Solves the tangent system for the columns of rhs. When the exact tangent (in tangent_)
-  // is not positive definite, the element-wise positive semi-definite projection at u
-  // replaces it (a descent direction for the potential), with a small diagonal shift as
-  // the last resort. False when nothing factorises.
+  // is not positive definite, a small diagonal shift is tried first (the direction stays
+  // close to Newton's), then the element-wise positive semi-definite projection at u (a
+  // descent direction for the potential, however indefinite the exact tangent). False
+  // when nothing factorises.
   bool solve_tangent(const Eigen::VectorXd& u, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained,
                      Eigen::MatrixXd& solution) {
-    for (double shift : {-1.0, 0.0, 1e-8, 1e-6, 1e-4, 1e-2}) {
+    const std::pair<bool, double> attempts[] = {{false, 0.0}, {false, 1e-6}, {false, 1e-4}, {false, 1e-2}, {true, 0.0}, {true, 1e-6}, {true, 1e-2}};
+    bool projected = false;
+    for (const auto& [project, shift] : attempts) {
       try {
-        if (shift == 0) {
+        if (project && !projected) {
           Eigen::VectorXd unused;
           body_.evaluate(u, unused, &tangent_, nullptr, true);
+          projected = true;
         }
-        solver_->factorize(tangent_, constrained, std::max(shift, 0.0));
+        solver_->factorize(tangent_, constrained, shift);
         solution = solver_->solve(rhs, prescribed);
         return true;
       } catch (const NumericalError&) {

@@ -1,5 +1,5 @@
 // Benchmarks of the foundation (not a test): prints Markdown tables for the README.
-//   build/cavsim_bench [pad|sphere|indent|conditioning|traces|sweep [naive points]|reuse|nonlinear [size scale [model]]|all]
+//   build/cavsim_bench [pad|sphere|indent|conditioning|traces|sweep [naive points]|reuse|nonlinear [size scale [model [force N]]]|all]
 // Times are wall-clock seconds on this machine; errors are against closed forms or the
 // finest mesh of the series.
 #include <chrono>
@@ -119,7 +119,7 @@ void indent_end_to_end() {
 
 // The pad pressed over its left cavity at the paper's force levels with each model: the
 // volume-per-force ratio (Table I trend), depth, Newton iterations and time.
-void nonlinear_levels(double size_scale, const std::string& only_model) {
+void nonlinear_levels(double size_scale, const std::string& only_model, double only_force_N) {
   Layout layout = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
   layout.mesh.size_mm *= size_scale;
   layout.mesh.cavity_size_mm *= size_scale;
@@ -134,6 +134,7 @@ void nonlinear_levels(double size_scale, const std::string& only_model) {
   for (Model model : {Model::linear, Model::corotational, Model::neohookean}) {
     if (!only_model.empty() && model_name(model) != only_model) continue;
     for (double force : {3.3, 6.19, 9.42, 15.0}) {
+      if (only_force_N > 0 && force != only_force_N) continue;
       const auto t = Clock::now();
       const IndentControl control{IndentControl::Kind::force, force};
       IndentResult r;
@@ -317,6 +318,6 @@ int main(int argc, char** argv) {
   if (which == "conditioning" || which == "all") conditioning_series();
   if (which == "traces" || which == "all") trace_benchmark();
   if (which == "sweep" || which == "all") sweep_benchmark(argc > 2 ? std::atoi(argv[2]) : 20);
-  if (which == "nonlinear" || which == "all") nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0, argc > 3 ? argv[3] : "");
+  if (which == "nonlinear" || which == "all") nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0, argc > 3 ? argv[3] : "", argc > 4 ? std::atof(argv[4]) : 0.0);
   return 0;
 }

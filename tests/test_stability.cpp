@@ -3,6 +3,7 @@
 // NumericalError that says what did not converge; nothing non-finite comes out.
 #include <catch2/catch.hpp>
 #include <chrono>
+#include <random>
 
 #include "layouts/errors.hpp"
 #include "sim/nonlinear_static.hpp"
@@ -28,6 +29,47 @@ Layout stress_block(double e, double nu, double wall_mm, double size_scale = 1) 
   return layout;
 }
 
+// Moves every interior corner node by `fraction` of its shortest edge in a seeded random
+// direction and puts each mid-edge node back at the middle of its (moved) edge: straight
+// but distorted elements, the surfaces and cavity walls untouched.
+TetMesh distorted(TetMesh mesh, double fraction) {
+  const int n = mesh.node_count();
+  std::vector<bool> on_surface(n, false);
+  for (const SurfacePatch* patch : {&mesh.touch_surface})
+    for (int i = 0; i < patch->triangles.size(); ++i) on_surface[patch->triangles.data()[i]] = true;
+  for (const SurfacePatch& wall : mesh.cavities)
+    for (int i = 0; i < wall.triangles.size(); ++i) on_surface[wall.triangles.data()[i]] = true;
+  const Eigen::Vector3d lo = mesh.nodes_mm.rowwise().minCoeff(), hi = mesh.nodes_mm.rowwise().maxCoeff();
+  for (int v = 0; v < n; ++v)
+    for (int k = 0; k < 3; ++k)
+      if (std::abs(mesh.nodes_mm(k, v) - lo[k]) < 1e-9 || std::abs(mesh.nodes_mm(k, v) - hi[k]) < 1e-9) on_surface[v] = true;
+  std::vector<double> shortest(n, 1e300);
+  for (int t = 0; t < mesh.tet_count(); ++t)
+    for (int a = 0; a < 4; ++a)
+      for (int b = a + 1; b < 4; ++b) {
+        const double edge = (mesh.nodes_mm.col(mesh.tets(a, t)) - mesh.nodes_mm.col(mesh.tets(b, t))).norm();
+        for (int v : {mesh.tets(a, t), mesh.tets(b, t)}) shortest[v] = std::min(shortest[v], edge);
+      }
+  std::mt19937 random(7);
+  std::normal_distribution<double> normal;
+  std::vector<bool> corner(n, false);
+  for (int t = 0; t < mesh.tet_count(); ++t)
+    for (int a = 0; a < 4; ++a) corner[mesh.tets(a, t)] = true;
+  for (int v = 0; v < n; ++v) {
+    if (!corner[v] || on_surface[v]) continue;
+    const Eigen::Vector3d direction(normal(random), normal(random), normal(random));
+    mesh.nodes_mm.col(v) += fraction * shortest[v] * direction.normalized();
+  }
+  if (mesh.order == 2)
+    for (int t = 0; t < mesh.tet_count(); ++t)
+      for (int e = 0; e < 6; ++e) {
+        const int m = mesh.tets(4 + e, t);
+        if (!on_surface[m]) mesh.nodes_mm.col(m) = 0.5 * (mesh.nodes_mm.col(mesh.tets(kTet10Edges[e][0], t)) + mesh.nodes_mm.col(mesh.tets(kTet10Edges[e][1], t)));
+      }
+  mesh.quality = measure_quality(mesh);
+  return mesh;
+}
+
 struct Outcome {
   bool converged = false;
   std::string failure;
@@ -36,8 +78,12 @@ struct Outcome {
 
 // A step budget keeps every case within about a minute: past it the solver must stop and
 // say how far it got.
-Outcome press(const Layout& layout, Model model, double depth_mm, int max_depth_steps = 60) {
-  const TetMesh mesh = test::mesh_of(layout, {Footprint{{8, 8}, 3, 0}});
+Outcome press(const Layout& layout, Model model, double depth_mm, int max_depth_steps = 60, double distortion = 0) {
+  TetMesh mesh = test::mesh_of(layout, {Footprint{{8, 8}, 3, 0}});
+  if (distortion > 0) {
+    mesh = distorted(mesh, distortion);
+    REQUIRE(mesh.quality.inverted_elements == 0);
+  }
   const NonlinearBody body(mesh, layout.material, Volumetric::mean, model);
   NewtonSettings settings;
   settings.max_depth_steps = max_depth_steps;
@@ -67,7 +113,8 @@ void check_sound(const Outcome& o, const std::string& label) {
   } else {
     // The message names what failed.
     const bool named = o.failure.find("no convergence") != std::string::npos || o.failure.find("collapses") != std::string::npos ||
-                       o.failure.find("not positive definite") != std::string::npos || o.failure.find("inverted") != std::string::npos;
+                       o.failure.find("not positive definite") != std::string::npos || o.failure.find("inverted") != std::string::npos ||
+                       o.failure.find("no equilibrium beyond") != std::string::npos;
     CHECK(named);
   }
 }
@@ -98,4 +145,19 @@ TEST_CASE("stability: depths to 30 % of the thickness, walls down to 0.5 mm, coa
     check_sound(press(stress_block(0.5, 0.45, 2.0, 1.5), model, 0.3 * 6, 12), model_name(model) + " depth 30 %");
   for (double wall : {1.0, 0.5}) check_sound(press(stress_block(0.5, 0.45, wall), Model::neohookean, 0.6, 20), "wall " + std::to_string(wall));
   check_sound(press(stress_block(0.5, 0.45, 2.0, 2.0), Model::corotational, 0.6, 20), "coarse mesh");
+}
+
+TEST_CASE("stability: distorted meshes give the answer of the regular one within the discretisation error", "[slow][stability]") {
+  // Interior nodes moved by 20 % of their shortest edge. The continuum answer is the same;
+  // the two discretisations differ by their errors (measured: 0.1 to 0.15 %), well under 1 %.
+  const Layout layout = stress_block(0.5, 0.45, 2.0);
+  for (Model model : {Model::linear, Model::corotational, Model::neohookean}) {
+    const Outcome regular = press(layout, model, 0.6, 20), moved = press(layout, model, 0.6, 20, 0.2);
+    check_sound(regular, model_name(model) + " regular mesh");
+    check_sound(moved, model_name(model) + " distorted mesh");
+    REQUIRE(regular.converged);
+    REQUIRE(moved.converged);
+    CHECK(moved.result.force_N == Approx(regular.result.force_N).epsilon(0.01));
+    CHECK(moved.result.volume_change_uL[0] == Approx(regular.result.volume_change_uL[0]).epsilon(0.01));
+  }
 }
