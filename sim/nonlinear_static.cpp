@@ -341,8 +341,9 @@ class PunchSolver {
         trial = state.u + alpha * du;
         state.depth_mm = depth_before + alpha * depth_step;
         bool evaluated = true;
+        // The tangent too: most trials are accepted, and the next iteration needs it.
         try {
-          body_.evaluate(trial, force_, nullptr, &energy);
+          body_.evaluate(trial, force_, &tangent_, &energy);
         } catch (const NumericalError&) {
           evaluated = false;
         }
@@ -358,11 +359,6 @@ class PunchSolver {
       }
       if (!accepted) return false;
       state.u = trial;
-      try {
-        body_.evaluate(state.u, force_, &tangent_, &energy);
-      } catch (const NumericalError&) {
-        return false;
-      }
       residual = free_norm(force_, constrained);
       const double scale = reaction_scale(constrained);
       const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&

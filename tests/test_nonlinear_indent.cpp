@@ -21,6 +21,17 @@ Layout punch_block() {
   validate_layout(layout);
   return layout;
 }
+
+// A press at depth_mm under the 6 mm punch at the block's centre, then the press by force of
+// its reaction: the same depth, force and cavity volume.
+void check_force_control_round_trip(const NonlinearBody& body, double depth_mm) {
+  const IndentResult by_depth = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, depth_mm});
+  INFO(model_name(body.model()) << ": F(" << depth_mm << " mm) = " << by_depth.force_N << " N");
+  const IndentResult by_force = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::force, by_depth.force_N});
+  CHECK(by_force.force_N == Approx(by_depth.force_N).epsilon(1e-8));
+  CHECK(by_force.depth_mm == Approx(depth_mm).epsilon(1e-6));
+  CHECK(by_force.volume_change_uL[0] == Approx(by_depth.volume_change_uL[0]).epsilon(1e-5));
+}
 }  // namespace
 
 TEST_CASE("finite-strain indentation tends to the linear answer as the depth goes to zero", "[sim][nonlinear]") {
@@ -50,12 +61,7 @@ TEST_CASE("finite-strain indentation tends to the linear answer as the depth goe
 TEST_CASE("force control finds the depth whose reaction is the requested force", "[sim][nonlinear]") {
   const Layout layout = punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
-  const IndentResult by_depth = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.4});
-  const IndentResult by_force = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::force, by_depth.force_N});
-  CHECK(by_force.force_N == Approx(by_depth.force_N).epsilon(1e-8));
-  CHECK(by_force.depth_mm == Approx(0.4).epsilon(1e-6));
-  CHECK(by_force.volume_change_uL[0] == Approx(by_depth.volume_change_uL[0]).epsilon(1e-5));
+  check_force_control_round_trip(NonlinearBody(mesh, layout.material, Volumetric::mean, Model::neohookean), 0.4);
 }
 
 TEST_CASE("force control recovers the depth of a press at 15 % of the thickness, both models", "[sim][nonlinear]") {
@@ -66,12 +72,8 @@ TEST_CASE("force control recovers the depth of a press at 15 % of the thickness,
   for (Model model : {Model::corotational, Model::neohookean}) {
     const NonlinearBody body(mesh, layout.material, Volumetric::mean, model);
     const IndentResult shallow = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.6});
-    const IndentResult by_depth = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 1.2});
-    INFO(model_name(model) << ": F(0.6 mm) = " << shallow.force_N << " N, F(1.2 mm) = " << by_depth.force_N << " N");
-    const IndentResult by_force = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::force, by_depth.force_N});
-    CHECK(by_force.force_N == Approx(by_depth.force_N).epsilon(1e-8));
-    CHECK(by_force.depth_mm == Approx(1.2).epsilon(1e-6));
-    CHECK(by_force.volume_change_uL[0] == Approx(by_depth.volume_change_uL[0]).epsilon(1e-5));
+    INFO(model_name(model) << ": F(0.6 mm) = " << shallow.force_N << " N");
+    check_force_control_round_trip(body, 1.2);
   }
 }
 

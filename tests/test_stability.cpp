@@ -35,10 +35,10 @@ Layout stress_block(double e, double nu, double wall_mm, double size_scale = 1) 
 TetMesh distorted(TetMesh mesh, double fraction) {
   const int n = mesh.node_count();
   std::vector<bool> on_surface(n, false);
-  for (const SurfacePatch* patch : {&mesh.touch_surface})
+  std::vector<const SurfacePatch*> patches{&mesh.touch_surface};
+  for (const SurfacePatch& wall : mesh.cavities) patches.push_back(&wall);
+  for (const SurfacePatch* patch : patches)
     for (int i = 0; i < patch->triangles.size(); ++i) on_surface[patch->triangles.data()[i]] = true;
-  for (const SurfacePatch& wall : mesh.cavities)
-    for (int i = 0; i < wall.triangles.size(); ++i) on_surface[wall.triangles.data()[i]] = true;
   const Eigen::Vector3d lo = mesh.nodes_mm.rowwise().minCoeff(), hi = mesh.nodes_mm.rowwise().maxCoeff();
   for (int v = 0; v < n; ++v)
     for (int k = 0; k < 3; ++k)
