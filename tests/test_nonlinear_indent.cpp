@@ -64,17 +64,13 @@ TEST_CASE("force control finds the depth whose reaction is the requested force",
   check_force_control_round_trip(NonlinearBody(mesh, layout.material, Volumetric::mean, Model::neohookean), 0.4);
 }
 
-TEST_CASE("force control recovers the depth of a press at 15 % of the thickness, both models", "[sim][nonlinear]") {
+TEST_CASE("force control recovers the depth of a press at 11 % of the thickness, both models", "[sim][nonlinear]") {
   // The depth is an unknown of the Newton solve (no secant on it), so the force-depth
-  // curve may bend either way.
+  // curve may bend either way (both soften here, the corotational more). The depth
+  // stays clear of the sharp rim's fold, which moves with the mesh (1.2 to 1.4 mm seen).
   const Layout layout = punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  for (Model model : {Model::corotational, Model::neohookean}) {
-    const NonlinearBody body(mesh, layout.material, Volumetric::mean, model);
-    const IndentResult shallow = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.6});
-    INFO(model_name(model) << ": F(0.6 mm) = " << shallow.force_N << " N");
-    check_force_control_round_trip(body, 1.2);
-  }
+  for (Model model : {Model::corotational, Model::neohookean}) check_force_control_round_trip(NonlinearBody(mesh, layout.material, Volumetric::mean, model), 0.9);
 }
 
 TEST_CASE("a press beyond the limit point of the corotational path fails, naming where the path ends", "[sim][nonlinear][slow]") {
