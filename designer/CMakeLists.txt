@@ -6,3 +6,4 @@ target_link_libraries(cavsim_designer PUBLIC cavsim::reports PRIVATE NLopt::nlop
 add_executable(cavsim main.cpp)
 target_link_libraries(cavsim PRIVATE cavsim::designer CLI11::CLI11)
 set_target_properties(cavsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+add_dependencies(cavsim cavsim-mesh-worker)

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 #include <string_view>
 #include <sstream>
 #include <sys/personality.h>
@@ -98,7 +99,11 @@ void reexec_for_speed_and_reproducibility(char** argv) {
 std::optional<int> start_process(int argc, char** argv) {
   if (argc == 2 && std::string_view(argv[1]) == "--mesh-worker") return run_mesh_worker();
   reexec_for_speed_and_reproducibility(argv);
-  use_mesh_worker("/proc/self/exe");
+  // The dedicated worker beside this program when it is there (its meshes do not depend on
+  // how this program was built), else this program itself.
+  std::error_code ec;
+  const auto dedicated = std::filesystem::read_symlink("/proc/self/exe", ec).parent_path() / "cavsim-mesh-worker";
+  use_mesh_worker(!ec && std::filesystem::exists(dedicated) ? dedicated.string() : "/proc/self/exe");
   return std::nullopt;
 }
 

@@ -2,3 +2,7 @@ add_library(cavsim_mesher mesh_layout.cpp mesh_size.cpp tet_mesh.cpp tet_shape.c
 add_library(cavsim::mesher ALIAS cavsim_mesher)
 target_include_directories(cavsim_mesher PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(cavsim_mesher PUBLIC cavsim::layouts Eigen3::Eigen PRIVATE Gmsh::Gmsh)
+
+add_executable(cavsim-mesh-worker mesh_worker_main.cpp)
+target_link_libraries(cavsim-mesh-worker PRIVATE cavsim::mesher)
+set_target_properties(cavsim-mesh-worker PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})

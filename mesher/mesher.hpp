@@ -39,12 +39,14 @@ struct MeshResult {
 // NumericalError when gmsh fails or an element is inverted.
 MeshResult mesh_layout(const MeshRequest& request, bool use_cache = true);
 
-// Meshes in a child process from now on: `executable --mesh-worker` (a program whose main
-// dispatches that flag to run_mesh_worker() before anything else). A gmsh hang is then
+// Meshes in a child process from now on: `executable --mesh-worker` (the program
+// cavsim-mesh-worker, or one whose main dispatches that flag to run_mesh_worker() before
+// anything else), started with a fixed environment. A gmsh hang is then
 // cut off after timeout_s (overridden by $CAVSIM_MESH_TIMEOUT_S), a gmsh crash becomes a
 // NumericalError, and the mesh depends on the request alone: gmsh's element order follows
 // its heap layout, which in a fresh worker that reads only the request is the same for
-// every caller. Without this call, gmsh runs in the calling process.
+// every caller (and, with cavsim-mesh-worker, for every build of the rest of cavsim).
+// Without this call, gmsh runs in the calling process.
 void use_mesh_worker(const std::string& executable, double timeout_s = 300);
 
 // The worker's main: reads a request on stdin, meshes it, writes the cache files.

@@ -4,7 +4,7 @@ target_link_libraries(cavsim_tests PRIVATE cavsim::designer Catch2::Catch2)
 target_compile_definitions(cavsim_tests PRIVATE
   CAVSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}" CAVSIM_BINARY="$<TARGET_FILE:cavsim>")
 set_target_properties(cavsim_tests PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
-add_dependencies(cavsim_tests cavsim)
+add_dependencies(cavsim_tests cavsim cavsim-mesh-worker)
 
 # Fast tests (everything not tagged [slow]) and the slow reference/convergence tests.
 add_test(NAME fast COMMAND cavsim_tests "~[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
@@ -16,3 +16,4 @@ add_executable(cavsim_bench bench_foundation.cpp)
 target_link_libraries(cavsim_bench PRIVATE cavsim::designer)
 target_compile_definitions(cavsim_bench PRIVATE CAVSIM_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 set_target_properties(cavsim_bench PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
+add_dependencies(cavsim_bench cavsim-mesh-worker)
