@@ -70,6 +70,52 @@ Eigen::VectorXd parse_volumes(const Layout& layout, const std::string& text) {
   return volumes;
 }
 
+void check_deformed_path(const std::string& path) {
+  const auto has_suffix = [&](const char* suffix) { return path.size() > 4 && path.compare(path.size() - 4, 4, suffix) == 0; };
+  if (!path.empty() && !has_suffix(".vtu") && !has_suffix(".msh")) throw InputError("--deformed: " + path + ": expected a .vtu or .msh file name");
+}
+
+RigidIndenter indenter_of(const Layout& layout) {
+  const Indenter& shape = layout.indenter;
+  return shape.shape == Indenter::Shape::sphere ? RigidIndenter::sphere(shape.radius_mm, shape.bonded)
+                                                : RigidIndenter::flat(shape.diameter_mm / 2, shape.edge_radius_mm, shape.bonded);
+}
+
+// The mesh of one press at `at`: it follows the rim of a flat punch; under a sphere it is
+// refined out to a little beyond the Hertz contact radius expected for the load.
+MeshResult mesh_for_press(const Layout& layout, const Vec2& at, const RigidIndenter& indenter, const IndentControl& control, bool use_cache) {
+  double refined_radius = indenter.radius_mm;
+  if (indenter.shape == RigidIndenter::Shape::sphere) {
+    const double modulus = layout.material.youngs_modulus_MPa / (1 - layout.material.poisson_ratio * layout.material.poisson_ratio);
+    const double hertz_radius = control.kind == IndentControl::Kind::depth ? std::sqrt(indenter.radius_mm * control.value)
+                                                                           : std::cbrt(0.75 * control.value * indenter.radius_mm / modulus);
+    refined_radius = std::clamp(1.25 * hertz_radius, 0.05 * indenter.radius_mm, indenter.radius_mm);
+  }
+  return mesh_layout(MeshRequest{layout, {Footprint{at, refined_radius, 0}}}, use_cache);
+}
+
+// Writes the deformed mesh with its stress field to deformed_path (.vtu or .msh).
+void write_deformed(const std::string& deformed_path, const TetMesh& mesh, const Eigen::VectorXd& u_mm, const StressField& stress) {
+  if (!u_mm.allFinite() || !stress.allFinite()) throw NumericalError("the deformation field is not finite");
+  write_deformed_mesh(deformed_path, mesh, u_mm, stress);
+}
+
+// One press of `model`, and its deformed mesh when deformed_path is not empty.
+IndentResult press_and_write(const TetMesh& mesh, const Layout& layout, const Vec2& at, const RigidIndenter& indenter, const IndentControl& control,
+                             Model model, const std::string& deformed_path) {
+  const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
+  if (model == Model::linear && indenter.sharp() && !indenter.bonded) {
+    // The sharp flat punch on the linear model: its contact set is the footprint, one solve.
+    IndentResult result = indent_flat_punch(make_linear_body(mesh, layout.material, volumetric), at, indenter.radius_mm, control);
+    if (!deformed_path.empty()) write_deformed(deformed_path, mesh, result.displacement_mm, linear_element_stress(mesh, layout.material, volumetric, result.displacement_mm));
+    return result;
+  }
+  const NonlinearBody body(mesh, layout.material, volumetric, model);
+  IndentResult result = indent_rigid_nonlinear(body, at, indenter, control);
+  if (!deformed_path.empty()) write_deformed(deformed_path, mesh, result.displacement_mm, body.element_stress(result.displacement_mm));
+  return result;
+}
+
 }  // namespace
 
 std::pair<int, int> parse_grid(const std::string& text, const std::string& key) {
@@ -175,43 +221,12 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const double value = command.depth_mm ? *command.depth_mm : *command.force_N;
   if (!(value >= 0) || !std::isfinite(value)) throw InputError(std::string(command.depth_mm ? "--depth" : "--force") + ": must be a finite number >= 0");
   const Model model = parse_model(command.model);
-  const auto has_suffix = [&](const char* suffix) {
-    const std::string& p = command.deformed_path;
-    return p.size() > 4 && p.compare(p.size() - 4, 4, suffix) == 0;
-  };
-  if (!command.deformed_path.empty() && !has_suffix(".vtu") && !has_suffix(".msh"))
-    throw InputError("--deformed: " + command.deformed_path + ": expected a .vtu or .msh file name");
-  const Indenter& shape = layout.indenter;
-  const RigidIndenter indenter = shape.shape == Indenter::Shape::sphere ? RigidIndenter::sphere(shape.radius_mm, shape.bonded)
-                                                                         : RigidIndenter::flat(shape.diameter_mm / 2, shape.edge_radius_mm, shape.bonded);
-  // The mesh follows the rim of a flat punch; under a sphere it is refined out to a little
-  // beyond the Hertz contact radius expected for the load.
-  double refined_radius = indenter.radius_mm;
-  if (shape.shape == Indenter::Shape::sphere) {
-    const double modulus = layout.material.youngs_modulus_MPa / (1 - layout.material.poisson_ratio * layout.material.poisson_ratio);
-    const double hertz_radius = command.depth_mm ? std::sqrt(indenter.radius_mm * value) : std::cbrt(0.75 * value * indenter.radius_mm / modulus);
-    refined_radius = std::clamp(1.25 * hertz_radius, 0.05 * indenter.radius_mm, indenter.radius_mm);
-  }
-  MeshRequest request{layout, {Footprint{command.at_mm, refined_radius, 0}}};
-  const MeshResult meshed = mesh_layout(request, command.mesh.use_cache);
-  const auto solve_start = Clock::now();
-  const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
+  check_deformed_path(command.deformed_path);
+  const RigidIndenter indenter = indenter_of(layout);
   const IndentControl control{command.depth_mm ? IndentControl::Kind::depth : IndentControl::Kind::force, value};
-  IndentResult result;
-  StressField stress;
-  if (model == Model::linear && indenter.sharp() && !indenter.bonded) {
-    // The sharp flat punch on the linear model: its contact set is the footprint, one solve.
-    result = indent_flat_punch(make_linear_body(meshed.mesh, layout.material, volumetric), command.at_mm, indenter.radius_mm, control);
-    if (!command.deformed_path.empty()) stress = linear_element_stress(meshed.mesh, layout.material, volumetric, result.displacement_mm);
-  } else {
-    const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
-    result = indent_rigid_nonlinear(body, command.at_mm, indenter, control);
-    if (!command.deformed_path.empty()) stress = body.element_stress(result.displacement_mm);
-  }
-  if (!command.deformed_path.empty()) {
-    if (!result.displacement_mm.allFinite() || !stress.allFinite()) throw NumericalError("indent: the deformation field is not finite");
-    write_deformed_mesh(command.deformed_path, meshed.mesh, result.displacement_mm, stress);
-  }
+  const MeshResult meshed = mesh_for_press(layout, command.at_mm, indenter, control, command.mesh.use_cache);
+  const auto solve_start = Clock::now();
+  const IndentResult result = press_and_write(meshed.mesh, layout, command.at_mm, indenter, control, model, command.deformed_path);
   nlohmann::json out = mesh_summary(meshed);
   out["layout"] = layout.name;
   out["model"] = model_name(model);
@@ -315,14 +330,45 @@ nlohmann::json run_invert(const InvertCommand& command) {
   const VolumeNoise noise;
   if (volumes.cwiseAbs().maxCoeff() <= noise.floor_uL)
     throw InputError("--volumes: every volume is within the sensor's noise floor (" + std::to_string(noise.floor_uL) + " uL): no press to invert");
+  const Model model = parse_model(command.model);
+  check_deformed_path(command.deformed_path);
   const CachedResponse response = response_for(layout, command.lattice, command.mesh.use_cache);
   const auto invert_start = Clock::now();
-  const Inversion result = command.at_mm ? force_at(response.table, *command.at_mm, volumes, noise) : locate(response.table, layout, volumes, noise);
+  Inversion result = command.at_mm ? force_at(response.table, *command.at_mm, volumes, noise) : locate(response.table, layout, volumes, noise);
   const double invert_s = seconds_since(invert_start);
   nlohmann::json out;
   out["layout"] = layout.name;
-  out["model"] = "linear";
+  out["model"] = model_name(model);
   out["method"] = command.at_mm ? "opti" : "model";
+  // The forward press that explains the volumes, on a mesh made for it: needed by a
+  // nonlinear model (its force is iterated through it) and for the deformation output.
+  if (model != Model::linear || !command.deformed_path.empty()) {
+    if (!(result.force_N > 0)) throw NumericalError("invert: the linear estimate of the force is zero: no press to follow with the " + model_name(model) + " model");
+    const auto press_start = Clock::now();
+    const RigidIndenter indenter = indenter_of(layout);
+    const IndentControl linear_force{IndentControl::Kind::force, result.force_N};
+    const MeshResult meshed = mesh_for_press(layout, result.at_mm, indenter, linear_force, command.mesh.use_cache);
+    IndentResult press;
+    if (model == Model::linear) {
+      press = press_and_write(meshed.mesh, layout, result.at_mm, indenter, linear_force, model, command.deformed_path);
+    } else {
+      const NonlinearBody body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric), model);
+      PressPath path(body, result.at_mm, indenter);
+      const Vec2 located = result.at_mm;
+      out["linear_force_N"] = result.force_N;
+      result = force_at_nonlinear(path, located, volumes, noise, result.force_N, &press, command.at_mm ? 1 : 3);
+      if (!command.deformed_path.empty()) write_deformed(command.deformed_path, meshed.mesh, press.displacement_mm, body.element_stress(press.displacement_mm));
+      out["force_iterations"] = result.iterations;
+      out["newton_iterations"] = press.newton_iterations;
+      if (!command.at_mm) out["located_by"] = "linear response table";
+    }
+    out["press"] = {{"depth_mm", press.depth_mm},
+                    {"force_N", press.force_N},
+                    {"volume_change_uL", per_cavity(layout, press.volume_change_uL)},
+                    {"nodes", meshed.mesh.node_count()},
+                    {"seconds", seconds_since(press_start)}};
+    if (!command.deformed_path.empty()) out["deformed"] = command.deformed_path;
+  }
   out["x_mm"] = result.at_mm[0];
   out["y_mm"] = result.at_mm[1];
   out["force_N"] = result.force_N;

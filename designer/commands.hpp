@@ -86,6 +86,8 @@ struct InvertCommand {
   std::string method = "model";     // model | opti (needs at_mm); at_mm alone implies opti
   bool method_given = false;        // --method was on the command line
   int lattice = 49;                 // response table points per axis
+  std::string model = "linear";     // linear | corotational | neohookean (force iterated through it)
+  std::string deformed_path;        // .vtu or .msh: the deformed mesh of the press found
 };
 // JSON: method, x_mm, y_mm, force_N, residual_uL, predicted_uL {name: value}, chi2,
 // degrees_of_freedom, consistent, noise, response {from_cache, lattice, seconds}, seconds.

@@ -95,12 +95,14 @@ int main(int argc, char** argv) {
 
   cavsim::InvertCommand invert;
   std::string invert_at;
-  CLI::App* invert_cmd = app.add_subcommand("invert", "cavity volume changes -> contact point and force (linear model, precomputed response)");
+  CLI::App* invert_cmd = app.add_subcommand("invert", "cavity volume changes -> contact point and force (precomputed linear response; --model iterates the force through a finite-strain press)");
   invert_cmd->add_option("layout", invert.layout_path, "layout TOML file")->required();
   invert_cmd->add_option("--volumes", invert.volumes, "measured volume changes NAME=UL,... for every cavity (negative: shrunk)")->required();
   invert_cmd->add_option("--at", invert_at, "known contact point X,Y (mm): solve the force only");
   auto* method = invert_cmd->add_option("--method", invert.method, "model (default: locate and force) or opti (force at --at)");
   invert_cmd->add_option("--lattice", invert.lattice, "response table points per axis over the sampling region (default 49)");
+  invert_cmd->add_option("--model", invert.model, "linear (default), corotational or neohookean: the force is iterated through a press of this model");
+  invert_cmd->add_option("--deformed", invert.deformed_path, "write the deformed mesh of the press found (.vtu or .msh)");
   add_mesh_options(invert_cmd, invert.mesh);
 
   cavsim::EvaluateCommand evaluate;

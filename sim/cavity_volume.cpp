@@ -39,10 +39,10 @@ double cavity_volume_mm3(const TetMesh& mesh, const SurfacePatch& wall, const Ei
   return volume / 3;
 }
 
-Eigen::VectorXd cavity_volume_gradient(const TetMesh& mesh, const SurfacePatch& wall) {
+Eigen::VectorXd cavity_volume_gradient(const TetMesh& mesh, const SurfacePatch& wall, const Eigen::VectorXd& u) {
   Eigen::VectorXd a = Eigen::VectorXd::Zero(3 * mesh.node_count());
   const int nodes = static_cast<int>(wall.triangles.rows());
-  for_each_wall_point(mesh, wall, {}, [&](int t, const Eigen::Vector3d&, const Eigen::Vector3d& da, const double* n) {
+  for_each_wall_point(mesh, wall, u, [&](int t, const Eigen::Vector3d&, const Eigen::Vector3d& da, const double* n) {
     for (int k = 0; k < nodes; ++k) a.segment<3>(3 * wall.triangles(k, t)) += n[k] * da;
   });
   return a;

@@ -12,8 +12,10 @@ namespace cavsim {
 double cavity_volume_mm3(const TetMesh& mesh, const SurfacePatch& wall, const Eigen::VectorXd& u_mm = {});
 
 // The derivative a (3n) of the cavity volume with respect to nodal displacements at the
-// reference configuration: ΔV ≈ a·u (mm³ per mm), a_a = ∫ N_a n dA with n pointing into
-// the solid. It is also the nodal load vector of a unit pressure (1 MPa) in the cavity.
-Eigen::VectorXd cavity_volume_gradient(const TetMesh& mesh, const SurfacePatch& wall);
+// configuration x + u (u empty: the reference): dV = a·du (mm³ per mm), a_a = ∫ N_a n dA
+// with n pointing into the solid. The wall rule integrates these polynomials exactly, so a
+// is the exact derivative of cavity_volume_mm3. At the reference it is also the nodal load
+// vector of a unit pressure (1 MPa) in the cavity.
+Eigen::VectorXd cavity_volume_gradient(const TetMesh& mesh, const SurfacePatch& wall, const Eigen::VectorXd& u_mm = {});
 
 }  // namespace cavsim

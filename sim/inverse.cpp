@@ -97,6 +97,30 @@ Inversion force_at(const ResponseTable& table, const Vec2& at, const Eigen::Vect
   return finish(at, weighted_best_force(s, v, w), s, v, w, 1);
 }
 
+Inversion force_at_nonlinear(PressPath& path, const Vec2& at, const Eigen::VectorXd& v, const VolumeNoise& noise, double start_force, IndentResult* press,
+                             int unknowns) {
+  if (!(start_force > 0) || !std::isfinite(start_force)) throw NumericalError("nonlinear inversion: the start force must be positive and finite");
+  const Eigen::VectorXd w = inverse_variance(v, noise);
+  double force = start_force;
+  for (int iteration = 1; iteration <= 30; ++iteration) {
+    IndentResult state = path.press_to({IndentControl::Kind::force, force});
+    const Eigen::VectorXd predicted = Eigen::Map<const Eigen::VectorXd>(state.volume_change_uL.data(), v.size());
+    const Eigen::VectorXd rate = path.volume_rate_uL_per_N();
+    const double curvature = (rate.array().square() * w.array()).sum();
+    if (!(curvature > 0)) throw NumericalError("nonlinear inversion: no cavity responds to the force at the point");
+    const double step = (rate.array() * (v - predicted).array() * w.array()).sum() / curvature;
+    if (std::abs(step) <= 1e-6 * force) {
+      Inversion out = finish(at, force, predicted / force, v, w, unknowns);
+      out.iterations = iteration;
+      if (press) *press = std::move(state);
+      return out;
+    }
+    // The force stays positive: a step past zero is cut to a tenth of the current force.
+    force = std::max(0.1 * force, force + step);
+  }
+  throw NumericalError("nonlinear inversion: the force did not settle in 30 updates (last " + std::to_string(force) + " N)");
+}
+
 Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& at, const Eigen::VectorXd& v, const VolumeNoise& noise) {
   const Eigen::VectorXd root_w = inverse_variance(v, noise).cwiseSqrt();
   Eigen::MatrixXd a(v.size(), at.size());

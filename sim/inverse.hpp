@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "layouts/layout.hpp"
+#include "sim/nonlinear_static.hpp"
 #include "sim/response_table.hpp"
 #include "sim/sensor_model.hpp"
 
@@ -26,11 +27,24 @@ struct Inversion {
   double chi2 = 0;               // Σ ((measured − predicted)/σ)² with the noise model
   int degrees_of_freedom = 0;    // cavities − unknowns
   bool consistent = false;       // chi2 within the 99.9 % quantile of its distribution
+  int iterations = 0;            // force updates of an iterated (nonlinear) inversion; 0 otherwise
 };
 
 // Per-cavity force estimate at a known contact point (the paper's Opti scenario): the
 // noise-weighted least squares F >= 0 over every cavity's reading.
 Inversion force_at(const ResponseTable& table, const Vec2& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
+
+// The force at a known point through a nonlinear forward model (paper Eq. 5 with the W of
+// the current state, iterated to consistency): Gauss–Newton on F >= 0 for the noise-weighted
+// misfit of every cavity, W = dΔV/dF from path.volume_rate_uL_per_N() at each equilibrium,
+// each forward solve warm-started from the last along `path`. Stops when the force step is
+// below 1e-6 of the force; start_force_N > 0 (e.g. the linear answer). The predicted
+// volumes are those of the nonlinear press at the force returned, which path then holds
+// (press: its result, when not null). unknowns: counted against the readings in the
+// degrees of freedom (3 when at_mm was located from the same volumes). Throws
+// NumericalError when 30 updates do not settle.
+Inversion force_at_nonlinear(PressPath& path, const Vec2& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise, double start_force_N,
+                             IndentResult* press = nullptr, int unknowns = 1);
 
 // Several simultaneous contacts at known points: one force each (>= 0), by weighted NNLS.
 Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);

@@ -186,6 +186,48 @@ class PunchSolver {
     return depth;
   }
 
+  // The DOFs a contact set fixes: the bottom, each contact node's z (and x, y when bonded).
+  struct Constraints {
+    std::vector<bool> constrained;
+    Eigen::VectorXd target;           // prescribed values at zero depth (mm)
+    Eigen::VectorXd depth_direction;  // −1 on contact z DOFs: they move by −depth
+    std::vector<int> contact_z;
+  };
+  Constraints constraints_of(const PunchState& state) const {
+    const int n = 3 * mesh_.node_count();
+    Constraints c{is_bottom_, Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n), {}};
+    for (int v : state.contact) {
+      if (is_bottom_[3 * v + 2]) continue;
+      c.constrained[3 * v + 2] = true;
+      c.contact_z.push_back(3 * v + 2);
+      c.depth_direction[3 * v + 2] = -1;
+      // A curved indenter: the node follows the surface at the radius it had when this
+      // Newton solve began; the contact update repeats until that is consistent.
+      c.target[3 * v + 2] = top_z_ + surface_height_mm(v, state.u) - mesh_.nodes_mm(2, v);
+      if (!indenter_.bonded) continue;
+      for (int k = 0; k < 2; ++k) {
+        c.constrained[3 * v + k] = true;
+        c.target[3 * v + k] = state.stuck_xy_mm.at(v)[k];
+      }
+    }
+    return c;
+  }
+
+  // At an equilibrium `state`: the displacement rate du/d(depth) (3n, mm/mm) with the
+  // contact set held, and the punch stiffness dF/d(depth) (N/mm) along it.
+  std::pair<Eigen::VectorXd, double> depth_rate(const PunchState& state) {
+    const Constraints c = constraints_of(state);
+    body_.evaluate(state.u, force_, &tangent_);
+    Eigen::MatrixXd solution;
+    const Eigen::MatrixXd prescribed = c.depth_direction;
+    if (!solve_tangent(state.u, Eigen::MatrixXd::Zero(prescribed.rows(), 1), prescribed, c.constrained, solution))
+      throw NumericalError("nonlinear indent: the tangent at the converged press does not factorise");
+    const Eigen::VectorXd k_du = tangent_ * solution.col(0);
+    double stiffness = 0;
+    for (int dof : c.contact_z) stiffness -= k_du[dof];
+    return {solution.col(0), stiffness};
+  }
+
  private:
   double radial_mm(const Eigen::Vector3d& x) const { return std::hypot(x[0] - center_[0], x[1] - center_[1]); }
 
@@ -268,24 +310,10 @@ class PunchSolver {
   // unit depth increment, combined so that the linearised punch force equals force_N.
   bool newton(PunchState& state, int& used, const double* force_N) {
     const int n = 3 * mesh_.node_count();
-    std::vector<bool> constrained = is_bottom_;
-    // Prescribed values of the constrained DOFs at zero depth; a contact z DOF moves by −depth.
-    Eigen::VectorXd target = Eigen::VectorXd::Zero(n), depth_direction = Eigen::VectorXd::Zero(n);
-    std::vector<int> contact_z;
-    for (int v : state.contact) {
-      if (is_bottom_[3 * v + 2]) continue;
-      constrained[3 * v + 2] = true;
-      contact_z.push_back(3 * v + 2);
-      depth_direction[3 * v + 2] = -1;
-      // A curved indenter: the node follows the surface at the radius it had when this
-      // Newton solve began; the contact update repeats until that is consistent.
-      target[3 * v + 2] = top_z_ + surface_height_mm(v, state.u) - mesh_.nodes_mm(2, v);
-      if (!indenter_.bonded) continue;
-      for (int k = 0; k < 2; ++k) {
-        constrained[3 * v + k] = true;
-        target[3 * v + k] = state.stuck_xy_mm.at(v)[k];
-      }
-    }
+    const Constraints c = constraints_of(state);
+    const std::vector<bool>& constrained = c.constrained;
+    const Eigen::VectorXd &target = c.target, &depth_direction = c.depth_direction;
+    const std::vector<int>& contact_z = c.contact_z;
     const bool force_controlled = force_N != nullptr;
     if (force_controlled && contact_z.empty()) return false;  // nothing carries the force
     const auto force_mismatch = [&] { return force_controlled ? punch_reaction(state.contact) - *force_N : 0.0; };
@@ -454,32 +482,49 @@ IndentResult indent_flat_punch_nonlinear(const NonlinearBody& body, const Vec2& 
   return indent_rigid_nonlinear(body, center, RigidIndenter::flat(radius), control, settings);
 }
 
-IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& center, const RigidIndenter& indenter, const IndentControl& control,
-                                    const NewtonSettings& settings) {
-  const TetMesh& mesh = body.mesh();
-  if (nodes_under_punch(mesh, center, indenter.radius_mm).empty()) throw InputError("indent: no touch-surface node lies under the indenter");
-  PunchSolver solver(body, center, indenter, settings);
+struct PressPath::Impl {
+  Impl(const NonlinearBody& body, const Vec2& center, const RigidIndenter& indenter, const NewtonSettings& settings)
+      : mesh(body.mesh()), solver(body, center, indenter, settings) {
+    state.u = Eigen::VectorXd::Zero(3 * mesh.node_count());
+    for (const SurfacePatch& wall : mesh.cavities) reference_volumes.push_back(cavity_volume_mm3(mesh, wall));
+  }
+  const TetMesh& mesh;
+  PunchSolver solver;
   PunchState state;
-  state.u = Eigen::VectorXd::Zero(3 * mesh.node_count());
+  bool touched = false;  // a curved indenter has been pressed until a few nodes touch
+  std::vector<double> reference_volumes;
+};
+
+PressPath::PressPath(const NonlinearBody& body, const Vec2& center, const RigidIndenter& indenter, const NewtonSettings& settings) {
+  if (nodes_under_punch(body.mesh(), center, indenter.radius_mm).empty()) throw InputError("indent: no touch-surface node lies under the indenter");
+  impl_ = std::make_unique<Impl>(body, center, indenter, settings);
+}
+
+PressPath::~PressPath() = default;
+
+IndentResult PressPath::press_to(const IndentControl& control) {
+  Impl& p = *impl_;
+  PunchState& state = p.state;
   if (control.kind == IndentControl::Kind::depth) {
-    solver.advance(state, false, control.value);
+    p.solver.advance(state, false, control.value);
   } else {
     // A curved indenter first touches one node: press by depth until a few nodes touch,
     // then let the force lead.
-    solver.advance(state, false, std::max(1e-3 * mesh.nodes_mm.row(2).maxCoeff(), 1.5 * solver.first_touch_depth()));
-    solver.advance(state, true, control.value);
+    if (!p.touched) p.solver.advance(state, false, std::max(1e-3 * p.mesh.nodes_mm.row(2).maxCoeff(), 1.5 * p.solver.first_touch_depth()));
+    p.solver.advance(state, true, control.value);
   }
+  p.touched = true;
+  const TetMesh& mesh = p.mesh;
   IndentResult result;
   result.depth_mm = state.depth_mm;
   result.force_N = state.force_N;
   result.displacement_mm = state.u;
-  std::vector<double> v0, v1;
-  for (const SurfacePatch& wall : mesh.cavities) {
-    v0.push_back(cavity_volume_mm3(mesh, wall));
-    v1.push_back(cavity_volume_mm3(mesh, wall, state.u));
-    result.volume_change_uL.push_back(v1.back() - v0.back());
+  std::vector<double> deformed;
+  for (size_t c = 0; c < mesh.cavities.size(); ++c) {
+    deformed.push_back(cavity_volume_mm3(mesh, mesh.cavities[c], state.u));
+    result.volume_change_uL.push_back(deformed.back() - p.reference_volumes[c]);
   }
-  check_cavities(mesh, v0, v1);
+  check_cavities(mesh, p.reference_volumes, deformed);
   result.contact_nodes = static_cast<int>(state.contact.size());
   std::vector<bool> active(mesh.node_count(), false);
   for (int v : state.contact) active[v] = true;
@@ -490,10 +535,27 @@ IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& cente
     for (int k = 0; k < 3; ++k) x[k] = mesh.nodes_mm.col(tris(k, t)) + state.u.segment<3>(3 * tris(k, t));
     result.contact_area_mm2 += 0.5 * std::abs((x[1] - x[0]).cross(x[2] - x[0]).z());
   }
-  result.newton_iterations = solver.iterations;
-  result.depth_steps = solver.steps;
-  result.residual_N = solver.residual;
+  result.newton_iterations = p.solver.iterations;
+  result.depth_steps = p.solver.steps;
+  result.residual_N = p.solver.residual;
   return result;
+}
+
+Eigen::VectorXd PressPath::volume_rate_uL_per_N() {
+  Impl& p = *impl_;
+  if (!p.touched) throw NumericalError("nonlinear indent: no press yet, so no volume rate");
+  const auto [du_per_mm, stiffness_N_per_mm] = p.solver.depth_rate(p.state);
+  if (!(stiffness_N_per_mm > 0))
+    throw NumericalError("nonlinear indent: the punch force does not grow with depth at " + std::to_string(p.state.depth_mm) + " mm: no volume rate per force");
+  Eigen::VectorXd rate(p.mesh.cavities.size());
+  for (size_t c = 0; c < p.mesh.cavities.size(); ++c)
+    rate[c] = cavity_volume_gradient(p.mesh, p.mesh.cavities[c], p.state.u).dot(du_per_mm) / stiffness_N_per_mm;
+  return rate;
+}
+
+IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& center, const RigidIndenter& indenter, const IndentControl& control,
+                                    const NewtonSettings& settings) {
+  return PressPath(body, center, indenter, settings).press_to(control);
 }
 
 }  // namespace cavsim

@@ -2,6 +2,7 @@
 // Quasi-static finite-strain indentation by a rigid frictionless flat punch: Newton with
 // backtracking line search, adaptive depth stepping and a unilateral contact active set.
 #include <Eigen/Core>
+#include <memory>
 
 #include "sim/linear_static.hpp"
 #include "sim/nonlinear_elasticity.hpp"
@@ -45,6 +46,29 @@ struct RigidIndenter {
 // (self-contact is not modelled).
 IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& center_mm, const RigidIndenter& indenter, const IndentControl& control,
                                     const NewtonSettings& settings = {});
+
+// One press followed along its equilibrium path: moved by depth or force from where it
+// stands (each move warm-starts from the last equilibrium, with the adaptive load steps of
+// indent_rigid_nonlinear), and asked for its sensitivity there. The nonlinear inverse
+// iterates on one path. Keeps a reference to body.
+class PressPath {
+ public:
+  PressPath(const NonlinearBody& body, const Vec2& center_mm, const RigidIndenter& indenter, const NewtonSettings& settings = {});
+  ~PressPath();
+  PressPath(const PressPath&) = delete;
+  PressPath& operator=(const PressPath&) = delete;
+  // Moves the press to the depth (mm) or force (N) of control; the result of the state
+  // reached (iteration and step counts are totals along the path). Throws as
+  // indent_rigid_nonlinear.
+  IndentResult press_to(const IndentControl& control);
+  // dΔV_c/dF (µL/N per cavity) at the current equilibrium with its contact set held: the
+  // tangent's response to a depth increment, over the punch stiffness along it.
+  Eigen::VectorXd volume_rate_uL_per_N();
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
 
 // Solves the punch problem with the finite-strain model of `body` (corotational or
 // neo-Hookean). Depth control presses the punch face to depth_mm below the undeformed

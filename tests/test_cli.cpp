@@ -191,6 +191,8 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"invert " + good + " --volumes a=-1 --at 30,10", "off the touch surface"},
       {"invert " + good + " --volumes a=-1 --method opti", "--at"},
       {"invert " + good + " --volumes a=-1 --method guess", "--method"},
+      {"invert " + good + " --volumes a=-1 --model plastic", "--model"},
+      {"invert " + good + " --volumes a=-1 --deformed " + scratch_dir() + "/deformed.txt", "--deformed"},
       {"trace " + scratch_dir() + "/missing.csv", "missing.csv: cannot read"},
       {"trace " + write_layout("bad-trace.csv", "time_s,flow_a_uL_per_s\n0,1\n0,2\n") + " --layout " + good, "bad-trace.csv:3: time_s 0 does not increase"},
       {"bench " + good + " --at 30,10 --levels 1 --out " + scratch_dir() + "/never.csv", "off the touch surface"},
@@ -321,6 +323,33 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   const Run missing = run_cavsim("invert " + two + " --volumes a=-1");
   CHECK(missing.status == 2);
   CHECK(missing.err.find("missing cavity \"b\"") != std::string::npos);
+}
+
+TEST_CASE("cavsim invert --model iterates the force through a finite-strain press and writes its deformation", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const Run indent = run_cavsim("indent " + layout + " --at 10,10 --force 2 --model corotational --json");
+  REQUIRE(indent.status == 0);
+  const double dv = nlohmann::json::parse(indent.out)["volume_change_uL"]["a"];
+  std::ostringstream volumes;
+  volumes.precision(17);
+  volumes << "a=" << dv;
+  const std::string deformed = scratch_dir() + "/inverted.vtu";
+  std::filesystem::remove(deformed);
+  const Run run = run_cavsim("invert " + layout + " --volumes " + volumes.str() + " --at 10,10 --lattice 11 --model corotational --deformed " + deformed + " --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  CHECK(j["model"] == "corotational");
+  // The press on the same mesh with the same model: the force that made the volume.
+  CHECK(j["force_N"].get<double>() == Approx(2).epsilon(1e-4));
+  CHECK(j["press"]["volume_change_uL"]["a"].get<double>() == Approx(dv).epsilon(1e-6));
+  // The linear start is off by more than the answer's accuracy: the iteration did work.
+  CHECK(std::abs(j["linear_force_N"].get<double>() / 2 - 1) > 1e-2);
+  CHECK(j["force_iterations"].get<int>() >= 2);
+  std::ifstream file(deformed);
+  std::string head;
+  std::getline(file, head);
+  CHECK(head.find("<?xml") == 0);
 }
 
 TEST_CASE("cavsim evaluate scores the four scenarios and says which model made which data", "[cli]") {

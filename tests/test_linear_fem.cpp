@@ -110,6 +110,14 @@ TEST_CASE("cavity volume functional is the derivative of the exact cavity volume
   const double h = 1e-6;
   const double central = (cavity_volume_mm3(mesh, wall, h * u) - cavity_volume_mm3(mesh, wall, -h * u)) / (2 * h);
   CHECK(central == Approx(a.dot(u)).epsilon(1e-6));
+
+  // At a deformed configuration (a large random displacement field, 0.1 mm RMS) the gradient
+  // is the derivative there.
+  const Eigen::VectorXd base = 0.1 * u, direction = u.reverse();
+  const Eigen::VectorXd a_deformed = cavity_volume_gradient(mesh, wall, base);
+  const double central_deformed = (cavity_volume_mm3(mesh, wall, base + h * direction) - cavity_volume_mm3(mesh, wall, base - h * direction)) / (2 * h);
+  CHECK(central_deformed == Approx(a_deformed.dot(direction)).epsilon(1e-6));
+  CHECK(std::abs(a_deformed.dot(direction) - a.dot(direction)) > 1e-3 * std::abs(a.dot(direction)));
 }
 
 TEST_CASE("Maxwell-Betti: volume change under a surface load equals load times the unit-pressure field", "[sim][identity]") {

@@ -2,6 +2,7 @@
 // force control, unilateral contact, and clear failures.
 #include <catch2/catch.hpp>
 
+#include "sim/inverse.hpp"
 #include "sim/nonlinear_static.hpp"
 #include "test_support.hpp"
 
@@ -80,6 +81,46 @@ TEST_CASE("a press beyond the limit point of the corotational path fails, naming
   const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::corotational);
   CHECK_THROWS_WITH(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 2.4}),
                     Catch::Contains("no equilibrium beyond depth") && Catch::Contains("asked: 2.4 mm"));
+}
+
+TEST_CASE("the volume rate per force of a press path matches central differences along it", "[sim][nonlinear][derivative]") {
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::corotational);
+  PressPath path(body, {10, 10}, RigidIndenter::flat(3));
+  const double force = path.press_to({IndentControl::Kind::depth, 0.6}).force_N;
+  const double rate = path.volume_rate_uL_per_N()[0];
+  const double h = 1e-3 * force;
+  const double above = path.press_to({IndentControl::Kind::force, force + h}).volume_change_uL[0];
+  const double below = path.press_to({IndentControl::Kind::force, force - h}).volume_change_uL[0];
+  const double central = (above - below) / (2 * h);
+  INFO("F = " << force << " N, dV/dF = " << rate << " uL/N, central difference " << central);
+  CHECK(rate == Approx(central).epsilon(1e-5));
+  // The finite-strain rate differs from the linear one at this depth (7.5 % of the thickness).
+  const LinearBody linear = make_linear_body(mesh, layout.material, Volumetric::mean);
+  const IndentResult small = indent_flat_punch(linear, {10, 10}, 3, {IndentControl::Kind::force, 1.0});
+  CHECK(std::abs(rate / small.volume_change_uL[0] - 1) > 1e-3);
+}
+
+TEST_CASE("nonlinear force inversion recovers the force of a finite-strain press from its volumes", "[sim][nonlinear][inverse]") {
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::corotational);
+  const IndentResult truth = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.8});
+  const Eigen::VectorXd measured = Eigen::Map<const Eigen::VectorXd>(truth.volume_change_uL.data(), 1);
+  // Start from the linear model's answer, as the command does.
+  const LinearBody linear = make_linear_body(mesh, layout.material, Volumetric::mean);
+  const IndentResult unit = indent_flat_punch(linear, {10, 10}, 3, {IndentControl::Kind::force, 1.0});
+  const double linear_force = measured[0] / unit.volume_change_uL[0];
+  INFO("true force " << truth.force_N << " N, linear estimate " << linear_force << " N");
+  CHECK(std::abs(linear_force / truth.force_N - 1) > 0.01);  // the linear model is off here
+  PressPath path(body, {10, 10}, RigidIndenter::flat(3));
+  IndentResult press;
+  const Inversion found = force_at_nonlinear(path, {10, 10}, measured, VolumeNoise{}, linear_force, &press);
+  CHECK(found.force_N == Approx(truth.force_N).epsilon(1e-5));
+  CHECK(press.depth_mm == Approx(truth.depth_mm).epsilon(1e-4));
+  CHECK(found.predicted_uL[0] == Approx(measured[0]).epsilon(1e-6));
+  CHECK(found.iterations <= 6);
 }
 
 TEST_CASE("unilateral contact: a punch partly off the body presses only the surface under it", "[sim][nonlinear]") {
