@@ -321,7 +321,9 @@ nlohmann::json run_invert(const InvertCommand& command) {
   const auto start = Clock::now();
   const Layout layout = load_layout_with(command.layout_path, command.mesh);
   const Eigen::VectorXd volumes = parse_volumes(layout, command.volumes);
-  if (command.method != "model" && command.method != "opti") throw InputError("--method: expected model or opti, got \"" + command.method + "\"");
+  if (command.method != "model" && command.method != "opti" && command.method != "ann")
+    throw InputError("--method: expected model, opti or ann, got \"" + command.method + "\"");
+  if (command.method == "ann" && command.at_mm) throw InputError("--method ann: the network locates the press; with a known point --at use --method opti");
   if (command.method == "opti" && !command.at_mm) throw InputError("--method opti: needs the contact point --at X,Y");
   if (command.method == "model" && command.at_mm && command.method_given)
     throw InputError("--method model: locates the press; with a known point --at use --method opti (or leave --method out)");
@@ -334,12 +336,24 @@ nlohmann::json run_invert(const InvertCommand& command) {
   check_deformed_path(command.deformed_path);
   const CachedResponse response = response_for(layout, command.lattice, command.mesh.use_cache);
   const auto invert_start = Clock::now();
-  Inversion result = command.at_mm ? force_at(response.table, *command.at_mm, volumes, noise) : locate(response.table, layout, volumes, noise);
-  const double invert_s = seconds_since(invert_start);
   nlohmann::json out;
+  Inversion result;
+  if (command.method == "ann") {
+    const CachedNetwork net = network_for(layout, response, NetworkSettings{}, noise, command.mesh.use_cache);
+    const auto predict_start = Clock::now();
+    const Eigen::VectorXd estimate = net.network.predict(volumes);
+    Vec2 at{estimate[0], estimate[1]};
+    for (int k = 0; k < 2; ++k) at[k] = std::clamp(at[k], layout.sampling.origin_mm[k], layout.sampling.origin_mm[k] + layout.sampling.size_mm[k]);
+    result = score_estimate(response.table, at, std::max(0.0, estimate[2]), volumes, noise, 3);
+    out["network"] = {{"from_cache", net.from_cache}, {"seconds", net.seconds}, {"predict_seconds", seconds_since(predict_start)}};
+    if (!net.from_cache) out["network"]["training_presses"] = net.samples;
+  } else {
+    result = command.at_mm ? force_at(response.table, *command.at_mm, volumes, noise) : locate(response.table, layout, volumes, noise);
+  }
+  const double invert_s = seconds_since(invert_start);
   out["layout"] = layout.name;
   out["model"] = model_name(model);
-  out["method"] = command.at_mm ? "opti" : "model";
+  out["method"] = command.at_mm ? "opti" : command.method;
   // The forward press that explains the volumes, on a mesh made for it: needed by a
   // nonlinear model (its force is iterated through it) and for the deformation output.
   if (model != Model::linear || !command.deformed_path.empty()) {
@@ -360,7 +374,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
       if (!command.deformed_path.empty()) write_deformed(command.deformed_path, meshed.mesh, press.displacement_mm, body.element_stress(press.displacement_mm));
       out["force_iterations"] = result.iterations;
       out["newton_iterations"] = press.newton_iterations;
-      if (!command.at_mm) out["located_by"] = "linear response table";
+      if (!command.at_mm) out["located_by"] = command.method == "ann" ? "network" : "linear response table";
     }
     out["press"] = {{"depth_mm", press.depth_mm},
                     {"force_N", press.force_N},

@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <random>
 #include <sstream>
 
 #include "layouts/layouts.hpp"
@@ -40,6 +41,53 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache) {
   const TouchCompliance surface(body, touch_nodes_in_region(meshed.mesh, layout.sampling.origin_mm, layout.sampling.size_mm, layout.indenter.diameter_mm / 2 + reach));
   out.table = build_response_table(layout, surface, lattice, lattice);
   write_file_atomically(out.path, key.str() + serialize(out.table));
+  out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return out;
+}
+
+CachedNetwork network_for(const Layout& layout, const CachedResponse& response, const NetworkSettings& settings, const VolumeNoise& noise,
+                          bool use_cache) {
+  const auto start = std::chrono::steady_clock::now();
+  std::ostringstream key;
+  key.precision(17);
+  key << "cavsim-network-v1 table " << response.path << " E " << layout.material.youngs_modulus_MPa << " noise " << noise.relative << ' ' << noise.floor_uL
+      << " epochs " << settings.epochs << " batch " << settings.batch << " rate " << settings.learning_rate << " seed " << settings.seed << " hidden";
+  for (int width : settings.hidden) key << ' ' << width;
+  key << '\n';
+  const std::string path = cache_dir() + "/network-" + hex_digest(key.str()) + ".bin";
+  CachedNetwork out;
+  const std::string& guard = key.str();
+  if (use_cache) {
+    std::ifstream in(path, std::ios::binary);
+    const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+    if (bytes.compare(0, guard.size(), guard) == 0 && NeuralNetwork::deserialize(bytes.substr(guard.size()), out.network)) {
+      out.from_cache = true;
+      out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+      return out;
+    }
+  }
+  std::mt19937 random(settings.seed);
+  std::normal_distribution<double> gauss;
+  std::vector<Eigen::VectorXd> inputs;
+  std::vector<Eigen::Vector3d> targets;
+  for (const SweepGrid& grid : paper_protocol().grids) {
+    if (grid.set != "train") continue;
+    for (double force : grid.levels_N)
+      for (int j = 0; j < grid.ny; ++j)
+        for (int i = 0; i < grid.nx; ++i) {
+          const Vec2 at = lattice_point_mm(layout.sampling, grid.nx, grid.ny, i, j);
+          if (!on_touch_surface(layout, at)) continue;
+          Eigen::VectorXd volumes = force * interpolate(response.table, at).value;
+          for (int c = 0; c < volumes.size(); ++c) volumes[c] += (noise.relative * std::abs(volumes[c]) + noise.floor_uL) * gauss(random);
+          inputs.push_back(volumes);
+          targets.emplace_back(at[0], at[1], force);
+        }
+  }
+  Eigen::MatrixXd x(inputs.size(), response.table.cavities), y(inputs.size(), 3);
+  for (size_t k = 0; k < inputs.size(); ++k) x.row(k) = inputs[k].transpose(), y.row(k) = targets[k].transpose();
+  out.network = NeuralNetwork::train(x, y, settings);
+  out.samples = static_cast<int>(inputs.size());
+  write_file_atomically(path, guard + out.network.serialize());
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }

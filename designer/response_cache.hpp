@@ -5,7 +5,9 @@
 #include <string>
 
 #include "layouts/layout.hpp"
+#include "sim/neural_network.hpp"
 #include "sim/response_table.hpp"
+#include "sim/sensor_model.hpp"
 
 namespace cavsim {
 
@@ -18,5 +20,19 @@ struct CachedResponse {
 
 // lattice: points per axis over the sampling region (>= 4).
 CachedResponse response_for(const Layout& layout, int lattice, bool use_cache);
+
+struct CachedNetwork {
+  NeuralNetwork network;  // cavity volumes (µL) -> (x mm, y mm, F N)
+  bool from_cache = false;
+  int samples = 0;        // training presses (0 when loaded)
+  double seconds = 0;     // to load, or to train
+};
+
+// The paper's learned baseline (its Transfer scenario's network) for `response`: trained on
+// virtual presses of the table at the paper protocol's training points on the touch surface
+// (11 × 11 at 0.5, 3, 9 N and 7 × 7 at 4, 10 N), volumes F·s(x, y) plus seeded sensor noise.
+// Cached next to the table, keyed by it, the modulus, the noise and the settings.
+CachedNetwork network_for(const Layout& layout, const CachedResponse& response, const NetworkSettings& settings, const VolumeNoise& noise,
+                          bool use_cache);
 
 }  // namespace cavsim

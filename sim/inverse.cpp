@@ -97,6 +97,10 @@ Inversion force_at(const ResponseTable& table, const Vec2& at, const Eigen::Vect
   return finish(at, weighted_best_force(s, v, w), s, v, w, 1);
 }
 
+Inversion score_estimate(const ResponseTable& table, const Vec2& at, double force, const Eigen::VectorXd& v, const VolumeNoise& noise, int unknowns) {
+  return finish(at, force, interpolate(table, at).value, v, inverse_variance(v, noise), unknowns);
+}
+
 Inversion force_at_nonlinear(PressPath& path, const Vec2& at, const Eigen::VectorXd& v, const VolumeNoise& noise, double start_force, IndentResult* press,
                              int unknowns) {
   if (!(start_force > 0) || !std::isfinite(start_force)) throw NumericalError("nonlinear inversion: the start force must be positive and finite");

@@ -46,6 +46,11 @@ Inversion force_at(const ResponseTable& table, const Vec2& at_mm, const Eigen::V
 Inversion force_at_nonlinear(PressPath& path, const Vec2& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise, double start_force_N,
                              IndentResult* press = nullptr, int unknowns = 1);
 
+// The misfit of a given estimate (a point and a force, e.g. a network's) against the
+// measured volumes, with the table's prediction F·s(x, y); unknowns as above.
+Inversion score_estimate(const ResponseTable& table, const Vec2& at_mm, double force_N, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise,
+                         int unknowns);
+
 // Several simultaneous contacts at known points: one force each (>= 0), by weighted NNLS.
 Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <numeric>
+#include <cstring>
 #include <random>
 
 #include "layouts/errors.hpp"
@@ -121,6 +122,58 @@ Eigen::VectorXd NeuralNetwork::predict(const Eigen::VectorXd& input) const {
     a = l + 1 < weights_.size() ? Eigen::VectorXd(z.array().tanh()) : z;
   }
   return a.cwiseProduct(out_scale_) + out_mean_;
+}
+
+namespace {
+constexpr char kNetworkMagic[8] = {'c', 'v', 's', 'n', 'e', 't', '0', '1'};
+
+void put(std::string& out, const double* values, size_t count) { out.append(reinterpret_cast<const char*>(values), count * sizeof(double)); }
+bool take(const std::string& in, size_t& at, double* values, size_t count) {
+  if (in.size() < at + count * sizeof(double)) return false;
+  std::memcpy(values, in.data() + at, count * sizeof(double));
+  at += count * sizeof(double);
+  return true;
+}
+}  // namespace
+
+std::string NeuralNetwork::serialize() const {
+  std::string out(kNetworkMagic, sizeof kNetworkMagic);
+  // Sizes stored as doubles (exact for any layer width) to keep one record type.
+  std::vector<double> sizes{static_cast<double>(weights_.size())};
+  for (const Eigen::MatrixXd& w : weights_) sizes.push_back(w.cols());
+  if (!weights_.empty()) sizes.push_back(weights_.back().rows());
+  put(out, sizes.data(), sizes.size());
+  for (size_t l = 0; l < weights_.size(); ++l) {
+    put(out, weights_[l].data(), weights_[l].size());
+    put(out, biases_[l].data(), biases_[l].size());
+  }
+  for (const Eigen::VectorXd* v : {&in_mean_, &in_scale_, &out_mean_, &out_scale_}) put(out, v->data(), v->size());
+  return out;
+}
+
+bool NeuralNetwork::deserialize(const std::string& bytes, NeuralNetwork& network) {
+  if (bytes.compare(0, sizeof kNetworkMagic, kNetworkMagic, sizeof kNetworkMagic) != 0) return false;
+  size_t at = sizeof kNetworkMagic;
+  double layers = 0;
+  if (!take(bytes, at, &layers, 1) || !(layers >= 1 && layers <= 16)) return false;
+  std::vector<double> sizes(static_cast<size_t>(layers) + 1);
+  if (!take(bytes, at, sizes.data(), sizes.size())) return false;
+  for (double size : sizes)
+    if (!(size >= 1 && size <= 1e5)) return false;
+  NeuralNetwork net;
+  for (size_t l = 0; l + 1 < sizes.size(); ++l) {
+    net.weights_.emplace_back(static_cast<int>(sizes[l + 1]), static_cast<int>(sizes[l]));
+    net.biases_.emplace_back(static_cast<int>(sizes[l + 1]));
+    if (!take(bytes, at, net.weights_.back().data(), net.weights_.back().size()) || !take(bytes, at, net.biases_.back().data(), net.biases_.back().size()))
+      return false;
+  }
+  const int inputs = static_cast<int>(sizes.front()), outputs = static_cast<int>(sizes.back());
+  net.in_mean_.resize(inputs), net.in_scale_.resize(inputs), net.out_mean_.resize(outputs), net.out_scale_.resize(outputs);
+  for (Eigen::VectorXd* v : {&net.in_mean_, &net.in_scale_, &net.out_mean_, &net.out_scale_})
+    if (!take(bytes, at, v->data(), v->size())) return false;
+  if (at != bytes.size()) return false;
+  network = std::move(net);
+  return true;
 }
 
 }  // namespace cavsim

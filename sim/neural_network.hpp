@@ -4,6 +4,7 @@
 // implementation: tanh hidden layers, linear output, inputs and outputs standardised,
 // Adam on shuffled mini-batches, every random draw from one seed (reproducible).
 #include <Eigen/Core>
+#include <string>
 #include <vector>
 
 namespace cavsim {
@@ -22,6 +23,11 @@ class NeuralNetwork {
   static NeuralNetwork train(const Eigen::MatrixXd& inputs, const Eigen::MatrixXd& targets, const NetworkSettings& settings);
 
   Eigen::VectorXd predict(const Eigen::VectorXd& input) const;
+
+  // Binary form (layer sizes, weights, biases and the standardisation, bit-exact) for a cache.
+  std::string serialize() const;
+  // Returns false when `bytes` is not a network of this format.
+  static bool deserialize(const std::string& bytes, NeuralNetwork& network);
 
   // Mean squared error over standardised samples (rows), and its gradient with respect to
   // every parameter in the order of parameters() (for training and the derivative test).

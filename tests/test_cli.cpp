@@ -352,6 +352,27 @@ TEST_CASE("cavsim invert --model iterates the force through a finite-strain pres
   CHECK(head.find("<?xml") == 0);
 }
 
+TEST_CASE("cavsim invert --method ann trains the paper's network once and answers the same from its cache", "[cli]") {
+  const std::string layout = write_layout("small-ann.toml", kSmallLayout + "[[cavity]]\nname = \"b\"\nshape = \"sphere\"\ncenter_mm = [5, 5, 4]\nradius_mm = 1\n");
+  const std::string cache = scratch_dir() + "/ann-cache";
+  std::filesystem::remove_all(cache);
+  const std::string args = "invert " + layout + " --volumes a=-1.5,b=-0.2 --method ann --lattice 11 --json";
+  const Run first = run_cavsim_with("CAVSIM_CACHE_DIR=" + cache, args), second = run_cavsim_with("CAVSIM_CACHE_DIR=" + cache, args);
+  INFO(first.err << second.err);
+  REQUIRE(first.status == 0);
+  REQUIRE(second.status == 0);
+  const auto a = nlohmann::json::parse(first.out), b = nlohmann::json::parse(second.out);
+  CHECK(a["method"] == "ann");
+  CHECK_FALSE(a["network"]["from_cache"].get<bool>());
+  CHECK(a["network"]["training_presses"].get<int>() == 11 * 11 * 3 + 7 * 7 * 2);
+  CHECK(b["network"]["from_cache"].get<bool>());
+  for (const char* key : {"x_mm", "y_mm", "force_N", "chi2"}) CHECK(a[key].get<double>() == b[key].get<double>());
+  CHECK(a["force_N"].get<double>() >= 0);
+  const Run with_point = run_cavsim(args + " --at 10,10");
+  CHECK(with_point.status == 2);
+  CHECK(with_point.err.find("--method ann") != std::string::npos);
+}
+
 TEST_CASE("cavsim evaluate scores the four scenarios and says which model made which data", "[cli]") {
   const std::string layout = write_layout("small.toml", kSmallLayout);
   const std::string dir = scratch_dir() + "/evaluate";

@@ -61,4 +61,13 @@ TEST_CASE("network trained with a seed is reproducible and fits a smooth map") {
     spread += (ty.row(i).transpose() - ty.colwise().mean().transpose()).squaredNorm();
   }
   CHECK(sum / spread < 0.01);  // under 1 % of the target variance unexplained
+
+  // The cached form predicts bit for bit what the trained network does; damaged bytes are refused.
+  const std::string bytes = a.serialize();
+  NeuralNetwork restored;
+  REQUIRE(NeuralNetwork::deserialize(bytes, restored));
+  for (int i = 0; i < tx.rows(); ++i) CHECK(restored.predict(tx.row(i).transpose()) == a.predict(tx.row(i).transpose()));
+  CHECK_FALSE(NeuralNetwork::deserialize(bytes.substr(0, bytes.size() - 8), restored));
+  CHECK_FALSE(NeuralNetwork::deserialize("cvsnet01", restored));
+  CHECK_FALSE(NeuralNetwork::deserialize(bytes + "x", restored));
 }
