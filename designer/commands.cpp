@@ -199,16 +199,31 @@ nlohmann::json run_pressurize(const PressurizeCommand& command) {
     if (layout.cavities[c].name == command.cavity) cavity = static_cast<int>(c);
   if (cavity < 0) throw InputError("--cavity: " + command.layout_path + " has no cavity named \"" + command.cavity + "\"");
   if (!std::isfinite(command.pressure_kPa)) throw InputError("--pressure: must be a finite number of kPa");
+  const Model model = parse_model(command.model);
+  check_deformed_path(command.deformed_path);
   const MeshResult meshed = mesh_layout(request, command.mesh.use_cache);
   const auto solve_start = Clock::now();
-  const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
-  const PressurizeResult result = pressurize(body, cavity, command.pressure_kPa * 1e-3);
+  const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
+  PressurizeResult result;
+  if (model == Model::linear) {
+    result = pressurize(make_linear_body(meshed.mesh, layout.material, volumetric), cavity, command.pressure_kPa * 1e-3);
+    if (!command.deformed_path.empty())
+      write_deformed(command.deformed_path, meshed.mesh, result.displacement_mm, linear_element_stress(meshed.mesh, layout.material, volumetric, result.displacement_mm));
+  } else {
+    const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
+    result = pressurize_nonlinear(body, cavity, command.pressure_kPa * 1e-3);
+    if (!command.deformed_path.empty()) write_deformed(command.deformed_path, meshed.mesh, result.displacement_mm, body.element_stress(result.displacement_mm));
+  }
   nlohmann::json out = mesh_summary(meshed);
   out["layout"] = layout.name;
-  out["model"] = "linear";
+  out["model"] = model_name(model);
   out["cavity"] = command.cavity;
   out["pressure_kPa"] = command.pressure_kPa;
   out["volume_change_uL"] = per_cavity(layout, result.volume_change_uL);
+  out["newton_iterations"] = result.newton_iterations;
+  out["load_steps"] = result.load_steps;
+  out["residual"] = result.residual_N;
+  if (!command.deformed_path.empty()) out["deformed"] = command.deformed_path;
   out["seconds"] = {{"mesh", meshed.seconds}, {"solve", seconds_since(solve_start)}, {"total", seconds_since(start)}};
   return out;
 }

@@ -46,6 +46,8 @@ struct PressurizeCommand {
   MeshOverrides mesh;
   std::string cavity;
   double pressure_kPa = 0;
+  std::string model = "linear";  // linear | corotational | neohookean (follower pressure)
+  std::string deformed_path;     // .vtu or .msh: write the deformed mesh and fields
 };
 // JSON: cavity, pressure_kPa, volume_change_uL {name: value}, nodes, elements, seconds.
 nlohmann::json run_pressurize(const PressurizeCommand& command);

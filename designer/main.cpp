@@ -62,10 +62,12 @@ int main(int argc, char** argv) {
   add_mesh_options(mesh_cmd, mesh.mesh);
 
   cavsim::PressurizeCommand pressurize;
-  CLI::App* pressurize_cmd = app.add_subcommand("pressurize", "pressure inside one cavity -> volume change of every cavity (linear)");
+  CLI::App* pressurize_cmd = app.add_subcommand("pressurize", "pressure inside one cavity -> volume change of every cavity");
   pressurize_cmd->add_option("layout", pressurize.layout_path, "layout TOML file")->required();
   pressurize_cmd->add_option("--cavity", pressurize.cavity, "cavity name")->required();
   pressurize_cmd->add_option("--pressure", pressurize.pressure_kPa, "gauge pressure in kPa (positive inflates)")->required();
+  pressurize_cmd->add_option("--model", pressurize.model, "linear (default), corotational or neohookean (the pressure follows the deformed wall)");
+  pressurize_cmd->add_option("--deformed", pressurize.deformed_path, "write the deformed mesh with displacement and stress (.vtu or .msh)");
   add_mesh_options(pressurize_cmd, pressurize.mesh);
 
   cavsim::IndentCommand indent;

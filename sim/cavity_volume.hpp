@@ -2,6 +2,7 @@
 // Cavity volumes by the divergence theorem over the (curved, for order 2) wall triangles.
 // Sign convention: a volume change is positive when the cavity grows.
 #include <Eigen/Core>
+#include <Eigen/SparseCore>
 
 #include "mesher/tet_mesh.hpp"
 
@@ -17,5 +18,10 @@ double cavity_volume_mm3(const TetMesh& mesh, const SurfacePatch& wall, const Ei
 // is the exact derivative of cavity_volume_mm3. At the reference it is also the nodal load
 // vector of a unit pressure (1 MPa) in the cavity.
 Eigen::VectorXd cavity_volume_gradient(const TetMesh& mesh, const SurfacePatch& wall, const Eigen::VectorXd& u_mm = {});
+
+// The Hessian H = ∂²V/∂u² (3n × 3n, mm³/mm², symmetric) at x + u. A pressure p in the
+// cavity is a follower load p·a(u) whose stiffness is p·H: the tangent of the potential
+// W(u) − p·V(u) is K(u) − p·H. Nonzero only between nodes of one wall triangle.
+Eigen::SparseMatrix<double> cavity_volume_hessian(const TetMesh& mesh, const SurfacePatch& wall, const Eigen::VectorXd& u_mm = {});
 
 }  // namespace cavsim

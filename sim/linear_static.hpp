@@ -70,6 +70,9 @@ std::vector<double> cavity_volume_changes(const LinearBody& body, const Eigen::V
 struct PressurizeResult {
   std::vector<double> volume_change_uL;  // per cavity
   Eigen::VectorXd displacement_mm;       // 3n
+  int newton_iterations = 0;             // nonlinear models; 0 for the linear one
+  int load_steps = 0;                    // nonlinear models: accepted pressure increments
+  double residual_N = 0;                 // norm of the out-of-balance force on free DOFs
 };
 // Pressure (MPa; 1 kPa = 1e-3 MPa) inside one cavity, bottom fixed.
 PressurizeResult pressurize(const LinearBody& body, int cavity, double pressure_MPa);

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <functional>
 #include <map>
 #include <string>
 
@@ -69,6 +71,30 @@ class FixedPatternSolver {
   const SparseMatrix* k_ = nullptr;
   std::vector<bool> constrained_;
 };
+
+// Solves the tangent system for the columns of rhs. When `tangent` is not positive
+// definite, small diagonal shifts are tried first (the direction stays close to Newton's),
+// then the positive semi-definite approximation that `project` writes into `tangent` (a
+// descent direction for the potential however indefinite the exact tangent), plain and
+// shifted. False when nothing factorises.
+bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const std::function<void(SparseMatrix&)>& project, const Eigen::MatrixXd& rhs,
+                       const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained, Eigen::MatrixXd& solution) {
+  const std::pair<bool, double> attempts[] = {{false, 0.0}, {false, 1e-6}, {false, 1e-4}, {false, 1e-2}, {true, 0.0}, {true, 1e-6}, {true, 1e-2}};
+  bool projected = false;
+  for (const auto& [use_projection, shift] : attempts) {
+    try {
+      if (use_projection && !projected) {
+        project(tangent);
+        projected = true;
+      }
+      solver.factorize(tangent, constrained, shift);
+      solution = solver.solve(rhs, prescribed);
+      return true;
+    } catch (const NumericalError&) {
+    }
+  }
+  return false;
+}
 
 struct PunchState {
   double depth_mm = 0;
@@ -400,29 +426,13 @@ class PunchSolver {
     return false;
   }
 
-  // Solves the tangent system for the columns of rhs. When the exact tangent (in tangent_)
-  // is not positive definite, a small diagonal shift is tried first (the direction stays
-  // close to Newton's), then the element-wise positive semi-definite projection at u (a
-  // descent direction for the potential, however indefinite the exact tangent). False
-  // when nothing factorises.
   bool solve_tangent(const Eigen::VectorXd& u, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained,
                      Eigen::MatrixXd& solution) {
-    const std::pair<bool, double> attempts[] = {{false, 0.0}, {false, 1e-6}, {false, 1e-4}, {false, 1e-2}, {true, 0.0}, {true, 1e-6}, {true, 1e-2}};
-    bool projected = false;
-    for (const auto& [project, shift] : attempts) {
-      try {
-        if (project && !projected) {
-          Eigen::VectorXd unused;
-          body_.evaluate(u, unused, &tangent_, nullptr, true);
-          projected = true;
-        }
-        solver_->factorize(tangent_, constrained, shift);
-        solution = solver_->solve(rhs, prescribed);
-        return true;
-      } catch (const NumericalError&) {
-      }
-    }
-    return false;
+    const auto project = [&](SparseMatrix& k) {
+      Eigen::VectorXd unused;
+      body_.evaluate(u, unused, &k, nullptr, true);
+    };
+    return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, solution);
   }
 
   double free_norm(const Eigen::VectorXd& r, const std::vector<bool>& constrained) const {
@@ -551,6 +561,116 @@ Eigen::VectorXd PressPath::volume_rate_uL_per_N() {
   for (size_t c = 0; c < p.mesh.cavities.size(); ++c)
     rate[c] = cavity_volume_gradient(p.mesh, p.mesh.cavities[c], p.state.u).dot(du_per_mm) / stiffness_N_per_mm;
   return rate;
+}
+
+PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, double pressure_MPa, const NewtonSettings& settings) {
+  const TetMesh& mesh = body.mesh();
+  const SurfacePatch& wall = mesh.cavities.at(cavity);
+  const int n = 3 * mesh.node_count();
+  std::vector<bool> fixed(n, false);
+  for (int dof : bottom_dofs(mesh)) fixed[dof] = true;
+  const double size_mm = (mesh.nodes_mm.rowwise().maxCoeff() - mesh.nodes_mm.rowwise().minCoeff()).maxCoeff();
+  Eigen::VectorXd force;
+  SparseMatrix tangent;
+  body.evaluate(Eigen::VectorXd::Zero(n), force, &tangent);
+  FixedPatternSolver solver(tangent);
+  PressurizeResult result;
+  const auto free_norm = [&](const Eigen::VectorXd& r) {
+    double sum = 0;
+    for (int dof = 0; dof < n; ++dof)
+      if (!fixed[dof]) sum += r[dof] * r[dof];
+    return std::sqrt(sum);
+  };
+  // Newton at pressure p from u on the potential W(u) − p·V(u); false when it fails.
+  const auto newton = [&](Eigen::VectorXd& u, double p, int& used) {
+    double energy = 0;
+    try {
+      body.evaluate(u, force, &tangent, &energy);
+    } catch (const NumericalError&) {
+      return false;
+    }
+    Eigen::VectorXd load = p * cavity_volume_gradient(mesh, wall, u);
+    double volume = cavity_volume_mm3(mesh, wall, u), first_residual = 0;
+    const double scale = std::max(free_norm(load), 1e-300);
+    for (int it = 0; it < settings.max_iterations; ++it) {
+      ++result.newton_iterations;
+      ++used;
+      Eigen::VectorXd residual = force - load;
+      for (int dof = 0; dof < n; ++dof)
+        if (fixed[dof]) residual[dof] = 0;
+      SparseMatrix k = tangent - p * cavity_volume_hessian(mesh, wall, u);
+      const auto project = [&](SparseMatrix& target) {
+        Eigen::VectorXd unused;
+        body.evaluate(u, unused, &target, nullptr, true);
+      };
+      Eigen::MatrixXd solution;
+      if (!solve_regularised(solver, k, project, -residual, Eigen::MatrixXd::Zero(n, 1), fixed, solution)) return false;
+      const Eigen::VectorXd du = solution.col(0);
+      const double before = residual.norm(), potential_before = energy - p * volume, slope = residual.dot(du);
+      // Backtracking as for the punch: Armijo on the potential, or a lower residual.
+      double alpha = 1;
+      bool accepted = false;
+      Eigen::VectorXd trial;
+      for (int cut = 0; cut < 10 && !accepted; ++cut, alpha *= 0.5) {
+        trial = u + alpha * du;
+        try {
+          body.evaluate(trial, force, &tangent, &energy);
+        } catch (const NumericalError&) {
+          continue;
+        }
+        load = p * cavity_volume_gradient(mesh, wall, trial);
+        volume = cavity_volume_mm3(mesh, wall, trial);
+        const double after = free_norm(force - load);
+        accepted = (slope < 0 && energy - p * volume <= potential_before + 1e-4 * alpha * slope) || after < before ||
+                   after <= settings.residual_tolerance * scale;
+        if (accepted) break;
+      }
+      if (!accepted) return false;
+      u = trial;
+      result.residual_N = free_norm(force - load);
+      if (result.residual_N <= settings.residual_tolerance * scale && alpha * du.cwiseAbs().maxCoeff() <= settings.increment_tolerance * size_mm) return true;
+      if (it == 1) first_residual = before;
+      if (it >= 10 && before > 1e-2 * first_residual) return false;
+    }
+    return false;
+  };
+  // Adaptive pressure steps with a linear predictor from the last increment.
+  Eigen::VectorXd u = Eigen::VectorXd::Zero(n), previous_u = u;
+  double reached = 0, previous_reached = 0, step = pressure_MPa;
+  int attempts = 0;
+  while (std::abs(pressure_MPa - reached) > 1e-14 * std::abs(pressure_MPa)) {
+    if (++attempts > settings.max_depth_steps)
+      throw NumericalError("nonlinear pressurize: no convergence within " + std::to_string(settings.max_depth_steps) + " pressure steps");
+    const double target = std::abs(pressure_MPa - reached) < std::abs(step) ? pressure_MPa : reached + step;
+    Eigen::VectorXd trial = u;
+    if (reached != previous_reached) trial += (target - reached) / (reached - previous_reached) * (u - previous_u);
+    int used = 0;
+    if (newton(trial, target, used)) {
+      previous_u = u, previous_reached = reached;
+      u = trial, reached = target;
+      ++result.load_steps;
+      if (used <= 4) step *= 1.5;
+    } else {
+      step *= 0.5;
+      if (std::abs(step) < 1e-4 * std::abs(pressure_MPa)) {
+        char text[300];
+        std::snprintf(text, sizeof text,
+                      "nonlinear pressurize: no equilibrium beyond %.4g kPa (asked: %.4g kPa); pressure steps down to 1e-4 of the load failed to "
+                      "converge: the cavity wall snaps or elements fold there",
+                      reached * 1e3, pressure_MPa * 1e3);
+        throw NumericalError(text);
+      }
+    }
+  }
+  std::vector<double> reference, deformed;
+  for (const SurfacePatch& w : mesh.cavities) {
+    reference.push_back(cavity_volume_mm3(mesh, w));
+    deformed.push_back(cavity_volume_mm3(mesh, w, u));
+    result.volume_change_uL.push_back(deformed.back() - reference.back());
+  }
+  check_cavities(mesh, reference, deformed);
+  result.displacement_mm = std::move(u);
+  return result;
 }
 
 IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& center, const RigidIndenter& indenter, const IndentControl& control,

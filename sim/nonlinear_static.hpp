@@ -47,6 +47,14 @@ struct RigidIndenter {
 IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& center_mm, const RigidIndenter& indenter, const IndentControl& control,
                                     const NewtonSettings& settings = {});
 
+// Pressure (MPa) inside one cavity with the finite-strain model of `body`, bottom fixed.
+// The pressure follows the deformed wall: load p·a(u), load stiffness p·H(u) (see
+// cavity_volume_hessian), so Newton works on the potential W(u) − p·V(u), with line search
+// and adaptive pressure steps; negative pressures (suction) too. Fills newton_iterations,
+// load_steps, residual_N. Throws NumericalError when a step cannot be converged however
+// short (a limit point: the message names the pressure reached) or a cavity collapses.
+PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, double pressure_MPa, const NewtonSettings& settings = {});
+
 // One press followed along its equilibrium path: moved by depth or force from where it
 // stands (each move warm-starts from the last equilibrium, with the adaptive load steps of
 // indent_rigid_nonlinear), and asked for its sensitivity there. The nonlinear inverse

@@ -192,6 +192,8 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"invert " + good + " --volumes a=-1 --method opti", "--at"},
       {"invert " + good + " --volumes a=-1 --method guess", "--method"},
       {"invert " + good + " --volumes a=-1 --model plastic", "--model"},
+      {"pressurize " + good + " --cavity a --pressure 1 --model plastic", "--model"},
+      {"pressurize " + good + " --cavity a --pressure 1 --deformed " + scratch_dir() + "/deformed.txt", "--deformed"},
       {"invert " + good + " --volumes a=-1 --deformed " + scratch_dir() + "/deformed.txt", "--deformed"},
       {"trace " + scratch_dir() + "/missing.csv", "missing.csv: cannot read"},
       {"trace " + write_layout("bad-trace.csv", "time_s,flow_a_uL_per_s\n0,1\n0,2\n") + " --layout " + good, "bad-trace.csv:3: time_s 0 does not increase"},
@@ -323,6 +325,22 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   const Run missing = run_cavsim("invert " + two + " --volumes a=-1");
   CHECK(missing.status == 2);
   CHECK(missing.err.find("missing cavity \"b\"") != std::string::npos);
+}
+
+TEST_CASE("cavsim pressurize --model: the follower pressure inflates more than the linear model and tends to it at low pressure", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const auto inflation = [&](const std::string& model, double kPa) {
+    const Run run = run_cavsim("pressurize " + layout + " --cavity a --pressure " + std::to_string(kPa) + " --model " + model + " --json");
+    INFO(run.err);
+    REQUIRE(run.status == 0);
+    const auto j = nlohmann::json::parse(run.out);
+    CHECK(j["model"] == model);
+    return j["volume_change_uL"]["a"].get<double>();
+  };
+  // E = 0.5 MPa: at 0.1 kPa the geometric nonlinearity is of order ΔV/V (0.04 %); 60 kPa
+  // inflates the cavity by about a third.
+  CHECK(inflation("neohookean", 0.1) == Approx(inflation("linear", 0.1)).epsilon(1e-3));
+  CHECK(inflation("neohookean", 60) > 1.05 * inflation("linear", 60));
 }
 
 TEST_CASE("cavsim invert --model iterates the force through a finite-strain press and writes its deformation", "[cli]") {

@@ -118,6 +118,16 @@ TEST_CASE("cavity volume functional is the derivative of the exact cavity volume
   const double central_deformed = (cavity_volume_mm3(mesh, wall, base + h * direction) - cavity_volume_mm3(mesh, wall, base - h * direction)) / (2 * h);
   CHECK(central_deformed == Approx(a_deformed.dot(direction)).epsilon(1e-6));
   CHECK(std::abs(a_deformed.dot(direction) - a.dot(direction)) > 1e-3 * std::abs(a.dot(direction)));
+
+  // The Hessian is the derivative of the gradient there (V is cubic in u, so the central
+  // difference is exact up to round-off). It is built symmetrised: were the summed
+  // triangle blocks not symmetric already, H·d would miss the difference.
+  const Eigen::SparseMatrix<double> hessian = cavity_volume_hessian(mesh, wall, base);
+  const Eigen::VectorXd central_gradient =
+      (cavity_volume_gradient(mesh, wall, base + h * direction) - cavity_volume_gradient(mesh, wall, base - h * direction)) / (2 * h);
+  const Eigen::VectorXd h_d = hessian * direction;
+  CHECK((h_d - central_gradient).norm() <= 1e-6 * h_d.norm());
+  CHECK(h_d.norm() > 0);
 }
 
 TEST_CASE("Maxwell-Betti: volume change under a surface load equals load times the unit-pressure field", "[sim][identity]") {
