@@ -274,8 +274,6 @@ nlohmann::json run_sweep(const SweepCommand& command) {
     throw InputError("--protocol: unknown protocol \"" + command.protocol + "\" (expected paper)");
   }
   const Model model = parse_model(command.model);
-  if (model != Model::linear)
-    throw InputError("--model " + command.model + ": sweeps run the linear model only in this version (use indent --model for single presses)");
   SweepSettings settings;
   std::tie(settings.map_nx, settings.map_ny) = parse_grid(command.map_grid, "--map-grid");
   settings.map_force_N = command.map_force_N;
@@ -287,7 +285,9 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   const auto assemble_start = Clock::now();
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
   const double assemble_s = seconds_since(assemble_start);
-  const SweepData data = run_linear_sweep(layout, condense_for_sweep(layout, body, settings), protocol, settings);
+  const SweepData linear = run_linear_sweep(layout, condense_for_sweep(layout, body, settings), protocol, settings);
+  // A finite-strain sweep presses at the linear sweep's level depths and keeps its maps.
+  const SweepData data = model == Model::linear ? linear : run_nonlinear_sweep(layout, model, linear, settings, command.mesh.use_cache);
 
   const auto report_start = Clock::now();
   nlohmann::json out;
@@ -297,6 +297,11 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   out["protocol"] = protocol.name;
   out["mesh"] = mesh_summary(meshed);
   out["condensed_dofs"] = data.condensed_dofs;
+  if (model != Model::linear) {
+    out["maps_model"] = "linear";
+    out["level_depths_from"] = "the linear sweep (mean force nominal there)";
+    out["newton_iterations"] = data.newton_iterations;
+  }
   out["indentations"] = data.points.size();
   out["grids"] = nlohmann::json::array();
   for (const SweepGrid& g : protocol.grids) {

@@ -192,6 +192,9 @@ std::string sweep_index_html(const Layout& layout, const nlohmann::json& summary
        << "td,th{border:1px solid #bbb;padding:3px 8px;text-align:right}th{background:#eee}.maps img{margin:4px;border:1px solid #ddd}</style></head><body>\n";
   html << "<h1>" << title << "</h1>\n<p>Model: " << xml_escape(summary.value("model", "")) << ", protocol: " << xml_escape(summary.value("protocol", ""))
        << ", source: " << xml_escape(layout.source) << "</p>\n";
+  if (summary.contains("maps_model"))
+    html << "<p>The points were pressed with the " << xml_escape(summary.value("model", "")) << " model at the level depths of the linear sweep; the maps below are the "
+         << xml_escape(summary.value("maps_model", "")) << " model's.</p>\n";
   html << "<h2>Layout</h2>\n<table><tr><th>parameter</th><th>value</th></tr>\n";
   const auto row = [&](const std::string& k, const std::string& v) { html << "<tr><td style=\"text-align:left\">" << xml_escape(k) << "</td><td>" << xml_escape(v) << "</td></tr>\n"; };
   if (layout.body.shape == Body::Shape::box)

@@ -6,6 +6,8 @@
 
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
+#include "mesher/mesher.hpp"
+#include "sim/nonlinear_static.hpp"
 #include "sim/parallel_for.hpp"
 
 namespace cavsim {
@@ -158,6 +160,69 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
   }
   data.seconds.maps_s = since(maps_start);
   report(settings, "sweep: maps done (" + std::to_string(cells) + " points)");
+  return data;
+}
+
+SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_mesh_cache) {
+  require_sharp_flat_indenter(layout);
+  const double radius = layout.indenter.diameter_mm / 2;
+  const Sampling& region = layout.sampling;
+  const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
+  SweepData data;
+  data.protocol = linear.protocol;
+  data.map = linear.map;
+  data.seconds = linear.seconds;
+  data.condensed_dofs = linear.condensed_dofs;
+  data.levels = linear.levels;
+  for (SweepLevel& level : data.levels) level.mean_force_N = 0, level.min_force_N = 1e300, level.max_force_N = 0, level.points = 0;
+  // One entry per position in the order of the linear sweep's points; each level's depth.
+  struct Position {
+    int grid;
+    Vec2 at_mm, normalised;
+  };
+  std::vector<Position> positions;
+  std::vector<std::vector<int>> levels_of_grid(data.protocol.grids.size());
+  for (size_t l = 0; l < data.levels.size(); ++l) levels_of_grid[data.levels[l].grid].push_back(static_cast<int>(l));
+  for (const SweepPoint& p : linear.points)
+    if (p.level == 0) positions.push_back({p.grid, p.at_mm, p.normalised});
+  const auto start = Clock::now();
+  std::vector<std::vector<SweepPoint>> by_level(data.levels.size());
+  for (size_t k = 0; k < positions.size(); ++k) {
+    const Position& position = positions[k];
+    const MeshResult meshed = mesh_layout(MeshRequest{layout, {Footprint{position.at_mm, radius, 0}}}, use_mesh_cache);
+    const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
+    PressPath path(body, position.at_mm, RigidIndenter::flat(radius));
+    std::vector<int> order = levels_of_grid[position.grid];
+    std::sort(order.begin(), order.end(), [&](int a, int b) { return data.levels[a].depth_mm < data.levels[b].depth_mm; });
+    int position_iterations = 0;
+    for (int l : order) {
+      SweepLevel& level = data.levels[l];
+      IndentResult r;
+      try {
+        r = path.press_to({IndentControl::Kind::depth, level.depth_mm});
+      } catch (const NumericalError& e) {
+        char where[160];
+        std::snprintf(where, sizeof where, "sweep: the %s press at (%.3f, %.3f) mm, level %d of grid %d (%.4g mm): ", model_name(model).c_str(),
+                      position.at_mm[0], position.at_mm[1], level.level + 1, level.grid + 1, level.depth_mm);
+        throw NumericalError(where + std::string(e.what()));
+      }
+      position_iterations = r.newton_iterations;  // a total along the path
+      by_level[l].push_back({level.grid, level.level, position.at_mm, position.normalised, r.depth_mm, r.force_N, r.contact_area_mm2, r.volume_change_uL});
+      level.mean_force_N += r.force_N;
+      level.min_force_N = std::min(level.min_force_N, r.force_N);
+      level.max_force_N = std::max(level.max_force_N, r.force_N);
+      ++level.points;
+    }
+    data.newton_iterations += position_iterations;
+    report(settings, "sweep: " + model_name(model) + " position " + std::to_string(k + 1) + "/" + std::to_string(positions.size()) + " done (" +
+                         std::to_string(meshed.mesh.node_count()) + " nodes, " + std::to_string(since(start)) + " s so far)");
+  }
+  for (size_t l = 0; l < data.levels.size(); ++l) {
+    SweepLevel& level = data.levels[l];
+    if (level.points > 0) level.mean_force_N /= level.points;
+    data.points.insert(data.points.end(), by_level[l].begin(), by_level[l].end());
+  }
+  data.seconds.points_s = since(start);
   return data;
 }
 

@@ -8,6 +8,7 @@
 #include <vector>
 
 #include "layouts/layout.hpp"
+#include "sim/nonlinear_elasticity.hpp"
 #include "sim/sensor_model.hpp"
 #include "sim/touch_compliance.hpp"
 
@@ -78,6 +79,7 @@ struct SweepData {
   SensingMap map;
   SweepTimings seconds;
   int condensed_dofs = 0;
+  int newton_iterations = 0;  // finite-strain sweeps: in all
 };
 
 // Throws InputError naming the option when a protocol or the map settings are unusable.
@@ -98,5 +100,15 @@ TouchCompliance condense_for_sweep(const Layout& layout, const LinearBody& body,
 // skipped. Throws InputError when validate_sweep does or a grid has no point on the touch
 // surface, NumericalError when a solve fails.
 SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface, const SweepProtocol& protocol, const SweepSettings& settings);
+
+// The sweep with a finite-strain model. Every grid position gets a mesh of its own that
+// follows the punch rim there (as `cavsim indent`; cached) and one press path, pressed by
+// depth through its grid's levels in ascending order, each level warm-started from the last.
+// The level depths are those of `linear`, the linear sweep of the same protocol (whose
+// mean force is the nominal one): the points are comparable with it depth for depth, and
+// the finite-strain forces at those depths are what each level reports. The maps are
+// `linear`'s. Positions run one after another, each on every core. Throws NumericalError
+// naming the position and level when a press fails (a limit point, a collapsing cavity).
+SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_mesh_cache);
 
 }  // namespace cavsim

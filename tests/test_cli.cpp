@@ -278,6 +278,43 @@ TEST_CASE("cavsim sweep writes points, maps and a report that agree", "[cli]") {
   CHECK(maps["position_bound_mm"]["valid_points"] == 0);
 }
 
+TEST_CASE("cavsim sweep --model corotational: each point is the single press at its depth", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const std::string dir = scratch_dir() + "/sweep-corotational";
+  std::filesystem::remove_all(dir);
+  const Run run = run_cavsim("sweep " + layout + " --grid 2x1 --levels 0.5,1 --map-grid 6x5 --model corotational --out " + dir + " --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  CHECK(j["model"] == "corotational");
+  CHECK(j["maps_model"] == "linear");
+  CHECK(j["indentations"] == 4);
+  CHECK(j["newton_iterations"].get<int>() > 0);
+  // The second level of the point at (20, 10): its press along the sweep's path (through the
+  // first level) against a press from rest to the same depth.
+  const auto& level = j["levels"][1];
+  const double depth = level["depth_mm"];
+  std::ifstream csv(dir + "/points.csv");
+  std::string line, found;
+  while (std::getline(csv, line))
+    if (line.rfind("grid,2x1,1,1,20,10,", 0) == 0) found = line;
+  REQUIRE(!found.empty());
+  std::vector<std::string> cells;
+  std::stringstream fields(found);
+  for (std::string cell; std::getline(fields, cell, ',');) cells.push_back(cell);
+  std::ostringstream args;
+  args.precision(17);
+  args << "indent " << layout << " --at 20,10 --depth " << depth << " --model corotational --json";
+  const Run single = run_cavsim(args.str());
+  REQUIRE(single.status == 0);
+  const auto press = nlohmann::json::parse(single.out);
+  CHECK(std::stod(cells[9]) == Approx(press["force_N"].get<double>()).epsilon(1e-6));
+  CHECK(std::stod(cells[11]) == Approx(press["volume_change_uL"]["a"].get<double>()).epsilon(1e-5));
+  // At the same depth the finite-strain force differs from the linear one, which made the
+  // level's mean force nominal.
+  CHECK(std::abs(level["mean_force_N"].get<double>() - 1.0) > 1e-4);
+}
+
 TEST_CASE("meshing is reproducible: runs from different environments write identical files", "[cli]") {
   // gmsh's result follows its heap layout; the mesh worker (fixed environment, request read
   // into a fixed buffer) makes that depend on the request alone, so neither the cache
