@@ -77,8 +77,8 @@ void check_deformed_path(const std::string& path) {
 
 RigidIndenter indenter_of(const Layout& layout) {
   const Indenter& shape = layout.indenter;
-  return shape.shape == Indenter::Shape::sphere ? RigidIndenter::sphere(shape.radius_mm, shape.bonded)
-                                                : RigidIndenter::flat(shape.diameter_mm / 2, shape.edge_radius_mm, shape.bonded);
+  return shape.shape == Indenter::Shape::sphere ? RigidIndenter::sphere(shape.radius_mm, shape.bonded, shape.friction)
+                                                : RigidIndenter::flat(shape.diameter_mm / 2, shape.edge_radius_mm, shape.bonded, shape.friction);
 }
 
 // The mesh of one press at `at`: it follows the rim of a flat punch; under a sphere it is
@@ -104,7 +104,7 @@ void write_deformed(const std::string& deformed_path, const TetMesh& mesh, const
 IndentResult press_and_write(const TetMesh& mesh, const Layout& layout, const Vec2& at, const RigidIndenter& indenter, const IndentControl& control,
                              Model model, const std::string& deformed_path) {
   const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
-  if (model == Model::linear && indenter.sharp() && !indenter.bonded) {
+  if (model == Model::linear && indenter.sharp() && indenter.frictionless()) {
     // The sharp flat punch on the linear model: its contact set is the footprint, one solve.
     IndentResult result = indent_flat_punch(make_linear_body(mesh, layout.material, volumetric), at, indenter.radius_mm, control);
     if (!deformed_path.empty()) write_deformed(deformed_path, mesh, result.displacement_mm, linear_element_stress(mesh, layout.material, volumetric, result.displacement_mm));

@@ -51,6 +51,7 @@ struct Indenter {
   double edge_radius_mm = 0;   // flat: 0 is a sharp rim
   double radius_mm = 0;        // sphere
   bool bonded = false;         // contact: frictionless (false) or bonded (no slip, no separation)
+  double friction = 0;         // contact = "coulomb": the friction coefficient (> 0); 0 otherwise
 };
 
 // Mesh settings; every size is an element edge length target in mm.

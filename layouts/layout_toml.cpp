@@ -268,8 +268,15 @@ Layout parse_layout(const std::string& toml_text, const std::string& source) {
 
   if (top["indenter"].present()) {
     const Section indenter = top["indenter"].table();
-    indenter.allow_only({"shape", "diameter_mm", "edge_radius_mm", "radius_mm", "contact"});
-    layout.indenter.bonded = indenter["contact"].choice_or({"frictionless", "bonded"}, "frictionless") == "bonded";
+    indenter.allow_only({"shape", "diameter_mm", "edge_radius_mm", "radius_mm", "contact", "friction"});
+    const std::string contact = indenter["contact"].choice_or({"frictionless", "bonded", "coulomb"}, "frictionless");
+    layout.indenter.bonded = contact == "bonded";
+    if (contact == "coulomb") {
+      layout.indenter.friction = indenter["friction"].number();
+      if (!(layout.indenter.friction > 0)) indenter["friction"].fail("must be a friction coefficient in (0, 10]");
+    } else if (indenter["friction"].present()) {
+      indenter["friction"].fail("a friction coefficient needs contact = \"coulomb\"");
+    }
     if (indenter["shape"].choice_or({"flat", "sphere"}, "flat") == "sphere") {
       layout.indenter.shape = Indenter::Shape::sphere;
       if (indenter["diameter_mm"].present()) indenter["diameter_mm"].fail("a sphere has radius_mm, not diameter_mm");

@@ -139,6 +139,8 @@ void validate_settings(const Layout& layout, const std::vector<Vec2>& outline) {
     if (!(layout.indenter.edge_radius_mm >= 0 && layout.indenter.edge_radius_mm < layout.indenter.diameter_mm / 2))
       throw input_error(source, "indenter.edge_radius_mm", "must be >= 0 and smaller than half the diameter");
   }
+  if (layout.indenter.friction != 0 && !(layout.indenter.friction > 0 && layout.indenter.friction <= 10))
+    throw input_error(source, "indenter.friction", "must be a friction coefficient in (0, 10]");
 
   const Sampling& sampling = layout.sampling;
   for (double size : sampling.size_mm) require_positive(source, "sampling.size_mm", size);

@@ -54,7 +54,7 @@ Vec2 lattice_point_mm(const Sampling& s, int nx, int ny, int i, int j) {
 }
 
 void require_sharp_flat_indenter(const Layout& layout) {
-  if (layout.indenter.shape != Indenter::Shape::flat || layout.indenter.edge_radius_mm > 0 || layout.indenter.bonded)
+  if (layout.indenter.shape != Indenter::Shape::flat || layout.indenter.edge_radius_mm > 0 || layout.indenter.bonded || layout.indenter.friction > 0)
     throw InputError(layout.source + ": indenter: sweeps, inversions and explorations press a sharp frictionless flat indenter only (shape = \"flat\", no "
                      "edge_radius_mm, contact = \"frictionless\"); `cavsim indent` takes any indenter");
 }

@@ -102,6 +102,7 @@ struct PunchState {
   Eigen::VectorXd u;
   std::vector<int> contact;  // active touch-surface nodes
   std::map<int, Eigen::Vector2d> stuck_xy_mm;  // bonded contact: each contact node's x, y displacement since it touched
+  std::map<int, double> friction_normal_N;     // Coulomb: each contact node's lagged normal force (N)
 };
 
 std::vector<int> touch_nodes(const TetMesh& mesh) {
@@ -166,7 +167,7 @@ class PunchSolver {
       }
       if (!force_controlled) trial.depth_mm = target;
       int used = 0;
-      if (equilibrate_with_contact(trial, used, force_controlled ? &target : nullptr)) {
+      if (equilibrate_with_contact(trial, used, force_controlled ? &target : nullptr, state)) {
         previous = state;
         previous_reached = reached;
         state = trial;
@@ -244,9 +245,12 @@ class PunchSolver {
   std::pair<Eigen::VectorXd, double> depth_rate(const PunchState& state) {
     const Constraints c = constraints_of(state);
     body_.evaluate(state.u, force_, &tangent_);
+    step_start_ = &state.u;  // no slip yet: friction holds the contact nodes (stiff stick)
+    friction_slip_mm_ = 0.016 * std::max(1e-3 * state.depth_mm, 1e-6 * size_mm_);
+    add_friction(state, state.u, nullptr, force_, &tangent_);
     Eigen::MatrixXd solution;
     const Eigen::MatrixXd prescribed = c.depth_direction;
-    if (!solve_tangent(state.u, Eigen::MatrixXd::Zero(prescribed.rows(), 1), prescribed, c.constrained, solution))
+    if (!solve_tangent(state, Eigen::MatrixXd::Zero(prescribed.rows(), 1), prescribed, c.constrained, solution))
       throw NumericalError("nonlinear indent: the tangent at the converged press does not factorise");
     const Eigen::VectorXd k_du = tangent_ * solution.col(0);
     double stiffness = 0;
@@ -264,21 +268,81 @@ class PunchSolver {
     return indenter_.height_mm(std::min(radial_mm(x), radius_));
   }
 
-  // Newton for a fixed contact set, then contact updates; false when Newton fails.
-  // force_N: the punch force to reach (the depth is then solved for), or null.
-  bool equilibrate_with_contact(PunchState& state, int& used, const double* force_N) {
+  // Newton for a fixed contact set, then contact (and friction) updates; false when Newton
+  // fails or the updates do not settle. force_N: the punch force to reach (the depth is
+  // then solved for), or null. committed: the state the load step started from (the
+  // reference of a slip).
+  bool equilibrate_with_contact(PunchState& state, int& used, const double* force_N, const PunchState& committed) {
     if (state.contact.empty()) {
       state.contact = initial_contact(state.depth_mm);
       for (int v : state.contact) state.stuck_xy_mm[v] = state.u.segment<2>(3 * v);
     }
-    for (int update = 0; update <= settings_.max_contact_updates; ++update) {
+    step_start_ = &committed.u;
+    // Friction sticks below a slip ε of about 1.6 % of the step's depth increment (the
+    // predicted one under force control). Newton cannot jump from the frictionless answer,
+    // slipped by many ε, into that stick: ε starts at the increment and shrinks fourfold
+    // whenever the normal forces have settled (a homotopy), so a long step is as easy as a
+    // short one.
+    const double increment = std::max({std::abs(state.depth_mm - committed.depth_mm), 1e-3 * state.depth_mm, 1e-6 * size_mm_});
+    friction_slip_mm_ = increment;
+    const int updates = settings_.max_contact_updates + (indenter_.friction > 0 ? 30 : 0);
+    for (int update = 0; update <= updates; ++update) {
       if (!newton(state, used, force_N)) return false;
-      if (!update_contact(state)) {
-        state.force_N = punch_reaction(state.contact);
-        return true;
+      if (update_contact(state) || update_friction_normals(state)) continue;
+      if (indenter_.friction > 0 && friction_slip_mm_ > 0.02 * increment) {
+        friction_slip_mm_ *= 0.25;
+        continue;
       }
+      state.force_N = punch_reaction(state.contact);
+      return true;
     }
     return false;
+  }
+
+  // Coulomb friction as a lagged, smoothed dissipation potential (after Li et al.'s
+  // Incremental Potential Contact): each contact node's slip s in the load step costs
+  // μ N f0(|s|), N its lagged normal force, f0 the C¹ mollifier that is |s| beyond ε and a
+  // cubic below it (static friction as a very stiff elastic stick). With N fixed the
+  // potential has a symmetric positive semi-definite Hessian, so Newton stays as it is;
+  // the normal forces are then updated until they settle. Adds the potential's value,
+  // gradient and (when tangent is not null) Hessian at u.
+  void add_friction(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
+    if (indenter_.friction == 0 || !step_start_) return;
+    const double eps = friction_slip_mm_;
+    for (const auto& [v, normal] : state.friction_normal_N) {
+      if (normal <= 0) continue;
+      const Eigen::Vector2d slip = u.segment<2>(3 * v) - step_start_->segment<2>(3 * v);
+      const double y = slip.norm(), scale = indenter_.friction * normal;
+      // f0, f1 = f0', f1/y and f1' of the mollifier.
+      const bool smooth = y < eps;
+      const double f0 = smooth ? -y * y * y / (3 * eps * eps) + y * y / eps + eps / 3 : y;
+      const double f1_over_y = smooth ? 2 / eps - y / (eps * eps) : 1 / y;
+      const double f1_prime = smooth ? 2 / eps - 2 * y / (eps * eps) : 0.0;
+      if (energy) *energy += scale * f0;
+      force.segment<2>(3 * v) += scale * f1_over_y * slip;
+      if (!tangent) continue;
+      const Eigen::Vector2d dir = y > 0 ? Eigen::Vector2d(slip / y) : Eigen::Vector2d(1, 0);
+      const Eigen::Matrix2d outer = dir * dir.transpose();
+      const Eigen::Matrix2d h = scale * (f1_prime * outer + f1_over_y * (Eigen::Matrix2d::Identity() - outer));
+      for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b) tangent->coeffRef(3 * v + a, 3 * v + b) += h(a, b);
+    }
+  }
+
+  // Sets each contact node's lagged normal force to its compressive reaction; true when
+  // one moved by more than 1e-6 of the punch force divided by the friction coefficient.
+  bool update_friction_normals(PunchState& state) {
+    if (indenter_.friction == 0) return false;
+    const double tolerance = 1e-6 * std::max(std::abs(punch_reaction(state.contact)), 1e-12 * body_scale_force()) / indenter_.friction;
+    bool changed = false;
+    for (int v : state.contact) {
+      if (is_bottom_[3 * v + 2]) continue;
+      const double normal = std::max(0.0, -force_[3 * v + 2]);
+      double& lagged = state.friction_normal_N[v];
+      if (std::abs(normal - lagged) > tolerance) changed = true;
+      lagged = normal;
+    }
+    return changed;
   }
 
   // The punch force (N) of the last evaluated state: the reaction on the contact nodes.
@@ -324,6 +388,7 @@ class PunchSolver {
       }
       if (keep) next.push_back(v);
       if (keep && !active[v] && indenter_.bonded) state.stuck_xy_mm[v] = state.u.segment<2>(3 * v);
+      if (!keep && active[v]) state.friction_normal_N.erase(v);
       changed |= keep != active[v];
     }
     state.contact = next;
@@ -343,7 +408,7 @@ class PunchSolver {
     const bool force_controlled = force_N != nullptr;
     if (force_controlled && contact_z.empty()) return false;  // nothing carries the force
     const auto force_mismatch = [&] { return force_controlled ? punch_reaction(state.contact) - *force_N : 0.0; };
-    // The total potential: strain energy less the work of the force on the punch.
+    // The total potential: strain and friction energy less the work of the force on the punch.
     const auto potential = [&](double energy, double depth) { return energy - (force_controlled ? *force_N * depth : 0.0); };
     double energy = 0, first_residual = 0;
     try {
@@ -351,6 +416,7 @@ class PunchSolver {
     } catch (const NumericalError&) {
       return false;
     }
+    add_friction(state, state.u, &energy, force_, &tangent_);
     for (int it = 0; it < settings_.max_iterations; ++it) {
       ++iterations;
       ++used;
@@ -361,7 +427,7 @@ class PunchSolver {
       rhs.col(0) = -force_;
       if (force_controlled) prescribed.col(1) = depth_direction;
       Eigen::MatrixXd solution;
-      if (!solve_tangent(state.u, rhs, prescribed, constrained, solution)) return false;
+      if (!solve_tangent(state, rhs, prescribed, constrained, solution)) return false;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
       if (force_controlled) {
@@ -398,6 +464,7 @@ class PunchSolver {
         // The tangent too: most trials are accepted, and the next iteration needs it.
         try {
           body_.evaluate(trial, force_, &tangent_, &energy);
+          add_friction(state, trial, &energy, force_, &tangent_);
         } catch (const NumericalError&) {
           evaluated = false;
         }
@@ -426,11 +493,12 @@ class PunchSolver {
     return false;
   }
 
-  bool solve_tangent(const Eigen::VectorXd& u, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained,
+  bool solve_tangent(const PunchState& state, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained,
                      Eigen::MatrixXd& solution) {
     const auto project = [&](SparseMatrix& k) {
       Eigen::VectorXd unused;
-      body_.evaluate(u, unused, &k, nullptr, true);
+      body_.evaluate(state.u, unused, &k, nullptr, true);
+      add_friction(state, state.u, nullptr, unused, &k);
     };
     return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, solution);
   }
@@ -466,6 +534,8 @@ class PunchSolver {
   double top_z_ = 0, size_mm_ = 1;
   int attempts_ = 0;
   Eigen::VectorXd force_;
+  const Eigen::VectorXd* step_start_ = nullptr;  // the committed state of the current load step (friction's slip reference)
+  double friction_slip_mm_ = 0;                  // ε of the friction mollifier in this load step
   SparseMatrix tangent_;
   std::unique_ptr<FixedPatternSolver> solver_;
 };

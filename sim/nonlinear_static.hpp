@@ -26,21 +26,31 @@ struct RigidIndenter {
   Shape shape = Shape::flat;
   double radius_mm = 0;       // flat: face radius (diameter / 2); sphere: sphere radius
   double edge_radius_mm = 0;  // flat: rim rounding (0: sharp)
-  bool bonded = false;        // false: frictionless; true: no slip and no separation once touched
-  static RigidIndenter flat(double radius_mm, double edge_radius_mm = 0, bool bonded = false) { return {Shape::flat, radius_mm, edge_radius_mm, bonded}; }
-  static RigidIndenter sphere(double radius_mm, bool bonded = false) { return {Shape::sphere, radius_mm, 0, bonded}; }
+  bool bonded = false;        // true: no slip and no separation once touched
+  double friction = 0;        // Coulomb coefficient when not bonded (0: frictionless)
+  static RigidIndenter flat(double radius_mm, double edge_radius_mm = 0, bool bonded = false, double friction = 0) {
+    return {Shape::flat, radius_mm, edge_radius_mm, bonded, friction};
+  }
+  static RigidIndenter sphere(double radius_mm, bool bonded = false, double friction = 0) { return {Shape::sphere, radius_mm, 0, bonded, friction}; }
   bool sharp() const { return shape == Shape::flat && edge_radius_mm == 0; }
+  bool frictionless() const { return !bonded && friction == 0; }
   // Height (mm) of the surface at r <= radius_mm; 0 on a flat face.
   double height_mm(double r_mm) const;
 };
 
-// Solves the contact problem of a rigid indenter (frictionless or bonded) pressed along −z with any
+// Solves the contact problem of a rigid indenter (frictionless, Coulomb or bonded) pressed along −z with any
 // model of `body` (linear, corotational or neo-Hookean). Depth control moves the
 // indenter's lowest point to depth_mm below the undeformed touch surface; force control
 // finds the depth whose reaction is force_N. The contact set is found: it starts as the
 // nodes the undeformed surface overlaps (a sharp flat punch: its footprint) and is
 // updated until no contact node pulls on the indenter and no free node penetrates it;
-// a contact node follows the indenter surface at its current radial position. Fills
+// a contact node follows the indenter surface at its current radial position. Coulomb
+// friction (friction > 0) is nodal and smoothed: a contact node's slip s in a load step
+// costs μ N f0(|s|) with N its normal reaction lagged from the last solve and f0 = |s|
+// beyond a small slip ε (a cubic below it: sticking is a very stiff elastic hold), so each
+// Newton solve keeps a symmetric tangent; ε shrinks from the step's depth increment to
+// 1.6 % of it, and the normal forces are iterated until they settle (1e-6 of the punch
+// force over μ). Fills
 // newton_iterations, residual, depth_steps, contact_area_mm2. Throws NumericalError
 // when Newton does not converge after the allowed cut-backs, or when a cavity collapses
 // (self-contact is not modelled).

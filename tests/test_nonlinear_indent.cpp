@@ -208,3 +208,31 @@ TEST_CASE("a bonded flat punch is stiffer than a frictionless one by Mossakovski
   CHECK(slipping > 2 * 1.5 * 1.0 * 0.01);
   CHECK(slipping < 1.15 * 2 * 1.5 * 1.0 * 0.01);
 }
+
+TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bonded contact and reaches both limits", "[sim][nonlinear][friction]") {
+  // Linear elasticity (ν = 0.3), small depth: friction alone makes the problem nonlinear.
+  // On linear tets every contact node carries a positive normal reaction, so a vanishing
+  // coefficient must give the frictionless force (to solver precision) and a large one the
+  // bonded force (to the slip at the rim), with the force growing with the coefficient.
+  Layout layout = punch_block();
+  layout.material.poisson_ratio = 0.3;
+  layout.mesh.order = 1;
+  layout.mesh.surface_size_mm = 1;
+  validate_layout(layout);
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
+  const IndentControl control{IndentControl::Kind::depth, 0.05};
+  const auto force = [&](const RigidIndenter& indenter) { return indent_rigid_nonlinear(body, {10, 10}, indenter, control).force_N; };
+  const double frictionless = force(RigidIndenter::flat(3)), bonded = force(RigidIndenter::flat(3, 0, true));
+  const double tiny = force(RigidIndenter::flat(3, 0, false, 1e-9)), large = force(RigidIndenter::flat(3, 0, false, 10));
+  const double low = force(RigidIndenter::flat(3, 0, false, 0.1)), mid = force(RigidIndenter::flat(3, 0, false, 0.3));
+  INFO("frictionless " << frictionless << ", mu 0.1 " << low << ", mu 0.3 " << mid << ", mu 10 " << large << ", bonded " << bonded << " N");
+  CHECK(bonded > 1.01 * frictionless);
+  CHECK(tiny == Approx(frictionless).epsilon(1e-7));
+  // Near the rim the tangential traction outgrows any finite coefficient (Spence): a few
+  // nodes there slip even at μ = 10.
+  CHECK(large == Approx(bonded).epsilon(1e-3));
+  CHECK(frictionless < low);
+  CHECK(low < mid);
+  CHECK(mid < bonded);
+}
