@@ -9,6 +9,7 @@
 
 #include "layouts/errors.hpp"
 #include "sim/cavity_volume.hpp"
+#include "sim/friction.hpp"
 
 namespace cavsim {
 
@@ -299,33 +300,21 @@ class PunchSolver {
     return false;
   }
 
-  // Coulomb friction as a lagged, smoothed dissipation potential (after Li et al.'s
-  // Incremental Potential Contact): each contact node's slip s in the load step costs
-  // μ N f0(|s|), N its lagged normal force, f0 the C¹ mollifier that is |s| beyond ε and a
-  // cubic below it (static friction as a very stiff elastic stick). With N fixed the
-  // potential has a symmetric positive semi-definite Hessian, so Newton stays as it is;
-  // the normal forces are then updated until they settle. Adds the potential's value,
-  // gradient and (when tangent is not null) Hessian at u.
+  // Coulomb friction (sim/friction.hpp) with each contact node's normal force lagged from
+  // the last solve: with N fixed the potential is convex with a symmetric positive
+  // semi-definite Hessian, so Newton stays as it is; the normal forces are then updated
+  // until they settle. Adds the potential's value, gradient and (when tangent is not null)
+  // Hessian at u; the slip is measured from the load step's start.
   void add_friction(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
     if (indenter_.friction == 0 || !step_start_) return;
-    const double eps = friction_slip_mm_;
     for (const auto& [v, normal] : state.friction_normal_N) {
       if (normal <= 0) continue;
-      const Eigen::Vector2d slip = u.segment<2>(3 * v) - step_start_->segment<2>(3 * v);
-      const double y = slip.norm(), scale = indenter_.friction * normal;
-      // f0, f1 = f0', f1/y and f1' of the mollifier.
-      const bool smooth = y < eps;
-      const double f0 = smooth ? -y * y * y / (3 * eps * eps) + y * y / eps + eps / 3 : y;
-      const double f1_over_y = smooth ? 2 / eps - y / (eps * eps) : 1 / y;
-      const double f1_prime = smooth ? 2 / eps - 2 * y / (eps * eps) : 0.0;
-      if (energy) *energy += scale * f0;
-      force.segment<2>(3 * v) += scale * f1_over_y * slip;
+      const SmoothedFriction f = smoothed_friction(u.segment<2>(3 * v) - step_start_->segment<2>(3 * v), indenter_.friction * normal, friction_slip_mm_);
+      if (energy) *energy += f.value;
+      force.segment<2>(3 * v) += f.gradient;
       if (!tangent) continue;
-      const Eigen::Vector2d dir = y > 0 ? Eigen::Vector2d(slip / y) : Eigen::Vector2d(1, 0);
-      const Eigen::Matrix2d outer = dir * dir.transpose();
-      const Eigen::Matrix2d h = scale * (f1_prime * outer + f1_over_y * (Eigen::Matrix2d::Identity() - outer));
       for (int a = 0; a < 2; ++a)
-        for (int b = 0; b < 2; ++b) tangent->coeffRef(3 * v + a, 3 * v + b) += h(a, b);
+        for (int b = 0; b < 2; ++b) tangent->coeffRef(3 * v + a, 3 * v + b) += f.hessian(a, b);
     }
   }
 

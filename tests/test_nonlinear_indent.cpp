@@ -2,6 +2,7 @@
 // force control, unilateral contact, and clear failures.
 #include <catch2/catch.hpp>
 
+#include "sim/friction.hpp"
 #include "sim/inverse.hpp"
 #include "sim/nonlinear_static.hpp"
 #include "test_support.hpp"
@@ -207,6 +208,28 @@ TEST_CASE("a bonded flat punch is stiffer than a frictionless one by Mossakovski
   // finite block can only stiffen it (measured +8 % at a/h = 0.1).
   CHECK(slipping > 2 * 1.5 * 1.0 * 0.01);
   CHECK(slipping < 1.15 * 2 * 1.5 * 1.0 * 0.01);
+}
+
+TEST_CASE("the smoothed friction potential: gradient and Hessian match central differences, Coulomb's force beyond the stick", "[sim][friction][derivative]") {
+  const double scale = 0.7, eps = 1e-3, h = 1e-8;
+  for (const Eigen::Vector2d slip : {Eigen::Vector2d(3e-4, -2e-4), Eigen::Vector2d(-8e-4, 5e-4), Eigen::Vector2d(4e-3, 1e-3), Eigen::Vector2d(0, 0)}) {
+    const SmoothedFriction f = smoothed_friction(slip, scale, eps);
+    for (int k = 0; k < 2; ++k) {
+      const Eigen::Vector2d step = h * Eigen::Vector2d::Unit(k);
+      const SmoothedFriction plus = smoothed_friction(slip + step, scale, eps), minus = smoothed_friction(slip - step, scale, eps);
+      CHECK((plus.value - minus.value) / (2 * h) == Approx(f.gradient[k]).margin(1e-6 * scale));
+      const Eigen::Vector2d column = (plus.gradient - minus.gradient) / (2 * h);
+      CHECK((column - f.hessian.col(k)).norm() <= 1e-5 * f.hessian.norm());
+    }
+    CHECK(f.hessian.selfadjointView<Eigen::Lower>().eigenvalues().minCoeff() >= -1e-12 * f.hessian.norm());
+  }
+  // Beyond ε the force is μN along the slip, whatever its size.
+  const Eigen::Vector2d far(3e-2, -4e-2);
+  CHECK(smoothed_friction(far, scale, eps).gradient.isApprox(scale * far.normalized(), 1e-14));
+  // The value and the force are continuous where the cubic meets the line.
+  const Eigen::Vector2d in(0.999999 * eps, 0), out(1.000001 * eps, 0);
+  CHECK(smoothed_friction(in, scale, eps).value == Approx(smoothed_friction(out, scale, eps).value).epsilon(1e-5));
+  CHECK(smoothed_friction(in, scale, eps).gradient[0] == Approx(scale).epsilon(1e-5));
 }
 
 TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bonded contact and reaches both limits", "[sim][nonlinear][friction]") {
