@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <mutex>
 #include <string_view>
@@ -18,6 +19,7 @@
 #include <unistd.h>
 
 #include "layouts/errors.hpp"
+#include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "mesher/mesher_internal.hpp"
 
@@ -348,6 +350,7 @@ void finish_mesh(TetMesh& mesh) {
 struct MeshWorker {
   std::string executable;  // empty: mesh in this process
   double timeout_s = 300;
+  std::string identity;    // what makes the meshes: a digest of the worker program, or "in-process"
 };
 MeshWorker& mesh_worker() {
   static MeshWorker worker;
@@ -433,6 +436,11 @@ void mesh_in_worker(const std::string& request_text, const std::string& base) {
 void use_mesh_worker(const std::string& executable, double timeout_s) {
   mesh_worker().executable = executable;
   mesh_worker().timeout_s = timeout_s;
+  // Another build of the worker may mesh the same request differently (gmsh follows its
+  // heap): its digest is part of every cache key, so a stale mesh is never reused.
+  std::ifstream program(executable, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(program)), {});
+  mesh_worker().identity = "worker " + hex_digest(bytes);
   if (const char* text = std::getenv("CAVSIM_MESH_TIMEOUT_S"); text && *text) {
     char* end = nullptr;
     const double value = std::strtod(text, &end);
@@ -467,6 +475,13 @@ std::string cache_dir() {
   if (const char* xdg = std::getenv("XDG_CACHE_HOME"); xdg && *xdg) return std::string(xdg) + "/cavsim";
   if (const char* home = std::getenv("HOME"); home && *home) return std::string(home) + "/.cache/cavsim";
   return "/tmp/cavsim-cache";
+}
+
+std::string mesh_cache_key(const MeshRequest& request) {
+  // The request text is stored in the cache file and compared on load, so a hash collision
+  // cannot return a wrong mesh.
+  const std::string& identity = mesh_worker().identity;
+  return hex_digest(mesh_request_text(request) + (identity.empty() ? "in-process" : identity));
 }
 
 MeshResult mesh_layout(const MeshRequest& request, bool use_cache) {

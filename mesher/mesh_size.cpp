@@ -99,12 +99,6 @@ std::string mesh_request_text(const MeshRequest& request) {
   return out.str();
 }
 
-std::string mesh_cache_key(const MeshRequest& request) {
-  // The text itself is stored in the cache file and compared on load, so a hash collision
-  // cannot return a wrong mesh.
-  return hex_digest(mesh_request_text(request));
-}
-
 MeshRequest parse_mesh_request_text(const std::string& text) {
   MeshRequest request;
   Layout& l = request.layout;

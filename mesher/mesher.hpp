@@ -56,7 +56,8 @@ int run_mesh_worker();
 // Cache directory: $CAVSIM_CACHE_DIR, else $XDG_CACHE_HOME/cavsim, else ~/.cache/cavsim.
 std::string cache_dir();
 
-// Hex digest of everything in the request that affects the mesh.
+// Hex digest of everything in the request that affects the mesh, and of the mesher that
+// makes it (the worker program's bytes, or the in-process mesher).
 std::string mesh_cache_key(const MeshRequest& request);
 
 

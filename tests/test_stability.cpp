@@ -32,7 +32,7 @@ Layout stress_block(double e, double nu, double wall_mm, double size_scale = 1) 
 // Moves every interior corner node by `fraction` of its shortest edge in a seeded random
 // direction and puts each mid-edge node back at the middle of its (moved) edge: straight
 // but distorted elements, the surfaces and cavity walls untouched.
-TetMesh distorted(TetMesh mesh, double fraction) {
+TetMesh distorted(TetMesh mesh, double fraction, unsigned seed) {
   const int n = mesh.node_count();
   std::vector<bool> on_surface(n, false);
   std::vector<const SurfacePatch*> patches{&mesh.touch_surface};
@@ -50,7 +50,7 @@ TetMesh distorted(TetMesh mesh, double fraction) {
         const double edge = (mesh.nodes_mm.col(mesh.tets(a, t)) - mesh.nodes_mm.col(mesh.tets(b, t))).norm();
         for (int v : {mesh.tets(a, t), mesh.tets(b, t)}) shortest[v] = std::min(shortest[v], edge);
       }
-  std::mt19937 random(7);
+  std::mt19937 random(seed);
   std::normal_distribution<double> normal;
   std::vector<bool> corner(n, false);
   for (int t = 0; t < mesh.tet_count(); ++t)
@@ -81,8 +81,15 @@ struct Outcome {
 Outcome press(const Layout& layout, Model model, double depth_mm, int max_depth_steps = 60, double distortion = 0) {
   TetMesh mesh = test::mesh_of(layout, {Footprint{{8, 8}, 3, 0}});
   if (distortion > 0) {
-    mesh = distorted(mesh, distortion);
-    REQUIRE(mesh.quality.inverted_elements == 0);
+    // Whether a draw inverts an element depends on the mesh (which moves with the mesher's
+    // build): the first of a fixed sequence of seeds whose distortion inverts none.
+    TetMesh moved;
+    for (unsigned seed = 7; seed < 17; ++seed) {
+      moved = distorted(mesh, distortion, seed);
+      if (moved.quality.inverted_elements == 0) break;
+    }
+    REQUIRE(moved.quality.inverted_elements == 0);
+    mesh = std::move(moved);
   }
   const NonlinearBody body(mesh, layout.material, Volumetric::mean, model);
   NewtonSettings settings;
