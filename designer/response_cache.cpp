@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <fstream>
+#include <optional>
 #include <random>
 #include <sstream>
 
@@ -12,6 +13,17 @@
 #include "sim/touch_compliance.hpp"
 
 namespace cavsim {
+
+namespace {
+// The payload of a cache file that starts with `guard` (its full key text), or nothing when
+// the file is missing or was written for another key.
+std::optional<std::string> cached_payload(const std::string& path, const std::string& guard) {
+  std::ifstream in(path, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), {});
+  if (bytes.compare(0, guard.size(), guard) != 0) return std::nullopt;
+  return bytes.substr(guard.size());
+}
+}  // namespace
 
 CachedResponse response_for(const Layout& layout, int lattice, bool use_cache) {
   require_sharp_flat_indenter(layout);
@@ -25,10 +37,7 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache) {
   CachedResponse out;
   out.path = cache_dir() + "/response-" + hex_digest(key.str()) + ".bin";
   if (use_cache) {
-    std::ifstream in(out.path, std::ios::binary);
-    const std::string bytes((std::istreambuf_iterator<char>(in)), {});
-    const std::string& guard = key.str();
-    if (bytes.compare(0, guard.size(), guard) == 0 && deserialize(bytes.substr(guard.size()), out.table)) {
+    if (const auto payload = cached_payload(out.path, key.str()); payload && deserialize(*payload, out.table)) {
       out.table = scaled_to_modulus(std::move(out.table), layout.material.youngs_modulus_MPa);
       out.from_cache = true;
       out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
@@ -58,9 +67,7 @@ CachedNetwork network_for(const Layout& layout, const CachedResponse& response, 
   CachedNetwork out;
   const std::string& guard = key.str();
   if (use_cache) {
-    std::ifstream in(path, std::ios::binary);
-    const std::string bytes((std::istreambuf_iterator<char>(in)), {});
-    if (bytes.compare(0, guard.size(), guard) == 0 && NeuralNetwork::deserialize(bytes.substr(guard.size()), out.network)) {
+    if (const auto payload = cached_payload(path, guard); payload && NeuralNetwork::deserialize(*payload, out.network)) {
       out.from_cache = true;
       out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
       return out;

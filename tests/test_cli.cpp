@@ -51,6 +51,22 @@ std::string write_layout(const std::string& name, const std::string& text) {
   return path;
 }
 
+// The comma-separated cells of one CSV line.
+std::vector<std::string> csv_cells(const std::string& line) {
+  std::vector<std::string> cells;
+  std::stringstream fields(line);
+  for (std::string cell; std::getline(fields, cell, ',');) cells.push_back(cell);
+  return cells;
+}
+
+// "--volumes a=<dv>" for the single cavity a, written with every digit of dv.
+std::string exact_volume_of_a(double dv_uL) {
+  std::ostringstream text;
+  text.precision(17);
+  text << "--volumes a=" << dv_uL;
+  return text.str();
+}
+
 const std::string kSmallLayout = R"(name = "small"
 [body]
 shape = "box"
@@ -252,9 +268,7 @@ TEST_CASE("cavsim sweep writes points, maps and a report that agree", "[cli]") {
   double force_sum[2] = {0, 0};
   int rows = 0;
   while (std::getline(csv, line)) {
-    std::vector<std::string> cells;
-    std::stringstream fields(line);
-    for (std::string cell; std::getline(fields, cell, ',');) cells.push_back(cell);
+    const std::vector<std::string> cells = csv_cells(line);
     REQUIRE(cells.size() == 12);
     force_sum[std::stoi(cells[2])] += std::stod(cells[9]);
     // A press near the cavity shrinks it (one at a corner may make it bulge).
@@ -303,9 +317,7 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
   while (std::getline(csv, line))
     if (line.rfind("grid,2x1,1,1,20,10,", 0) == 0) found = line;
   REQUIRE(!found.empty());
-  std::vector<std::string> cells;
-  std::stringstream fields(found);
-  for (std::string cell; std::getline(fields, cell, ',');) cells.push_back(cell);
+  const std::vector<std::string> cells = csv_cells(found);
   std::ostringstream args;
   args.precision(17);
   args << "indent " << layout << " --at 20,10 --depth " << depth << " --model corotational --json";
@@ -349,10 +361,7 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   const Run indent = run_cavsim("indent " + layout + " --at 10,10 --force 0.4 --json");
   REQUIRE(indent.status == 0);
   const double dv = nlohmann::json::parse(indent.out)["volume_change_uL"]["a"];
-  std::ostringstream volumes;
-  volumes.precision(17);
-  volumes << "a=" << dv;
-  const Run run = run_cavsim("invert " + layout + " --volumes " + volumes.str() + " --at 10,10 --lattice 11 --json");
+  const Run run = run_cavsim("invert " + layout + " " + exact_volume_of_a(dv) + " --at 10,10 --lattice 11 --json");
   INFO(run.err);
   REQUIRE(run.status == 0);
   const auto j = nlohmann::json::parse(run.out);
@@ -389,12 +398,9 @@ TEST_CASE("cavsim invert --model iterates the force through a finite-strain pres
   const Run indent = run_cavsim("indent " + layout + " --at 10,10 --force 2 --model corotational --json");
   REQUIRE(indent.status == 0);
   const double dv = nlohmann::json::parse(indent.out)["volume_change_uL"]["a"];
-  std::ostringstream volumes;
-  volumes.precision(17);
-  volumes << "a=" << dv;
   const std::string deformed = scratch_dir() + "/inverted.vtu";
   std::filesystem::remove(deformed);
-  const Run run = run_cavsim("invert " + layout + " --volumes " + volumes.str() + " --at 10,10 --lattice 11 --model corotational --deformed " + deformed + " --json");
+  const Run run = run_cavsim("invert " + layout + " " + exact_volume_of_a(dv) + " --at 10,10 --lattice 11 --model corotational --deformed " + deformed + " --json");
   INFO(run.err);
   REQUIRE(run.status == 0);
   const auto j = nlohmann::json::parse(run.out);
