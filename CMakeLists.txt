@@ -19,6 +19,7 @@ find_package(NLopt REQUIRED CONFIG)   # Nelder–Mead for the design refinement
 find_package(Catch2 2 REQUIRED CONFIG)
 find_package(Gmsh REQUIRED)       # cmake/FindGmsh.cmake
 find_package(Cholmod REQUIRED)    # cmake/FindCholmod.cmake
+find_package(CGAL 5 REQUIRED CONFIG)  # self-contact checks of cavity walls (sim/self_contact.cpp only)
 
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 

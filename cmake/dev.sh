@@ -8,7 +8,7 @@ cd "$(dirname "$0")/.."
 
 PACKAGES=(cmake g++ ninja-build pkg-config
   libeigen3-dev libsuitesparse-dev libopenblas0-pthread libgmsh-dev
-  libtomlplusplus-dev libcli11-dev nlohmann-json3-dev libnlopt-dev catch2 calculix-ccx)
+  libcgal-dev libtomlplusplus-dev libcli11-dev nlohmann-json3-dev libnlopt-dev catch2 calculix-ccx)
 
 install_missing() {
   local missing=()

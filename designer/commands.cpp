@@ -277,6 +277,8 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   SweepSettings settings;
   std::tie(settings.map_nx, settings.map_ny) = parse_grid(command.map_grid, "--map-grid");
   settings.map_force_N = command.map_force_N;
+  if (command.jobs < 0) throw InputError("--jobs: must be >= 0 (0: one per core)");
+  settings.jobs = command.jobs;
   validate_sweep(protocol, settings);
   if (command.progress) settings.progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
 
@@ -301,6 +303,7 @@ nlohmann::json run_sweep(const SweepCommand& command) {
     out["maps_model"] = "linear";
     out["level_depths_from"] = "the linear sweep (mean force nominal there)";
     out["newton_iterations"] = data.newton_iterations;
+    out["jobs"] = data.jobs;
   }
   out["indentations"] = data.points.size();
   out["grids"] = nlohmann::json::array();

@@ -74,6 +74,7 @@ struct SweepCommand {
   std::string out_dir;              // required: points.csv, summary.json, *.svg, index.html
   std::string map_grid = "25x25";
   double map_force_N = 3;
+  int jobs = 0;                     // finite-strain models: positions pressed at once (0: one per core)
   bool progress = true;             // progress lines on stderr
 };
 // Runs the sweep and writes its report files into out_dir (each atomically, after every

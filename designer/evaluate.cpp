@@ -36,15 +36,18 @@ struct ModelRun {
   int nodes = 0;
 };
 
-ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, bool with_table, bool use_cache) {
+// The protocol pressed with the linear fast path, then (model not linear) by the
+// finite-strain sweep at the linear level depths, failed presses skipped.
+ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, bool with_table, bool use_cache, Model model = Model::linear,
+                   const SweepSettings& settings = {}) {
   const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, use_cache);
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
-  const SweepSettings settings;
   const TouchCompliance surface = condense_for_sweep(layout, body, settings);
   ModelRun run;
   run.nodes = meshed.mesh.node_count();
   run.sweep = run_linear_sweep(layout, surface, protocol, settings);
   if (with_table) run.table = build_response_table(layout, surface, 49, 49);
+  if (model != Model::linear) run.sweep = run_nonlinear_sweep(layout, model, run.sweep, settings, use_cache);
   return run;
 }
 
@@ -108,8 +111,13 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   const auto start = Clock::now();
   const Layout layout = load_layout_with(command.layout_path, command.mesh);
   if (command.out_dir.empty()) throw InputError("--out: a directory for the evaluation report is required");
-  if (!(command.truth_scale >= 0.3 && command.truth_scale < 1))
-    throw InputError("--truth-scale: must lie in [0.3, 1): the measured model is the finer one, and 0.3 already means ~40x the elements");
+  const Model measured_model = parse_model(command.measured_model);
+  // A finite-strain measured model is the more faithful one on the same mesh already.
+  const double finest = 0.3, coarsest = measured_model == Model::linear ? 1 - 1e-12 : 1;
+  if (!(command.truth_scale >= finest && command.truth_scale <= coarsest))
+    throw InputError(std::string("--truth-scale: must lie in [0.3, 1") + (measured_model == Model::linear ? ")" : "]") +
+                     ": the measured model is the finer one, and 0.3 already means ~40x the elements");
+  if (command.jobs < 0) throw InputError("--jobs: must be >= 0 (0: one per core)");
   if (command.epochs < 1) throw InputError("--epochs: must be >= 1");
   const auto say = [&](const std::string& line) {
     if (command.progress) std::fprintf(stderr, "evaluate: %s\n", line.c_str());
@@ -125,8 +133,12 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
 
   say("inverting model: sweep of the training set and response table");
   const ModelRun inverting = run_model(layout, training, true, command.mesh.use_cache);
-  say("measured model: the protocol on the finer mesh");
-  const ModelRun measured = run_model(fine, protocol, false, command.mesh.use_cache);
+  say("measured model: the protocol on the finer mesh, " + model_name(measured_model));
+  SweepSettings measured_settings;
+  measured_settings.jobs = command.jobs;
+  measured_settings.keep_going = true;
+  if (command.progress) measured_settings.progress = say;
+  const ModelRun measured = run_model(fine, protocol, false, command.mesh.use_cache, measured_model, measured_settings);
 
   const VolumeNoise noise;
   std::mt19937 random(command.seed);
@@ -167,7 +179,12 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   nlohmann::json out;
   out["layout"] = layout.name;
   out["models"] = {{"inverting", {{"model", "linear"}, {"nodes", inverting.nodes}, {"mesh_size_scale", 1.0}, {"contact", "weak flat punch"}, {"response_lattice", 49}}},
-                   {"measured", {{"model", "linear"}, {"nodes", measured.nodes}, {"mesh_size_scale", command.truth_scale}, {"contact", "weak flat punch"}}}};
+                   {"measured", {{"model", model_name(measured_model)},
+                                 {"nodes", measured.nodes},
+                                 {"mesh_size_scale", command.truth_scale},
+                                 {"contact", measured_model == Model::linear ? "weak flat punch"
+                                                                             : "unilateral frictionless contact set, mesh conforming to the punch rim at each position"},
+                                 {"level_depths", measured_model == Model::linear ? "mean force nominal" : "those of the linear model on the same mesh"}}}};
   out["data"] = {{"R-ANN", "trained on the measured training set (noisy), predicts position and force"},
                  {"Opti", "position from R-ANN, force by the inverting model at that position"},
                  {"Transfer", "network trained on the inverting model's training set (noisy) for the position, force by the inverting model"},
@@ -175,6 +192,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
                  {"test", "the measured model's test set (8x8 at 3, 10, 15 N) with sensor noise"}};
   out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}, {"seed", command.seed}};
   out["test_points"] = measured_test.size();
+  out["measured_failed_presses"] = measured.sweep.failures;
   out["model_inconsistent_points"] = inconsistent;
   out["scenarios"] = scenarios;
   out["paper"] = paper_table(layout.name);

@@ -16,6 +16,8 @@ struct EvaluateCommand {
   MeshOverrides mesh;
   std::string out_dir;        // evaluation.json, table.md, index.html, predictions.csv
   double truth_scale = 0.7;   // element sizes of the "measured" model relative to the inverting one
+  std::string measured_model = "linear";  // the measured data's model: linear | corotational | neohookean
+  int jobs = 0;               // finite-strain measured model: worker processes (0: one per core)
   unsigned seed = 1;          // sensor noise and network initialisation
   int epochs = 2000;          // network training
   bool progress = true;

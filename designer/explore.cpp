@@ -16,10 +16,7 @@
 #include <memory>
 #include <optional>
 #include <random>
-#include <thread>
 
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include "designer/commands.hpp"
 #include "designer/exploration_outputs.hpp"
@@ -28,6 +25,7 @@
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "reports/output_files.hpp"
+#include "sim/worker_processes.hpp"
 #include "reports/sweep_report.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/indentation_sweep.hpp"
@@ -279,50 +277,6 @@ Refinement refine(const DesignSpace& space, DesignEvaluator& evaluator, const st
   return context.refinement;
 }
 
-// Forks `count` worker processes, runs body(job, notify_fd) in each (it writes one byte to
-// notify_fd per finished design) and calls on_design() in the parent per byte received,
-// until every worker has exited. A worker that fails or dies is reported on stderr; the
-// caller records its unfinished designs as failed.
-void run_in_worker_processes(int count, const std::function<void(int, int)>& body, const std::function<void()>& on_design) {
-  int notify[2];
-  if (::pipe(notify) != 0) throw NumericalError("explore: cannot create a pipe for the worker processes");
-  std::fflush(nullptr);
-  std::vector<pid_t> workers;
-  for (int job = 0; job < count; ++job) {
-    const pid_t pid = ::fork();
-    if (pid < 0) throw NumericalError("explore: cannot start worker process " + std::to_string(job));
-    if (pid == 0) {
-      ::close(notify[0]);
-      int status = 0;
-      try {
-        body(job, notify[1]);
-      } catch (const std::exception& e) {
-        std::fprintf(stderr, "cavsim explore: worker %d: %s\n", job, e.what());
-        status = 1;
-      }
-      std::fflush(nullptr);
-      ::_exit(status);  // no atexit handlers or static destructors of the parent's state
-    }
-    workers.push_back(pid);
-  }
-  ::close(notify[1]);
-  char ticks[256];
-  for (ssize_t n; (n = ::read(notify[0], ticks, sizeof ticks)) != 0;) {
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) break;
-    for (ssize_t k = 0; k < n; ++k) on_design();
-  }
-  ::close(notify[0]);
-  std::string failures;
-  for (size_t job = 0; job < workers.size(); ++job) {
-    int status = 0;
-    ::waitpid(workers[job], &status, 0);
-    if (WIFSIGNALED(status)) failures += " worker " + std::to_string(job) + " died of signal " + std::to_string(WTERMSIG(status)) + ";";
-    else if (WEXITSTATUS(status) != 0) failures += " worker " + std::to_string(job) + " failed;";
-  }
-  if (!failures.empty()) std::fprintf(stderr, "cavsim explore:%s its unfinished designs are recorded as failed\n", failures.c_str());
-}
-
 }  // namespace
 
 nlohmann::json run_explore(const ExploreCommand& command) {
@@ -391,12 +345,10 @@ nlohmann::json run_explore(const ExploreCommand& command) {
   // Jobs × threads per job stays within the cores; BLAS follows the same budget. Jobs are
   // processes, not threads: OpenBLAS called from two threads at once sums in a different
   // order (measured: 1e-13 relative apart), and a file's bytes must not depend on timing.
-  const int cores = std::max(1u, std::thread::hardware_concurrency());
+  const int cores = available_cores();
   const int jobs = std::max(1, std::min(command.jobs > 0 ? command.jobs : cores, std::max(1, static_cast<int>(group_order.size()))));
   const int threads_per_job = std::max(1, command.jobs > 0 ? cores / command.jobs : 1);
   const auto run_groups = [&](int job, int job_count, const std::function<void()>& on_design) {
-    omp_set_num_threads(threads_per_job);
-    set_blas_threads(threads_per_job);
     DesignEvaluator evaluator(space, protocol, settings, dir);
     for (size_t g = static_cast<size_t>(job); g < group_order.size(); g += static_cast<size_t>(job_count))
       for (const Design& design : groups[group_order[g]]) {
@@ -412,14 +364,17 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     std::fprintf(stderr, "explore: %d/%d designs, %.2f per minute, about %.0f s left\n", done, pending, 60 * rate, (pending - done) / rate);
   };
   if (jobs == 1) {
+    omp_set_num_threads(threads_per_job);
+    set_blas_threads(threads_per_job);
     run_groups(0, 1, progress);
   } else {
-    run_in_worker_processes(jobs, [&](int job, int notify_fd) {
-      run_groups(job, jobs, [&] {
-        const char tick = 1;
-        if (::write(notify_fd, &tick, 1) != 1) return;  // the parent went away: finish anyway
-      });
-    }, progress);
+    const std::string failures = run_in_worker_processes(
+        jobs, threads_per_job, [&](int job, const auto& send) { run_groups(job, jobs, [&] { send(""); }); },
+        [&](const std::string&) {
+          progress();
+          return true;
+        });
+    if (!failures.empty()) std::fprintf(stderr, "cavsim explore: %s; their unfinished designs are recorded as failed\n", failures.c_str());
   }
   // Every pending design has a result file now, unless its worker died.
   for (const auto& [key, list] : groups)

@@ -93,6 +93,7 @@ int main(int argc, char** argv) {
   sweep_cmd->add_option("--out", sweep.out_dir, "output directory")->required();
   sweep_cmd->add_option("--map-grid", sweep.map_grid, "NxM resolution of the sensing maps (default 25x25)");
   sweep_cmd->add_option("--map-force", sweep.map_force_N, "force (N) at which the error bounds are evaluated (default 3)");
+  sweep_cmd->add_option("--jobs", sweep.jobs, "finite-strain models: worker processes pressing positions at once (default: one per core)");
   add_mesh_options(sweep_cmd, sweep.mesh);
 
   cavsim::InvertCommand invert;
@@ -112,6 +113,8 @@ int main(int argc, char** argv) {
   evaluate_cmd->add_option("layout", evaluate.layout_path, "layout TOML file")->required();
   evaluate_cmd->add_option("--out", evaluate.out_dir, "output directory")->required();
   evaluate_cmd->add_option("--truth-scale", evaluate.truth_scale, "element sizes of the measured model relative to the inverting one (default 0.7)");
+  evaluate_cmd->add_option("--measured-model", evaluate.measured_model, "model of the measured data: linear (default), corotational or neohookean");
+  evaluate_cmd->add_option("--jobs", evaluate.jobs, "finite-strain measured model: worker processes pressing positions at once (default: one per core)");
   evaluate_cmd->add_option("--seed", evaluate.seed, "seed of the sensor noise and the networks (default 1)");
   evaluate_cmd->add_option("--epochs", evaluate.epochs, "network training epochs (default 2000)");
   add_mesh_options(evaluate_cmd, evaluate.mesh);

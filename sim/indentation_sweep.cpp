@@ -3,12 +3,15 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstring>
 
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "sim/nonlinear_static.hpp"
 #include "sim/parallel_for.hpp"
+#include "sim/worker_processes.hpp"
 
 namespace cavsim {
 
@@ -163,10 +166,63 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
   return data;
 }
 
+namespace {
+
+// What one position of a finite-strain sweep produced: a point per level (in the order of
+// the position's levels) and the Newton iterations along its path; or, when its press
+// failed, the failure.
+struct PositionResult {
+  int position = 0, newton_iterations = 0, nodes = 0;
+  std::vector<SweepPoint> points;
+  std::string failure;
+};
+
+// Worker messages: plain bytes of ints and doubles (the workers are forks of this program).
+template <class T>
+void put(std::string& out, T value) {
+  out.append(reinterpret_cast<const char*>(&value), sizeof value);
+}
+template <class T>
+T take(const std::string& in, size_t& at) {
+  T value;
+  if (at + sizeof value > in.size()) throw NumericalError("sweep: a worker's message is truncated");
+  std::memcpy(&value, in.data() + at, sizeof value);
+  at += sizeof value;
+  return value;
+}
+
+std::string encode(const PositionResult& r) {
+  std::string out;
+  put(out, r.position), put(out, r.newton_iterations), put(out, r.nodes), put(out, static_cast<int>(r.points.size()));
+  for (const SweepPoint& p : r.points) {
+    put(out, p.grid), put(out, p.level), put(out, p.at_mm[0]), put(out, p.at_mm[1]), put(out, p.normalised[0]), put(out, p.normalised[1]);
+    put(out, p.depth_mm), put(out, p.force_N), put(out, p.contact_area_mm2), put(out, static_cast<int>(p.volume_change_uL.size()));
+    for (double v : p.volume_change_uL) put(out, v);
+  }
+  return out + r.failure;
+}
+
+PositionResult decode(const std::string& in) {
+  PositionResult r;
+  size_t at = 0;
+  r.position = take<int>(in, at), r.newton_iterations = take<int>(in, at), r.nodes = take<int>(in, at);
+  r.points.resize(take<int>(in, at));
+  for (SweepPoint& p : r.points) {
+    p.grid = take<int>(in, at), p.level = take<int>(in, at);
+    p.at_mm[0] = take<double>(in, at), p.at_mm[1] = take<double>(in, at), p.normalised[0] = take<double>(in, at), p.normalised[1] = take<double>(in, at);
+    p.depth_mm = take<double>(in, at), p.force_N = take<double>(in, at), p.contact_area_mm2 = take<double>(in, at);
+    p.volume_change_uL.resize(take<int>(in, at));
+    for (double& v : p.volume_change_uL) v = take<double>(in, at);
+  }
+  r.failure = in.substr(at);
+  return r;
+}
+
+}  // namespace
+
 SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_mesh_cache) {
   require_sharp_flat_indenter(layout);
   const double radius = layout.indenter.diameter_mm / 2;
-  const Sampling& region = layout.sampling;
   const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
   SweepData data;
   data.protocol = linear.protocol;
@@ -175,7 +231,6 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
   data.condensed_dofs = linear.condensed_dofs;
   data.levels = linear.levels;
   for (SweepLevel& level : data.levels) level.mean_force_N = 0, level.min_force_N = 1e300, level.max_force_N = 0, level.points = 0;
-  // One entry per position in the order of the linear sweep's points; each level's depth.
   struct Position {
     int grid;
     Vec2 at_mm, normalised;
@@ -183,20 +238,22 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
   std::vector<Position> positions;
   std::vector<std::vector<int>> levels_of_grid(data.protocol.grids.size());
   for (size_t l = 0; l < data.levels.size(); ++l) levels_of_grid[data.levels[l].grid].push_back(static_cast<int>(l));
+  for (std::vector<int>& order : levels_of_grid)
+    std::sort(order.begin(), order.end(), [&](int a, int b) { return data.levels[a].depth_mm < data.levels[b].depth_mm; });
   for (const SweepPoint& p : linear.points)
     if (p.level == 0) positions.push_back({p.grid, p.at_mm, p.normalised});
-  const auto start = Clock::now();
-  std::vector<std::vector<SweepPoint>> by_level(data.levels.size());
-  for (size_t k = 0; k < positions.size(); ++k) {
+
+  // One position: its own rim-conforming mesh and one press path through its levels.
+  const auto press_position = [&](int k) {
     const Position& position = positions[k];
+    PositionResult result;
+    result.position = k;
     const MeshResult meshed = mesh_layout(MeshRequest{layout, {Footprint{position.at_mm, radius, 0}}}, use_mesh_cache);
+    result.nodes = meshed.mesh.node_count();
     const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
     PressPath path(body, position.at_mm, RigidIndenter::flat(radius));
-    std::vector<int> order = levels_of_grid[position.grid];
-    std::sort(order.begin(), order.end(), [&](int a, int b) { return data.levels[a].depth_mm < data.levels[b].depth_mm; });
-    int position_iterations = 0;
-    for (int l : order) {
-      SweepLevel& level = data.levels[l];
+    for (int l : levels_of_grid[position.grid]) {
+      const SweepLevel& level = data.levels[l];
       IndentResult r;
       try {
         r = path.press_to({IndentControl::Kind::depth, level.depth_mm});
@@ -204,18 +261,71 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
         char where[160];
         std::snprintf(where, sizeof where, "sweep: the %s press at (%.3f, %.3f) mm, level %d of grid %d (%.4g mm): ", model_name(model).c_str(),
                       position.at_mm[0], position.at_mm[1], level.level + 1, level.grid + 1, level.depth_mm);
-        throw NumericalError(where + std::string(e.what()));
+        result.failure = where + std::string(e.what());
+        return result;
       }
-      position_iterations = r.newton_iterations;  // a total along the path
-      by_level[l].push_back({level.grid, level.level, position.at_mm, position.normalised, r.depth_mm, r.force_N, r.contact_area_mm2, r.volume_change_uL});
-      level.mean_force_N += r.force_N;
-      level.min_force_N = std::min(level.min_force_N, r.force_N);
-      level.max_force_N = std::max(level.max_force_N, r.force_N);
-      ++level.points;
+      result.newton_iterations = r.newton_iterations;  // a total along the path
+      result.points.push_back({level.grid, level.level, position.at_mm, position.normalised, r.depth_mm, r.force_N, r.contact_area_mm2, r.volume_change_uL});
     }
-    data.newton_iterations += position_iterations;
-    report(settings, "sweep: " + model_name(model) + " position " + std::to_string(k + 1) + "/" + std::to_string(positions.size()) + " done (" +
-                         std::to_string(meshed.mesh.node_count()) + " nodes, " + std::to_string(since(start)) + " s so far)");
+    return result;
+  };
+
+  const auto start = Clock::now();
+  std::vector<PositionResult> results(positions.size());
+  int done = 0;
+  std::string failure;
+  // Keeps a finished position; false (stop) at the first failure.
+  const auto collect = [&](PositionResult r) {
+    if (!r.failure.empty() && !settings.keep_going) {
+      failure = r.failure;
+      return false;
+    }
+    if (!r.failure.empty()) data.failures.push_back(r.failure);
+    report(settings, "sweep: " + model_name(model) + " position " + std::to_string(++done) + "/" + std::to_string(positions.size()) + " done (" +
+                         std::to_string(r.nodes) + " nodes, " + std::to_string(since(start)) + " s so far)");
+    results[r.position] = std::move(r);
+    return true;
+  };
+  const int cores = available_cores();
+  const int jobs = std::max(1, std::min<int>(settings.jobs > 0 ? settings.jobs : cores, static_cast<int>(positions.size())));
+  data.jobs = jobs;
+  if (jobs <= 1) {
+    for (int k = 0; k < static_cast<int>(positions.size()); ++k)
+      if (!collect(press_position(k))) break;
+  } else {
+    const std::string failed = run_in_worker_processes(
+        jobs, std::max(1, cores / jobs),
+        [&](int job, const auto& send) {
+          for (int k = job; k < static_cast<int>(positions.size()); k += jobs) {
+            PositionResult r;
+            try {
+              r = press_position(k);
+            } catch (const NumericalError& e) {  // the mesher's: carried to the parent as the press's are
+              r.position = k;
+              r.failure = e.what();
+            }
+            send(encode(r));
+            if (!r.failure.empty() && !settings.keep_going) return;
+          }
+        },
+        [&](const std::string& message) { return collect(decode(message)); });
+    if (failure.empty() && !failed.empty()) failure = "sweep: " + failed + " (see the messages above)";
+  }
+  if (!failure.empty()) throw NumericalError(failure);
+  std::sort(data.failures.begin(), data.failures.end());  // arrival order depends on timing
+
+  std::vector<std::vector<SweepPoint>> by_level(data.levels.size());
+  for (const PositionResult& r : results) {
+    data.newton_iterations += r.newton_iterations;
+    const std::vector<int>& order = levels_of_grid[positions[r.position].grid];
+    for (size_t i = 0; i < r.points.size(); ++i) {
+      SweepLevel& level = data.levels[order[i]];
+      level.mean_force_N += r.points[i].force_N;
+      level.min_force_N = std::min(level.min_force_N, r.points[i].force_N);
+      level.max_force_N = std::max(level.max_force_N, r.points[i].force_N);
+      ++level.points;
+      by_level[order[i]].push_back(r.points[i]);
+    }
   }
   for (size_t l = 0; l < data.levels.size(); ++l) {
     SweepLevel& level = data.levels[l];

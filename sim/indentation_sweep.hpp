@@ -39,6 +39,8 @@ struct SweepSettings {
   ContactDetection detection;
   VolumeNoise noise;
   std::function<void(const std::string&)> progress;  // optional: one line per stage
+  int jobs = 0;  // finite-strain sweeps: worker processes pressing positions at once (0: one per core)
+  bool keep_going = false;  // finite-strain sweeps: record a failed press and go on (else it stops the sweep)
 };
 
 // One level of one grid.
@@ -80,6 +82,8 @@ struct SweepData {
   SweepTimings seconds;
   int condensed_dofs = 0;
   int newton_iterations = 0;  // finite-strain sweeps: in all
+  int jobs = 1;               // finite-strain sweeps: worker processes used
+  std::vector<std::string> failures;  // finite-strain sweeps with keep_going: one message per failed press
 };
 
 // Throws InputError naming the option when a protocol or the map settings are unusable.
@@ -107,8 +111,11 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
 // The level depths are those of `linear`, the linear sweep of the same protocol (whose
 // mean force is the nominal one): the points are comparable with it depth for depth, and
 // the finite-strain forces at those depths are what each level reports. The maps are
-// `linear`'s. Positions run one after another, each on every core. Throws NumericalError
-// naming the position and level when a press fails (a limit point, a collapsing cavity).
+// `linear`'s. Positions are spread over settings.jobs worker processes (sim/worker_processes),
+// the cores shared out between them. Throws NumericalError naming the position and level
+// when a press fails (a limit point, a collapsing cavity): the first failure stops the sweep,
+// unless settings.keep_going: the position's higher levels are then skipped and the
+// failure is listed in SweepData::failures.
 SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_mesh_cache);
 
 }  // namespace cavsim

@@ -10,6 +10,7 @@
 #include "layouts/errors.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/friction.hpp"
+#include "sim/self_contact.hpp"
 
 namespace cavsim {
 
@@ -113,6 +114,24 @@ std::vector<int> touch_nodes(const TetMesh& mesh) {
   return nodes;
 }
 
+// Throws NumericalError when a cavity has (nearly) vanished or its deformed wall meets
+// itself: self-contact is not modelled, so such a state is no answer. `what` names the
+// analysis and `where` the load reached.
+void check_cavities(const TetMesh& mesh, const Eigen::VectorXd& u, const std::string& what, const std::string& where) {
+  for (const SurfacePatch& wall : mesh.cavities) {
+    const double reference = cavity_volume_mm3(mesh, wall), deformed = cavity_volume_mm3(mesh, wall, u);
+    if (!(deformed > 0.02 * reference))
+      throw NumericalError(what + ": cavity " + wall.name + " collapses " + where + " (volume " + std::to_string(deformed) + " of " +
+                           std::to_string(reference) + " uL): its walls would touch, and self-contact is not modelled");
+  }
+  if (const WallSelfContact touch = find_wall_self_contact(mesh, u); touch.cavity >= 0) {
+    char text[200];
+    std::snprintf(text, sizeof text, " near (%.2f, %.2f, %.2f) mm", touch.at_mm[0], touch.at_mm[1], touch.at_mm[2]);
+    throw NumericalError(what + ": the walls of cavity " + mesh.cavities[touch.cavity].name + " meet" + text + " " + where +
+                         ": the cavity collapses there, and self-contact is not modelled");
+  }
+}
+
 class PunchSolver {
  public:
   PunchSolver(const NonlinearBody& body, const Vec2& center, const RigidIndenter& indenter, const NewtonSettings& settings)
@@ -152,12 +171,22 @@ class PunchSolver {
   // (mm) or, when force_controlled, the punch force (N), the depth then being an unknown.
   void advance(PunchState& state, bool force_controlled, double goal) {
     double reached = force_controlled ? state.force_N : state.depth_mm, previous_reached = reached;
+    const double span = std::abs(goal - reached);
     double step = goal - reached;
     PunchState previous = state;
+    std::vector<double> reached_at_attempt;
     while (std::abs(goal - reached) > 1e-14 * std::max(1.0, std::abs(goal))) {
       if (++attempts_ > settings_.max_depth_steps)
         throw NumericalError("nonlinear indent: no convergence within " + std::to_string(settings_.max_depth_steps) + " load steps (reached " +
                              std::to_string(reached) + " of " + std::to_string(goal) + (force_controlled ? " N)" : " mm)"));
+      // Steps that alternately fail and creep on by a sliver approach a limit point (or a
+      // state Newton cannot pass) without reaching it: stop once the last kStallWindow
+      // attempts gained under 1 % of the load to go.
+      constexpr int kStallWindow = 12;
+      reached_at_attempt.push_back(reached);
+      if (reached_at_attempt.size() > kStallWindow &&
+          std::abs(reached - reached_at_attempt[reached_at_attempt.size() - 1 - kStallWindow]) < 1e-2 * span)
+        throw NumericalError(limit_point_message(state, force_controlled, goal, "the last 12 load steps gained under 1 % of the load"));
       const double target = std::abs(goal - reached) < std::abs(step) ? goal : reached + step;
       PunchState trial = state;
       // Predictor: extrapolate the last increment.
@@ -174,22 +203,25 @@ class PunchSolver {
         state = trial;
         reached = target;
         ++steps;
+        char where[80];
+        std::snprintf(where, sizeof where, "at depth %.4g mm, force %.4g N", state.depth_mm, state.force_N);
+        check_cavities(mesh_, state.u, "nonlinear indent", where);
         if (used <= 4) step *= 1.5;  // easy step: lengthen
       } else {
         step *= 0.5;
         // Steps that keep failing however short they get: the equilibrium path ends here
         // (a limit point), and force or depth cannot be raised along it.
-        if (std::abs(step) < 1e-4 * std::abs(goal)) throw NumericalError(limit_point_message(state, force_controlled, goal));
+        if (std::abs(step) < 1e-4 * std::abs(goal)) throw NumericalError(limit_point_message(state, force_controlled, goal, "load steps down to 1e-4 of the load failed to converge"));
       }
     }
   }
 
-  std::string limit_point_message(const PunchState& state, bool force_controlled, double goal) const {
+  std::string limit_point_message(const PunchState& state, bool force_controlled, double goal, const char* why) const {
     char text[400];
     std::snprintf(text, sizeof text,
-                  "nonlinear indent: no equilibrium beyond depth %.4g mm, force %.4g N (asked: %.4g %s); load steps down to 1e-4 of the "
-                  "load failed to converge: the body buckles or elements fold at the indenter rim there",
-                  state.depth_mm, state.force_N, goal, force_controlled ? "N" : "mm");
+                  "nonlinear indent: no equilibrium beyond depth %.4g mm, force %.4g N (asked: %.4g %s); %s: the body buckles or elements "
+                  "fold at the indenter rim there",
+                  state.depth_mm, state.force_N, goal, force_controlled ? "N" : "mm", why);
     return text;
   }
 
@@ -529,13 +561,6 @@ class PunchSolver {
   std::unique_ptr<FixedPatternSolver> solver_;
 };
 
-void check_cavities(const TetMesh& mesh, const std::vector<double>& reference, const std::vector<double>& deformed) {
-  for (size_t c = 0; c < reference.size(); ++c)
-    if (!(deformed[c] > 0.02 * reference[c]))
-      throw NumericalError("nonlinear indent: cavity " + mesh.cavities[c].name + " collapses (volume " + std::to_string(deformed[c]) + " of " +
-                           std::to_string(reference[c]) + " uL): its walls would touch, and self-contact is not modelled");
-}
-
 }  // namespace
 
 double RigidIndenter::height_mm(double r) const {
@@ -588,12 +613,7 @@ IndentResult PressPath::press_to(const IndentControl& control) {
   result.depth_mm = state.depth_mm;
   result.force_N = state.force_N;
   result.displacement_mm = state.u;
-  std::vector<double> deformed;
-  for (size_t c = 0; c < mesh.cavities.size(); ++c) {
-    deformed.push_back(cavity_volume_mm3(mesh, mesh.cavities[c], state.u));
-    result.volume_change_uL.push_back(deformed.back() - p.reference_volumes[c]);
-  }
-  check_cavities(mesh, p.reference_volumes, deformed);
+  for (size_t c = 0; c < mesh.cavities.size(); ++c) result.volume_change_uL.push_back(cavity_volume_mm3(mesh, mesh.cavities[c], state.u) - p.reference_volumes[c]);
   result.contact_nodes = static_cast<int>(state.contact.size());
   std::vector<bool> active(mesh.node_count(), false);
   for (int v : state.contact) active[v] = true;
@@ -708,6 +728,9 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       previous_u = u, previous_reached = reached;
       u = trial, reached = target;
       ++result.load_steps;
+      char where[60];
+      std::snprintf(where, sizeof where, "at %.4g kPa", reached * 1e3);
+      check_cavities(mesh, u, "nonlinear pressurize", where);
       if (used <= 4) step *= 1.5;
     } else {
       step *= 0.5;
@@ -721,13 +744,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       }
     }
   }
-  std::vector<double> reference, deformed;
-  for (const SurfacePatch& w : mesh.cavities) {
-    reference.push_back(cavity_volume_mm3(mesh, w));
-    deformed.push_back(cavity_volume_mm3(mesh, w, u));
-    result.volume_change_uL.push_back(deformed.back() - reference.back());
-  }
-  check_cavities(mesh, reference, deformed);
+  for (const SurfacePatch& w : mesh.cavities) result.volume_change_uL.push_back(cavity_volume_mm3(mesh, w, u) - cavity_volume_mm3(mesh, w));
   result.displacement_mm = std::move(u);
   return result;
 }

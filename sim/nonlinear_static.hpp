@@ -53,7 +53,8 @@ struct RigidIndenter {
 // force over μ). Fills
 // newton_iterations, residual, depth_steps, contact_area_mm2. Throws NumericalError
 // when Newton does not converge after the allowed cut-backs, or when a cavity collapses
-// (self-contact is not modelled).
+// after an accepted load step (its volume nearly vanishes or its deformed wall meets
+// itself, sim/self_contact.hpp: self-contact is not modelled).
 IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& center_mm, const RigidIndenter& indenter, const IndentControl& control,
                                     const NewtonSettings& settings = {});
 

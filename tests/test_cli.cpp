@@ -329,6 +329,41 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
   // At the same depth the finite-strain force differs from the linear one, which made the
   // level's mean force nominal.
   CHECK(std::abs(level["mean_force_N"].get<double>() - 1.0) > 1e-4);
+  // The two positions ran in two worker processes; one process pressing both gives the
+  // same points (up to the round-off of one BLAS thread against two, under Newton's tolerance).
+  CHECK(j["jobs"] == 2);
+  const std::string serial_dir = dir + "-serial";
+  std::filesystem::remove_all(serial_dir);
+  const Run serial = run_cavsim("sweep " + layout + " --grid 2x1 --levels 0.5,1 --map-grid 6x5 --model corotational --jobs 1 --out " + serial_dir + " --json");
+  REQUIRE(serial.status == 0);
+  CHECK(nlohmann::json::parse(serial.out)["jobs"] == 1);
+  std::ifstream parallel_csv(dir + "/points.csv"), serial_csv(serial_dir + "/points.csv");
+  std::string parallel_line, serial_line;
+  int rows = 0;
+  while (std::getline(parallel_csv, parallel_line) && std::getline(serial_csv, serial_line)) {
+    const std::vector<std::string> a = csv_cells(parallel_line), b = csv_cells(serial_line);
+    REQUIRE(a.size() == b.size());
+    for (size_t c = 0; c < a.size(); ++c) {
+      if (rows == 0 || c < 3) CHECK(a[c] == b[c]);
+      else CHECK(std::stod(a[c]) == Approx(std::stod(b[c])).epsilon(1e-7).margin(1e-9));
+    }
+    ++rows;
+  }
+  CHECK(rows == 5);  // header and 2 positions x 2 levels
+}
+
+TEST_CASE("a press that collapses a cavity until its walls meet exits 1 naming the cavity and writes nothing", "[cli][slow]") {
+  // The small layout's sphere (radius 1.5 mm, its top 2.5 mm under the surface) flattens
+  // under a 6 mm punch and folds shut before the punch is 2 mm deep.
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const std::string deformed = scratch_dir() + "/collapsed.vtu";
+  std::filesystem::remove(deformed);
+  const Run run = run_cavsim("indent " + layout + " --at 10,10 --depth 2 --model neohookean --deformed " + deformed + " --json");
+  CHECK(run.status == 1);
+  CHECK(run.out.empty());
+  CHECK(run.err.find("the walls of cavity a meet") != std::string::npos);
+  CHECK(run.err.find("self-contact is not modelled") != std::string::npos);
+  CHECK(!std::filesystem::exists(deformed));
 }
 
 TEST_CASE("meshing is reproducible: runs from different environments write identical files", "[cli]") {

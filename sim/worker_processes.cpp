@@ -1,0 +1,96 @@
+#include "sim/worker_processes.hpp"
+
+#include <omp.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <cerrno>
+#include <cstdint>
+#include <cstdio>
+#include <cstring>
+#include <exception>
+#include <thread>
+#include <vector>
+
+#include "layouts/errors.hpp"
+#include "sim/sparse_solver.hpp"
+
+namespace cavsim {
+
+int available_cores() { return std::max(1u, std::thread::hardware_concurrency()); }
+
+std::string run_in_worker_processes(int count, int threads_per_worker,
+                                    const std::function<void(int, const std::function<void(const std::string&)>&)>& body,
+                                    const std::function<bool(const std::string&)>& receive) {
+  int channel[2];
+  if (::pipe(channel) != 0) throw NumericalError("worker processes: cannot create a pipe");
+  std::fflush(nullptr);
+  // libgomp's idle thread pool does not survive fork (a child's first parallel region
+  // would wait for threads that exist only in the parent): release it first.
+  if (omp_pause_resource_all(omp_pause_hard) != 0) throw NumericalError("worker processes: cannot release the OpenMP threads before forking");
+  std::vector<pid_t> workers;
+  for (int job = 0; job < count; ++job) {
+    const pid_t pid = ::fork();
+    if (pid < 0) {
+      for (pid_t w : workers) ::kill(w, SIGKILL), ::waitpid(w, nullptr, 0);
+      ::close(channel[0]);
+      ::close(channel[1]);
+      throw NumericalError("worker processes: cannot start worker " + std::to_string(job));
+    }
+    if (pid == 0) {
+      ::close(channel[0]);
+      omp_set_num_threads(threads_per_worker);
+      set_blas_threads(threads_per_worker);
+      // A length prefix and the bytes in one write: atomic on a pipe up to PIPE_BUF.
+      const auto send = [&](const std::string& message) {
+        const std::uint32_t length = static_cast<std::uint32_t>(std::min(message.size(), kMaxWorkerMessageBytes));
+        std::string record(sizeof length, '\0');
+        std::memcpy(record.data(), &length, sizeof length);
+        record.append(message, 0, length);
+        if (::write(channel[1], record.data(), record.size()) != static_cast<ssize_t>(record.size())) ::_exit(3);  // the parent went away
+      };
+      int status = 0;
+      try {
+        body(job, send);
+      } catch (const std::exception& e) {
+        std::fprintf(stderr, "cavsim: worker %d: %s\n", job, e.what());
+        status = 1;
+      }
+      std::fflush(nullptr);
+      ::_exit(status);  // no atexit handlers or static destructors of the parent's state
+    }
+    workers.push_back(pid);
+  }
+  ::close(channel[1]);
+  std::string pending;
+  char buffer[8192];
+  bool stopped = false;
+  for (ssize_t n; !stopped && (n = ::read(channel[0], buffer, sizeof buffer)) != 0;) {
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) break;
+    pending.append(buffer, static_cast<size_t>(n));
+    std::uint32_t length = 0;
+    while (!stopped && pending.size() >= sizeof length) {
+      std::memcpy(&length, pending.data(), sizeof length);
+      if (pending.size() < sizeof length + length) break;
+      stopped = !receive(pending.substr(sizeof length, length));
+      pending.erase(0, sizeof length + length);
+    }
+  }
+  if (stopped)
+    for (pid_t w : workers) ::kill(w, SIGKILL);
+  ::close(channel[0]);
+  std::string failures;
+  for (size_t job = 0; job < workers.size(); ++job) {
+    int status = 0;
+    ::waitpid(workers[job], &status, 0);
+    if (stopped) continue;
+    if (WIFSIGNALED(status)) failures += " worker " + std::to_string(job) + " died of signal " + std::to_string(WTERMSIG(status)) + ";";
+    else if (WEXITSTATUS(status) != 0) failures += " worker " + std::to_string(job) + " failed;";
+  }
+  return failures.empty() ? "" : "worker processes:" + failures.substr(0, failures.size() - 1);
+}
+
+}  // namespace cavsim

@@ -1,0 +1,29 @@
+#pragma once
+// Work spread over forked worker processes, each sending short messages back to the parent
+// through one pipe. Processes rather than threads: OpenBLAS called from two threads at once
+// sums in a different order, and each worker can set its own OpenMP and BLAS thread counts
+// without touching the parent's.
+#include <functional>
+#include <string>
+
+namespace cavsim {
+
+// The longest message a worker may send: a pipe write of at most PIPE_BUF bytes is atomic,
+// so messages of several workers never interleave.
+constexpr std::size_t kMaxWorkerMessageBytes = 4000;
+
+// Forks `count` workers and runs body(job, send) in each (job = 0 … count-1), with OpenMP
+// and BLAS set to threads_per_worker threads. send(bytes) passes one message (at most
+// kMaxWorkerMessageBytes; longer ones are cut) to the parent, which calls receive(bytes)
+// for every message in arrival order until all workers have exited. receive may return
+// false to stop: the workers are then killed. An exception escaping body ends that worker
+// with status 1 after its message (what()) went to stderr. Returns "" when every worker
+// exited with status 0, else a sentence naming the workers that failed or died.
+std::string run_in_worker_processes(int count, int threads_per_worker,
+                                    const std::function<void(int job, const std::function<void(const std::string&)>& send)>& body,
+                                    const std::function<bool(const std::string&)>& receive);
+
+// Cores of this machine (at least 1).
+int available_cores();
+
+}  // namespace cavsim
