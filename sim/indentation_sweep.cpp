@@ -248,7 +248,13 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     const Position& position = positions[k];
     PositionResult result;
     result.position = k;
-    const MeshResult meshed = mesh_layout(MeshRequest{layout, {Footprint{position.at_mm, radius, 0}}}, use_mesh_cache);
+    MeshResult meshed;
+    try {
+      meshed = mesh_layout(MeshRequest{layout, {Footprint{position.at_mm, radius, 0}}}, use_mesh_cache);
+    } catch (const NumericalError& e) {
+      result.failure = "sweep: meshing position (" + std::to_string(position.at_mm[0]) + ", " + std::to_string(position.at_mm[1]) + ") mm: " + e.what();
+      return result;
+    }
     result.nodes = meshed.mesh.node_count();
     const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
     PressPath path(body, position.at_mm, RigidIndenter::flat(radius));
@@ -297,13 +303,7 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
         jobs, std::max(1, cores / jobs),
         [&](int job, const auto& send) {
           for (int k = job; k < static_cast<int>(positions.size()); k += jobs) {
-            PositionResult r;
-            try {
-              r = press_position(k);
-            } catch (const NumericalError& e) {  // the mesher's: carried to the parent as the press's are
-              r.position = k;
-              r.failure = e.what();
-            }
+            const PositionResult r = press_position(k);
             send(encode(r));
             if (!r.failure.empty() && !settings.keep_going) return;
           }

@@ -3,6 +3,7 @@
 #include <catch2/catch.hpp>
 
 #include "sim/friction.hpp"
+#include "sim/indentation_sweep.hpp"
 #include "sim/inverse.hpp"
 #include "sim/nonlinear_static.hpp"
 #include "test_support.hpp"
@@ -258,4 +259,25 @@ TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bon
   CHECK(frictionless < low);
   CHECK(low < mid);
   CHECK(mid < bonded);
+}
+
+TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and keeps the levels before it", "[sim][nonlinear][slow]") {
+  // The centre of the block pressed at 1 N and 12 N (linear level depths): neo-Hookean folds
+  // the sphere shut before the second depth.
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout);
+  const LinearBody linear_body = make_linear_body(mesh, layout.material, Volumetric::mean);
+  SweepSettings settings;
+  settings.map_nx = settings.map_ny = 3;
+  const SweepProtocol protocol{"centre", {{"grid", 1, 1, {1.0, 12.0}}}};
+  const SweepData linear = run_linear_sweep(layout, condense_for_sweep(layout, linear_body, settings), protocol, settings);
+  REQUIRE(linear.points.size() == 2);
+  settings.keep_going = true;
+  const SweepData pressed = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
+  REQUIRE(pressed.failures.size() == 1);
+  CHECK_THAT(pressed.failures[0], Catch::Contains("level 2 of grid 1") && Catch::Contains("self-contact is not modelled"));
+  REQUIRE(pressed.points.size() == 1);
+  CHECK(pressed.points[0].level == 0);
+  CHECK(pressed.points[0].depth_mm == Approx(linear.levels[0].depth_mm).epsilon(1e-12));
+  CHECK(pressed.levels[1].points == 0);
 }
