@@ -261,19 +261,20 @@ TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bon
   CHECK(mid < bonded);
 }
 
-TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and keeps the levels before it", "[sim][nonlinear][slow]") {
-  // The centre of the block pressed at 1 N and 12 N (linear level depths): neo-Hookean folds
-  // the sphere shut before the second depth.
-  const Layout layout = punch_block();
+TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and keeps the levels before it", "[sim][nonlinear]") {
+  // The centre of a block whose sphere lies 2 mm under the surface, pressed at 1 N and
+  // 10 N (linear level depths): the corotational press folds the sphere shut before the
+  // second depth.
+  const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
   const TetMesh mesh = test::mesh_of(layout);
   const LinearBody linear_body = make_linear_body(mesh, layout.material, Volumetric::mean);
   SweepSettings settings;
   settings.map_nx = settings.map_ny = 3;
-  const SweepProtocol protocol{"centre", {{"grid", 1, 1, {1.0, 12.0}}}};
+  const SweepProtocol protocol{"centre", {{"grid", 1, 1, {1.0, 10.0}}}};
   const SweepData linear = run_linear_sweep(layout, condense_for_sweep(layout, linear_body, settings), protocol, settings);
   REQUIRE(linear.points.size() == 2);
   settings.keep_going = true;
-  const SweepData pressed = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
+  const SweepData pressed = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
   REQUIRE(pressed.failures.size() == 1);
   CHECK_THAT(pressed.failures[0], Catch::Contains("level 2 of grid 1") && Catch::Contains("self-contact is not modelled"));
   REQUIRE(pressed.points.size() == 1);

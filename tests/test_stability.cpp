@@ -13,22 +13,6 @@ using namespace cavsim;
 
 namespace {
 
-// A 16 × 16 × 6 mm block with a spherical cavity (radius 1.5 mm) whose top wall is
-// wall_mm thick, under a 6 mm punch; coarse P2 mesh.
-Layout stress_block(double e, double nu, double wall_mm, double size_scale = 1) {
-  Layout layout = test::block_with_sphere(16, 1.5, e, nu);
-  layout.body.size_mm[2] = 6;
-  layout.cavities[0].from_mm = layout.cavities[0].to_mm = {8, 8, 6 - wall_mm - 1.5};
-  layout.indenter.diameter_mm = 6;
-  layout.min_wall_mm = std::min(layout.min_wall_mm, wall_mm);
-  layout.mesh = default_mesh_settings(layout);
-  layout.mesh.size_mm = 3 * size_scale;
-  layout.mesh.surface_size_mm = 1.5 * size_scale;
-  layout.mesh.cavity_size_mm = 0.6 * size_scale;
-  validate_layout(layout);
-  return layout;
-}
-
 // Moves every interior corner node by `fraction` of its shortest edge in a seeded random
 // direction and puts each mid-edge node back at the middle of its (moved) edge: straight
 // but distorted elements, the surfaces and cavity walls untouched.
@@ -131,7 +115,7 @@ void check_sound(const Outcome& o, const std::string& label) {
 TEST_CASE("stability: Poisson ratio from 0.3 to 0.4999, both models", "[slow][stability]") {
   for (Model model : {Model::neohookean, Model::corotational})
     for (double nu : {0.3, 0.45, 0.49, 0.499, 0.4999}) {
-      const Outcome o = press(stress_block(0.5, nu, 2.0, 1.5), model, 0.6);  // 10 % of the thickness
+      const Outcome o = press(test::shallow_cavity_block(0.5, nu, 2.0, 1.5), model, 0.6);  // 10 % of the thickness
       check_sound(o, model_name(model) + " nu " + std::to_string(nu));
       if (nu <= 0.49) CHECK(o.converged);  // the working range must converge
     }
@@ -139,8 +123,8 @@ TEST_CASE("stability: Poisson ratio from 0.3 to 0.4999, both models", "[slow][st
 
 TEST_CASE("stability: Young's modulus over five decades scales the force exactly", "[slow][stability]") {
   // Depth control: the displacement field does not depend on E, the force is proportional.
-  const Outcome soft = press(stress_block(1e-3, 0.45, 2.0, 1.5), Model::neohookean, 0.6);
-  const Outcome stiff = press(stress_block(1e2, 0.45, 2.0, 1.5), Model::neohookean, 0.6);
+  const Outcome soft = press(test::shallow_cavity_block(1e-3, 0.45, 2.0, 1.5), Model::neohookean, 0.6);
+  const Outcome stiff = press(test::shallow_cavity_block(1e2, 0.45, 2.0, 1.5), Model::neohookean, 0.6);
   REQUIRE(soft.converged);
   REQUIRE(stiff.converged);
   CHECK(stiff.result.force_N / soft.result.force_N == Approx(1e5).epsilon(1e-6));
@@ -149,15 +133,15 @@ TEST_CASE("stability: Young's modulus over five decades scales the force exactly
 
 TEST_CASE("stability: depths to 30 % of the thickness, walls down to 0.5 mm, coarse meshes", "[slow][stability]") {
   for (Model model : {Model::neohookean, Model::corotational})
-    check_sound(press(stress_block(0.5, 0.45, 2.0, 1.5), model, 0.3 * 6, 12), model_name(model) + " depth 30 %");
-  for (double wall : {1.0, 0.5}) check_sound(press(stress_block(0.5, 0.45, wall), Model::neohookean, 0.6, 20), "wall " + std::to_string(wall));
-  check_sound(press(stress_block(0.5, 0.45, 2.0, 2.0), Model::corotational, 0.6, 20), "coarse mesh");
+    check_sound(press(test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5), model, 0.3 * 6, 12), model_name(model) + " depth 30 %");
+  for (double wall : {1.0, 0.5}) check_sound(press(test::shallow_cavity_block(0.5, 0.45, wall), Model::neohookean, 0.6, 20), "wall " + std::to_string(wall));
+  check_sound(press(test::shallow_cavity_block(0.5, 0.45, 2.0, 2.0), Model::corotational, 0.6, 20), "coarse mesh");
 }
 
 TEST_CASE("stability: distorted meshes give the answer of the regular one within the discretisation error", "[slow][stability]") {
   // Interior nodes moved by 20 % of their shortest edge. The continuum answer is the same;
   // the two discretisations differ by their errors (measured: 0.1 to 0.15 %), well under 1 %.
-  const Layout layout = stress_block(0.5, 0.45, 2.0);
+  const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0);
   for (Model model : {Model::linear, Model::corotational, Model::neohookean}) {
     const Outcome regular = press(layout, model, 0.6, 20), moved = press(layout, model, 0.6, 20, 0.2);
     check_sound(regular, model_name(model) + " regular mesh");

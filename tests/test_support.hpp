@@ -29,6 +29,22 @@ inline Layout block_with_sphere(double l_mm, double a_mm, double e_MPa, double n
   return layout;
 }
 
+// A 16 × 16 × 6 mm block (E MPa, ν) whose 1.5 mm sphere lies wall_mm under the touch
+// surface, a 6 mm punch, element sizes 3, 1.5 and 0.6 mm times size_scale.
+inline Layout shallow_cavity_block(double e, double nu, double wall_mm, double size_scale = 1) {
+  Layout layout = test::block_with_sphere(16, 1.5, e, nu);
+  layout.body.size_mm[2] = 6;
+  layout.cavities[0].from_mm = layout.cavities[0].to_mm = {8, 8, 6 - wall_mm - 1.5};
+  layout.indenter.diameter_mm = 6;
+  layout.min_wall_mm = std::min(layout.min_wall_mm, wall_mm);
+  layout.mesh = default_mesh_settings(layout);
+  layout.mesh.size_mm = 3 * size_scale;
+  layout.mesh.surface_size_mm = 1.5 * size_scale;
+  layout.mesh.cavity_size_mm = 0.6 * size_scale;
+  validate_layout(layout);
+  return layout;
+}
+
 inline TetMesh mesh_of(const Layout& layout, std::vector<Footprint> footprints = {}) {
   return mesh_layout(MeshRequest{layout, std::move(footprints)}).mesh;
 }
