@@ -17,7 +17,6 @@
 #include <optional>
 #include <random>
 
-
 #include "designer/commands.hpp"
 #include "designer/exploration_outputs.hpp"
 #include "layouts/design_space.hpp"
@@ -25,13 +24,13 @@
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "reports/output_files.hpp"
-#include "sim/worker_processes.hpp"
 #include "reports/sweep_report.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/indentation_sweep.hpp"
 #include "sim/inverse.hpp"
 #include "sim/response_table.hpp"
 #include "sim/sparse_solver.hpp"
+#include "sim/worker_processes.hpp"
 
 namespace cavsim {
 
