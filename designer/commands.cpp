@@ -221,6 +221,7 @@ nlohmann::json run_pressurize(const PressurizeCommand& command) {
   out["pressure_kPa"] = command.pressure_kPa;
   out["volume_change_uL"] = per_cavity(layout, result.volume_change_uL);
   out["newton_iterations"] = result.newton_iterations;
+  out["factorizations"] = result.factorizations;
   out["load_steps"] = result.load_steps;
   out["residual"] = result.residual_N;
   if (!command.deformed_path.empty()) out["deformed"] = command.deformed_path;
@@ -252,6 +253,7 @@ nlohmann::json run_indent(const IndentCommand& command) {
   out["volume_change_uL"] = per_cavity(layout, result.volume_change_uL);
   out["contact_area_mm2"] = result.contact_area_mm2;
   out["newton_iterations"] = result.newton_iterations;
+  out["factorizations"] = result.factorizations;
   out["depth_steps"] = result.depth_steps;
   out["residual"] = result.residual_N;
   if (!command.deformed_path.empty()) out["deformed"] = command.deformed_path;

@@ -135,7 +135,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
 
   say("inverting model: sweep of the training set and response table");
   const ModelRun inverting = run_model(layout, training, true, command.mesh.use_cache);
-  say("measured model: the protocol on the finer mesh, " + model_name(measured_model));
+  say("measured model: the protocol on " + std::string(command.truth_scale < 1 ? "the finer mesh, " : "meshes of the same sizes, ") + model_name(measured_model));
   SweepSettings measured_settings;
   measured_settings.jobs = command.jobs;
   measured_settings.keep_going = true;

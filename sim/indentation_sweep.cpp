@@ -288,7 +288,7 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     }
     if (!r.failure.empty()) data.failures.push_back(r.failure);
     report(settings, "sweep: " + model_name(model) + " position " + std::to_string(++done) + "/" + std::to_string(positions.size()) + " done (" +
-                         std::to_string(r.nodes) + " nodes, " + std::to_string(since(start)) + " s so far)");
+                         std::to_string(r.nodes) + " nodes, " + std::to_string(since(start)) + " s so far)" + (r.failure.empty() ? "" : "; left out: " + r.failure));
     results[r.position] = std::move(r);
     return true;
   };

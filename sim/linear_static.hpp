@@ -71,6 +71,7 @@ struct PressurizeResult {
   std::vector<double> volume_change_uL;  // per cavity
   Eigen::VectorXd displacement_mm;       // 3n
   int newton_iterations = 0;             // nonlinear models; 0 for the linear one
+  int factorizations = 0;                // nonlinear models: numeric factorisations of tangents
   int load_steps = 0;                    // nonlinear models: accepted pressure increments
   double residual_N = 0;                 // norm of the out-of-balance force on free DOFs
 };
@@ -91,6 +92,7 @@ struct IndentResult {
   int contact_nodes = 0;
   Eigen::VectorXd displacement_mm;       // 3n
   int newton_iterations = 0;             // nonlinear models; 0 for the linear one
+  int factorizations = 0;                // nonlinear models: numeric factorisations of tangents
   int depth_steps = 0;                   // nonlinear models: accepted depth increments
   double residual_N = 0;                 // norm of the out-of-balance force on free DOFs
 };

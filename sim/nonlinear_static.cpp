@@ -18,7 +18,10 @@ namespace {
 
 // Solves tangent systems whose constrained DOF set changes between calls, on one sparsity
 // pattern: constrained rows and columns are replaced by the identity (their entries kept
-// as explicit zeros), so the symbolic factorisation is computed once.
+// as explicit zeros), so the symbolic factorisation is computed once. A factorisation
+// also serves later tangents of the same constraint set as the preconditioner of
+// conjugate gradients: within a load step the tangent changes little, and a few
+// triangular solves cost far less than a new numeric factorisation.
 class FixedPatternSolver {
  public:
   explicit FixedPatternSolver(const SparseMatrix& pattern) {
@@ -34,10 +37,15 @@ class FixedPatternSolver {
     solver_.analyze_pattern(lower_, group);
   }
 
+  int factorizations = 0;  // numeric factorisations so far
+
   // Factorises K + shift·diag|K| with the rows and columns of constrained DOFs replaced by
-  // the identity. A positive shift regularises an indefinite tangent. Keeps a reference to k.
-  void factorize(const SparseMatrix& k, const std::vector<bool>& constrained, double shift = 0) {
+  // the identity. A positive shift regularises an indefinite tangent; `exact` says that the
+  // factorised matrix is the tangent itself (no shift, no projection), so that it may
+  // precondition later tangents. Keeps a reference to k.
+  void factorize(const SparseMatrix& k, const std::vector<bool>& constrained, double shift, bool exact) {
     const int n = static_cast<int>(k.rows());
+    preconditioner_ready_ = false;
     for (int col = 0; col < n; ++col) {
       double* value = lower_.valuePtr() + lower_.outerIndexPtr()[col];
       SparseMatrix::InnerIterator it(k, col);
@@ -47,40 +55,108 @@ class FixedPatternSolver {
         *value = constrained[row] || constrained[col] ? (row == col ? 1.0 : 0.0) : it.value() * (row == col ? 1 + shift : 1.0);
       }
     }
+    ++factorizations;
     solver_.factorize(lower_);
     k_ = &k;
     constrained_ = constrained;
+    preconditioner_ready_ = exact && shift == 0;
   }
 
   // Solves the factorised system for each column of rhs (n × m), the constrained DOFs fixed to
   // the matching column of prescribed.
-  Eigen::MatrixXd solve(Eigen::MatrixXd rhs, const Eigen::MatrixXd& prescribed) const {
-    const int n = static_cast<int>(k_->rows());
+  Eigen::MatrixXd solve(const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed) const { return solver_.solve(constrained_rhs(*k_, rhs, prescribed)); }
+
+  // Solves the system of tangent k (same constraint set as the factorisation) by conjugate
+  // gradients preconditioned with the last exact factorisation, to a residual of 1e-4 of
+  // the right-hand side per column: an inexact Newton step, which still cuts the
+  // residual by about that factor per iteration (measured: the same iteration counts as
+  // exact steps), while the convergence test stays on the nonlinear residual. False, solution untouched, when there is no such
+  // factorisation, the curvature along a search direction is not positive (k is not
+  // positive definite), or kMaxIterations do not suffice; the factor is then stale, and
+  // the caller factorises k instead. A solve that needed over kRefreshAfter iterations
+  // succeeds but retires the factor too: the next tangent is factorised afresh.
+  bool solve_preconditioned(const SparseMatrix& k, const std::vector<bool>& constrained, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed,
+                            Eigen::MatrixXd& solution) {
+    constexpr int kMaxIterations = 15, kRefreshAfter = 8;
+    if (!preconditioner_ready_ || constrained != constrained_) return false;
+    const auto give_up = [&] {
+      preconditioner_ready_ = false;
+      return false;
+    };
+    const Eigen::MatrixXd b = constrained_rhs(k, rhs, prescribed);
+    const auto apply = [&](const Eigen::MatrixXd& y) {
+      Eigen::MatrixXd free_y = y;
+      for (size_t dof = 0; dof < constrained.size(); ++dof)
+        if (constrained[dof]) free_y.row(dof).setZero();
+      Eigen::MatrixXd out = k * free_y;
+      for (size_t dof = 0; dof < constrained.size(); ++dof)
+        if (constrained[dof]) out.row(dof) = y.row(dof);
+      return out;
+    };
+    const Eigen::ArrayXd goal = 1e-4 * b.colwise().norm().array();
+    Eigen::MatrixXd x = solver_.solve(b), r = b - apply(x);
+    Eigen::MatrixXd z = solver_.solve(r), p = z;
+    Eigen::ArrayXd rz = (r.array() * z.array()).colwise().sum();
+    for (int it = 0; it < kMaxIterations; ++it) {
+      if ((r.colwise().norm().array() <= goal).all()) {
+        solution = std::move(x);
+        preconditioner_ready_ = it <= kRefreshAfter;
+        return true;
+      }
+      const Eigen::MatrixXd q = apply(p);
+      const Eigen::ArrayXd curvature = (p.array() * q.array()).colwise().sum();
+      for (Eigen::Index j = 0; j < x.cols(); ++j) {
+        if (r.col(j).norm() <= goal[j]) continue;  // this column is done: leave it
+        if (!(curvature[j] > 0)) return give_up();
+        const double alpha = rz[j] / curvature[j];
+        x.col(j) += alpha * p.col(j);
+        r.col(j) -= alpha * q.col(j);
+      }
+      z = solver_.solve(r);
+      const Eigen::ArrayXd rz_next = (r.array() * z.array()).colwise().sum();
+      for (Eigen::Index j = 0; j < x.cols(); ++j) p.col(j) = z.col(j) + (rz[j] > 0 ? rz_next[j] / rz[j] : 0.0) * p.col(j);
+      rz = rz_next;
+    }
+    return give_up();
+  }
+
+  // Makes the next solve factorise: the first iteration of a load step moves the
+  // constraints and the predicted state far from where the factor was made, and
+  // conjugate gradients would take nearly a factorisation's time to get there.
+  void retire_preconditioner() { preconditioner_ready_ = false; }
+
+ private:
+  // The right-hand side of the identity-replaced system: the prescribed values moved over
+  // to the free rows (rhs − K_fc p_c) and set on the constrained ones.
+  Eigen::MatrixXd constrained_rhs(const SparseMatrix& k, Eigen::MatrixXd rhs, const Eigen::MatrixXd& prescribed) const {
+    const int n = static_cast<int>(k.rows());
     for (int col = 0; col < n; ++col) {
       if (!constrained_[col]) continue;
-      for (SparseMatrix::InnerIterator it(*k_, col); it; ++it)
+      for (SparseMatrix::InnerIterator it(k, col); it; ++it)
         if (!constrained_[it.row()]) rhs.row(it.row()) -= it.value() * prescribed.row(col);
     }
     for (int dof = 0; dof < n; ++dof)
       if (constrained_[dof]) rhs.row(dof) = prescribed.row(dof);
-    return solver_.solve(rhs);
+    return rhs;
   }
 
- private:
   std::vector<int> inner_;
   SparseMatrix lower_;
   SparseSpdSolver solver_;
   const SparseMatrix* k_ = nullptr;
   std::vector<bool> constrained_;
+  bool preconditioner_ready_ = false;  // the factor is of an exact tangent with constrained_
 };
 
-// Solves the tangent system for the columns of rhs. When `tangent` is not positive
+// Solves the tangent system for the columns of rhs. With reuse, conjugate gradients
+// preconditioned by the last factorisation come first. When `tangent` is not positive
 // definite, small diagonal shifts are tried first (the direction stays close to Newton's),
 // then the positive semi-definite approximation that `project` writes into `tangent` (a
 // descent direction for the potential however indefinite the exact tangent), plain and
 // shifted. False when nothing factorises.
 bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const std::function<void(SparseMatrix&)>& project, const Eigen::MatrixXd& rhs,
-                       const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained, Eigen::MatrixXd& solution) {
+                       const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained, bool reuse, Eigen::MatrixXd& solution) {
+  if (reuse && solver.solve_preconditioned(tangent, constrained, rhs, prescribed, solution)) return true;
   const std::pair<bool, double> attempts[] = {{false, 0.0}, {false, 1e-6}, {false, 1e-4}, {false, 1e-2}, {true, 0.0}, {true, 1e-6}, {true, 1e-2}};
   bool projected = false;
   for (const auto& [use_projection, shift] : attempts) {
@@ -89,7 +165,7 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
         project(tangent);
         projected = true;
       }
-      solver.factorize(tangent, constrained, shift);
+      solver.factorize(tangent, constrained, shift, !projected);
       solution = solver.solve(rhs, prescribed);
       return true;
     } catch (const NumericalError&) {
@@ -166,6 +242,7 @@ class PunchSolver {
 
   int iterations = 0, steps = 0;
   double residual = 0;
+  int factorizations() const { return solver_->factorizations; }
 
   // Moves the load from its current value to `goal` in adaptive increments: the depth
   // (mm) or, when force_controlled, the punch force (N), the depth then being an unknown.
@@ -438,6 +515,7 @@ class PunchSolver {
       return false;
     }
     add_friction(state, state.u, &energy, force_, &tangent_);
+    solver_->retire_preconditioner();
     for (int it = 0; it < settings_.max_iterations; ++it) {
       ++iterations;
       ++used;
@@ -521,7 +599,7 @@ class PunchSolver {
       body_.evaluate(state.u, unused, &k, nullptr, true);
       add_friction(state, state.u, nullptr, unused, &k);
     };
-    return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, solution);
+    return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution);
   }
 
   double free_norm(const Eigen::VectorXd& r, const std::vector<bool>& constrained) const {
@@ -625,6 +703,7 @@ IndentResult PressPath::press_to(const IndentControl& control) {
     result.contact_area_mm2 += 0.5 * std::abs((x[1] - x[0]).cross(x[2] - x[0]).z());
   }
   result.newton_iterations = p.solver.iterations;
+  result.factorizations = p.solver.factorizations();
   result.depth_steps = p.solver.steps;
   result.residual_N = p.solver.residual;
   return result;
@@ -670,6 +749,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
     }
     Eigen::VectorXd load = p * cavity_volume_gradient(mesh, wall, u);
     double volume = cavity_volume_mm3(mesh, wall, u), first_residual = 0;
+    solver.retire_preconditioner();
     const double scale = std::max(free_norm(load), 1e-300);
     for (int it = 0; it < settings.max_iterations; ++it) {
       ++result.newton_iterations;
@@ -683,7 +763,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
         body.evaluate(u, unused, &target, nullptr, true);
       };
       Eigen::MatrixXd solution;
-      if (!solve_regularised(solver, k, project, -residual, Eigen::MatrixXd::Zero(n, 1), fixed, solution)) return false;
+      if (!solve_regularised(solver, k, project, -residual, Eigen::MatrixXd::Zero(n, 1), fixed, settings.reuse_factorization, solution)) return false;
       const Eigen::VectorXd du = solution.col(0);
       const double before = residual.norm(), potential_before = energy - p * volume, slope = residual.dot(du);
       // Backtracking as for the punch: Armijo on the potential, or a lower residual.
@@ -746,6 +826,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
   }
   for (const SurfacePatch& w : mesh.cavities) result.volume_change_uL.push_back(cavity_volume_mm3(mesh, w, u) - cavity_volume_mm3(mesh, w));
   result.displacement_mm = std::move(u);
+  result.factorizations = solver.factorizations;
   return result;
 }
 

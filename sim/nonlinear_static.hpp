@@ -17,6 +17,11 @@ struct NewtonSettings {
   int max_iterations = 25;    // per depth step
   int max_depth_steps = 200;  // in all, including cut-backs
   int max_contact_updates = 30;
+  // Solve the tangent systems after a load step's first by conjugate gradients
+  // preconditioned with the last numeric factorisation (same constraint set), to 1e-4 of
+  // the right-hand side, before factorising: inexact Newton steps, the same converged
+  // state within the tolerances above, fewer factorisations. false: factorise every tangent.
+  bool reuse_factorization = true;
 };
 
 // A rigid axisymmetric indenter: its lower surface lies height_mm(r) above its lowest point

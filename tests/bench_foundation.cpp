@@ -1,5 +1,5 @@
 // Benchmarks of the foundation (not a test): prints Markdown tables for the README.
-//   build/cavsim_bench [pad|sphere|indent|conditioning|traces|sweep [naive points]|reuse|nonlinear [size scale [model [force N]]]|all]
+//   build/cavsim_bench [pad|sphere|indent|conditioning|traces|sweep [naive points]|reuse|nonlinear [size scale [model [force N [compare]]]]|all]
 // Times are wall-clock seconds on this machine; errors are against closed forms or the
 // finest mesh of the series.
 #include <chrono>
@@ -118,8 +118,9 @@ void indent_end_to_end() {
 }
 
 // The pad pressed over its left cavity at the paper's force levels with each model: the
-// volume-per-force ratio (Table I trend), depth, Newton iterations and time.
-void nonlinear_levels(double size_scale, const std::string& only_model, double only_force_N) {
+// volume-per-force ratio (Table I trend), depth, Newton iterations, factorisations and
+// time. compare_reuse: each finite-strain press again with a factorisation per tangent.
+void nonlinear_levels(double size_scale, const std::string& only_model, double only_force_N, bool compare_reuse) {
   Layout layout = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
   layout.mesh.size_mm *= size_scale;
   layout.mesh.cavity_size_mm *= size_scale;
@@ -129,26 +130,32 @@ void nonlinear_levels(double size_scale, const std::string& only_model, double o
   const MeshResult meshed = mesh_layout(MeshRequest{layout, {Footprint{at, radius, 0}}});
   std::printf("\n### Pad, force-controlled press over the left cavity at (8, 26.5), mesh size scale %.2f (%d nodes)\n\n", size_scale,
               meshed.mesh.node_count());
-  std::printf("| model | force N | depth mm | dV left uL | dV/F uL/N | contact mm2 | Newton its | depth steps | s |\n|---|---|---|---|---|---|---|---|---|\n");
+  std::printf("| model | force N | depth mm | dV left uL | dV/F uL/N | contact mm2 | Newton its | factorisations | depth steps | s |\n"
+              "|---|---|---|---|---|---|---|---|---|---|\n");
   const LinearBody linear = make_linear_body(meshed.mesh, layout.material, Volumetric::mean);
   for (Model model : {Model::linear, Model::corotational, Model::neohookean}) {
     if (!only_model.empty() && model_name(model) != only_model) continue;
-    for (double force : {3.3, 6.19, 9.42, 15.0}) {
-      if (only_force_N > 0 && force != only_force_N) continue;
-      const auto t = Clock::now();
-      const IndentControl control{IndentControl::Kind::force, force};
-      IndentResult r;
-      try {
-        r = model == Model::linear ? indent_flat_punch(linear, at, radius, control)
-                                   : indent_flat_punch_nonlinear(NonlinearBody(meshed.mesh, layout.material, Volumetric::mean, model), at, radius, control);
-      } catch (const NumericalError& e) {
-        std::printf("| %s | %.2f | failed: %s |\n", model_name(model).c_str(), force, e.what());
-        continue;
+    for (double force : {3.3, 6.19, 9.42, 15.0})
+      for (bool reuse : {true, false}) {
+        if ((only_force_N > 0 && force != only_force_N) || (!reuse && (!compare_reuse || model == Model::linear))) continue;
+        const auto t = Clock::now();
+        const IndentControl control{IndentControl::Kind::force, force};
+        NewtonSettings settings;
+        settings.reuse_factorization = reuse;
+        const std::string label = model_name(model) + (reuse ? "" : " (factorisation per tangent)");
+        IndentResult r;
+        try {
+          r = model == Model::linear
+                  ? indent_flat_punch(linear, at, radius, control)
+                  : indent_flat_punch_nonlinear(NonlinearBody(meshed.mesh, layout.material, Volumetric::mean, model), at, radius, control, settings);
+        } catch (const NumericalError& e) {
+          std::printf("| %s | %.2f | failed after %.1f s: %s |\n", label.c_str(), force, since(t), e.what());
+          continue;
+        }
+        std::printf("| %s | %.2f | %.3f | %.2f | %.2f | %.1f | %d | %d | %d | %.1f |\n", label.c_str(), r.force_N, r.depth_mm, r.volume_change_uL[0],
+                    -r.volume_change_uL[0] / r.force_N, r.contact_area_mm2, r.newton_iterations, r.factorizations, r.depth_steps, since(t));
+        std::fflush(stdout);
       }
-      std::printf("| %s | %.2f | %.3f | %.2f | %.2f | %.1f | %d | %d | %.1f |\n", model_name(model).c_str(), r.force_N, r.depth_mm, r.volume_change_uL[0],
-                  -r.volume_change_uL[0] / r.force_N, r.contact_area_mm2, r.newton_iterations, r.depth_steps, since(t));
-      std::fflush(stdout);
-    }
   }
 }
 
@@ -318,6 +325,7 @@ int main(int argc, char** argv) {
   if (which == "conditioning" || which == "all") conditioning_series();
   if (which == "traces" || which == "all") trace_benchmark();
   if (which == "sweep" || which == "all") sweep_benchmark(argc > 2 ? std::atoi(argv[2]) : 20);
-  if (which == "nonlinear" || which == "all") nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0, argc > 3 ? argv[3] : "", argc > 4 ? std::atof(argv[4]) : 0.0);
+  if (which == "nonlinear" || which == "all")
+    nonlinear_levels(argc > 2 ? std::atof(argv[2]) : 1.0, argc > 3 ? argv[3] : "", argc > 4 ? std::atof(argv[4]) : 0.0, argc > 5 && std::string(argv[5]) == "compare");
   return 0;
 }

@@ -76,6 +76,31 @@ TEST_CASE("force control recovers the depth of a press at 11 % of the thickness,
   for (Model model : {Model::corotational, Model::neohookean}) check_force_control_round_trip(NonlinearBody(mesh, layout.material, Volumetric::mean, model), 0.9);
 }
 
+TEST_CASE("preconditioning with the last factorisation gives the press of a factorisation per tangent, with fewer factorisations", "[sim][nonlinear]") {
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  // Both converge to a residual of 1e-10 of the reaction, so that they agree to about the
+  // conditioning times that, whatever their paths.
+  NewtonSettings reused;
+  reused.residual_tolerance = 1e-10;
+  NewtonSettings every_tangent = reused;
+  every_tangent.reuse_factorization = false;
+  for (Model model : {Model::corotational, Model::neohookean})
+    for (IndentControl control : {IndentControl{IndentControl::Kind::depth, 0.9}, IndentControl{IndentControl::Kind::force, 2.0}}) {
+      const NonlinearBody body(mesh, layout.material, Volumetric::mean, model);
+      const IndentResult slow = indent_flat_punch_nonlinear(body, {10, 10}, 3, control, every_tangent);
+      const IndentResult fast = indent_flat_punch_nonlinear(body, {10, 10}, 3, control, reused);
+      INFO(model_name(model) << (control.kind == IndentControl::Kind::depth ? ", depth" : ", force") << ": factorisations " << fast.factorizations << " (reused) vs "
+                             << slow.factorizations << ", Newton iterations " << fast.newton_iterations << " vs " << slow.newton_iterations);
+      CHECK(slow.factorizations >= slow.newton_iterations);
+      CHECK(fast.factorizations < slow.factorizations);
+      CHECK(fast.force_N == Approx(slow.force_N).epsilon(1e-8));
+      CHECK(fast.depth_mm == Approx(slow.depth_mm).epsilon(1e-8));
+      CHECK(fast.volume_change_uL[0] == Approx(slow.volume_change_uL[0]).epsilon(1e-7));
+      CHECK((fast.displacement_mm - slow.displacement_mm).cwiseAbs().maxCoeff() <= 1e-8 * slow.displacement_mm.cwiseAbs().maxCoeff());
+    }
+}
+
 TEST_CASE("a press beyond the limit point of the corotational path fails, naming where the path ends", "[sim][nonlinear][slow]") {
   // Under the sharp rim the elements fold near 17 % of the thickness on this mesh.
   const Layout layout = punch_block();
@@ -213,7 +238,7 @@ TEST_CASE("a bonded flat punch is stiffer than a frictionless one by Mossakovski
 
 TEST_CASE("the smoothed friction potential: gradient and Hessian match central differences, Coulomb's force beyond the stick", "[sim][friction][derivative]") {
   const double scale = 0.7, eps = 1e-3, h = 1e-8;
-  for (const Eigen::Vector2d slip : {Eigen::Vector2d(3e-4, -2e-4), Eigen::Vector2d(-8e-4, 5e-4), Eigen::Vector2d(4e-3, 1e-3), Eigen::Vector2d(0, 0)}) {
+  for (const Eigen::Vector2d& slip : {Eigen::Vector2d(3e-4, -2e-4), Eigen::Vector2d(-8e-4, 5e-4), Eigen::Vector2d(4e-3, 1e-3), Eigen::Vector2d(0, 0)}) {
     const SmoothedFriction f = smoothed_friction(slip, scale, eps);
     for (int k = 0; k < 2; ++k) {
       const Eigen::Vector2d step = h * Eigen::Vector2d::Unit(k);

@@ -59,3 +59,23 @@ TEST_CASE("a spherical cavity inflated to half the shear modulus follows the inc
   CHECK(expected > 1.4 * 0.75 * p / mu);
   CHECK(relative == Approx(expected).epsilon(0.02));
 }
+
+TEST_CASE("preconditioning with the last factorisation inflates a cavity as a factorisation per tangent does", "[sim][nonlinear]") {
+  const Layout layout = test::block_with_sphere(10, 1.5, 1.0, 0.45);
+  const TetMesh mesh = test::mesh_of(layout);
+  // Both converge to a residual of 1e-10 of the reaction, so that they agree to about the
+  // conditioning times that, whatever their paths.
+  NewtonSettings reused;
+  reused.residual_tolerance = 1e-10;
+  NewtonSettings every_tangent = reused;
+  every_tangent.reuse_factorization = false;
+  for (Model model : {Model::neohookean, Model::corotational}) {
+    const NonlinearBody body(mesh, layout.material, Volumetric::mean, model);
+    const double p_MPa = 0.1;  // ΔV/V ≈ 25 %
+    const PressurizeResult slow = pressurize_nonlinear(body, 0, p_MPa, every_tangent), fast = pressurize_nonlinear(body, 0, p_MPa, reused);
+    INFO(model_name(model) << ": factorisations " << fast.factorizations << " (reused) vs " << slow.factorizations);
+    CHECK(fast.factorizations < slow.factorizations);
+    CHECK(fast.volume_change_uL[0] == Approx(slow.volume_change_uL[0]).epsilon(1e-8));
+    CHECK((fast.displacement_mm - slow.displacement_mm).cwiseAbs().maxCoeff() <= 1e-8 * slow.displacement_mm.cwiseAbs().maxCoeff());
+  }
+}
