@@ -299,14 +299,12 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     for (int k = 0; k < static_cast<int>(positions.size()); ++k)
       if (!collect(press_position(k))) break;
   } else {
-    const std::string failed = run_in_worker_processes(
-        jobs, std::max(1, cores / jobs),
-        [&](int job, const auto& send) {
-          for (int k = job; k < static_cast<int>(positions.size()); k += jobs) {
-            const PositionResult r = press_position(k);
-            send(encode(r));
-            if (!r.failure.empty() && !settings.keep_going) return;
-          }
+    const std::string failed = run_items_in_worker_processes(
+        static_cast<int>(positions.size()), jobs, std::max(1, cores / jobs),
+        [&](int k, const auto& send) {
+          const PositionResult r = press_position(k);
+          send(encode(r));
+          return r.failure.empty() || settings.keep_going;
         },
         [&](const std::string& message) { return collect(decode(message)); });
     if (failure.empty() && !failed.empty()) failure = "sweep: " + failed + " (see the messages above)";

@@ -358,6 +358,8 @@ class PunchSolver {
     step_start_ = &state.u;  // no slip yet: friction holds the contact nodes (stiff stick)
     friction_slip_mm_ = 0.016 * std::max(1e-3 * state.depth_mm, 1e-6 * size_mm_);
     add_friction(state, state.u, nullptr, force_, &tangent_);
+    // A derivative, not a Newton step: solved exactly (conjugate gradients stop at 1e-4).
+    solver_->retire_preconditioner();
     Eigen::MatrixXd solution;
     const Eigen::MatrixXd prescribed = c.depth_direction;
     if (!solve_tangent(state, Eigen::MatrixXd::Zero(prescribed.rows(), 1), prescribed, c.constrained, solution))

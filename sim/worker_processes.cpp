@@ -2,15 +2,18 @@
 
 #include <omp.h>
 #include <signal.h>
+#include <sys/mman.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <cstdint>
 #include <cstdio>
 #include <cstring>
 #include <exception>
+#include <new>
 #include <thread>
 #include <vector>
 
@@ -91,6 +94,30 @@ std::string run_in_worker_processes(int count, int threads_per_worker,
     else if (WEXITSTATUS(status) != 0) failures += " worker " + std::to_string(job) + " failed;";
   }
   return failures.empty() ? "" : "worker processes:" + failures.substr(0, failures.size() - 1);
+}
+
+std::string run_items_in_worker_processes(int items, int count, int threads_per_worker,
+                                          const std::function<bool(int, const std::function<void(const std::string&)>&)>& body,
+                                          const std::function<bool(const std::string&)>& receive) {
+  static_assert(std::atomic<int>::is_always_lock_free, "the shared counter must work across processes");
+  void* shared = ::mmap(nullptr, sizeof(std::atomic<int>), PROT_READ | PROT_WRITE, MAP_SHARED | MAP_ANONYMOUS, -1, 0);
+  if (shared == MAP_FAILED) throw NumericalError("worker processes: cannot map the shared item counter");
+  auto* next_item = new (shared) std::atomic<int>(0);
+  std::string failures;
+  try {
+    failures = run_in_worker_processes(
+        count, threads_per_worker,
+        [&](int, const auto& send) {
+          for (int item; (item = next_item->fetch_add(1)) < items;)
+            if (!body(item, send)) return;
+        },
+        receive);
+  } catch (...) {
+    ::munmap(shared, sizeof(std::atomic<int>));
+    throw;
+  }
+  ::munmap(shared, sizeof(std::atomic<int>));
+  return failures;
 }
 
 }  // namespace cavsim

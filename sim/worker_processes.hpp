@@ -23,6 +23,14 @@ std::string run_in_worker_processes(int count, int threads_per_worker,
                                     const std::function<void(int job, const std::function<void(const std::string&)>& send)>& body,
                                     const std::function<bool(const std::string&)>& receive);
 
+// Items 0 … items-1 pressed by `count` workers as run_in_worker_processes does, each worker
+// claiming the next unclaimed item whenever it is free (a counter in memory shared by the
+// workers), so that slow items do not pile up on one worker. body(item, send) returns false
+// to stop its worker claiming more.
+std::string run_items_in_worker_processes(int items, int count, int threads_per_worker,
+                                          const std::function<bool(int item, const std::function<void(const std::string&)>& send)>& body,
+                                          const std::function<bool(const std::string&)>& receive);
+
 // Cores of this machine (at least 1).
 int available_cores();
 
