@@ -257,7 +257,9 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     }
     result.nodes = meshed.mesh.node_count();
     const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
-    PressPath path(body, position.at_mm, RigidIndenter::flat(radius));
+    NewtonSettings newton;
+    newton.max_total_iterations = settings.newton_budget_per_position;
+    PressPath path(body, position.at_mm, RigidIndenter::flat(radius), newton);
     for (int l : levels_of_grid[position.grid]) {
       const SweepLevel& level = data.levels[l];
       IndentResult r;

@@ -41,6 +41,9 @@ struct SweepSettings {
   std::function<void(const std::string&)> progress;  // optional: one line per stage
   int jobs = 0;  // finite-strain sweeps: worker processes pressing positions at once (0: one per core)
   bool keep_going = false;  // finite-strain sweeps: record a failed press and go on (else it stops the sweep)
+  // Finite-strain sweeps: Newton iterations one position may spend on all its levels
+  // (0: no limit); a position that needs more fails, as a collapsing press does.
+  int newton_budget_per_position = 400;
 };
 
 // One level of one grid.

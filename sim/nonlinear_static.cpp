@@ -279,6 +279,8 @@ class PunchSolver {
         previous_reached = reached;
         state = trial;
         reached = target;
+        committed_depth_mm_ = state.depth_mm;
+        committed_force_N_ = state.force_N;
         ++steps;
         char where[80];
         std::snprintf(where, sizeof where, "at depth %.4g mm, force %.4g N", state.depth_mm, state.force_N);
@@ -519,6 +521,12 @@ class PunchSolver {
     add_friction(state, state.u, &energy, force_, &tangent_);
     solver_->retire_preconditioner();
     for (int it = 0; it < settings_.max_iterations; ++it) {
+      if (settings_.max_total_iterations > 0 && iterations >= settings_.max_total_iterations) {
+        char text[200];
+        std::snprintf(text, sizeof text, "nonlinear indent: no equilibrium within the budget of %d Newton iterations (reached depth %.4g mm, force %.4g N)",
+                      settings_.max_total_iterations, committed_depth_mm_, committed_force_N_);
+        throw NumericalError(text);
+      }
       ++iterations;
       ++used;
       Eigen::MatrixXd prescribed = Eigen::MatrixXd::Zero(n, force_controlled ? 2 : 1), rhs = Eigen::MatrixXd::Zero(n, prescribed.cols());
@@ -634,6 +642,7 @@ class PunchSolver {
   std::vector<double> spacing_;  // per node: distance to its nearest touch-surface neighbour (mm)
   double top_z_ = 0, size_mm_ = 1;
   int attempts_ = 0;
+  double committed_depth_mm_ = 0, committed_force_N_ = 0;  // the last accepted load step
   Eigen::VectorXd force_;
   const Eigen::VectorXd* step_start_ = nullptr;  // the committed state of the current load step (friction's slip reference)
   double friction_slip_mm_ = 0;                  // ε of the friction mollifier in this load step

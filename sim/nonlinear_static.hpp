@@ -17,6 +17,10 @@ struct NewtonSettings {
   int max_iterations = 25;    // per depth step
   int max_depth_steps = 200;  // in all, including cut-backs
   int max_contact_updates = 30;
+  // Newton iterations a press may spend in all, over every load step and cut-back (0: no
+  // limit). A press near a collapse can iterate on projected tangents for an hour; a sweep
+  // gives up on it instead (NumericalError naming the budget).
+  int max_total_iterations = 0;
   // Solve the tangent systems after a load step's first by conjugate gradients
   // preconditioned with the last numeric factorisation (same constraint set), to 1e-4 of
   // the right-hand side, before factorising: inexact Newton steps, the same converged

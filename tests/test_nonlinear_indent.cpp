@@ -101,6 +101,20 @@ TEST_CASE("preconditioning with the last factorisation gives the press of a fact
     }
 }
 
+TEST_CASE("a press that needs more Newton iterations than its budget fails, naming the budget and the state reached", "[sim][nonlinear]") {
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
+  NewtonSettings unlimited;
+  const IndentResult r = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.9}, unlimited);
+  NewtonSettings budget;
+  budget.max_total_iterations = r.newton_iterations - 1;
+  CHECK_THROWS_WITH(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.9}, budget),
+                    Catch::Contains("budget of " + std::to_string(r.newton_iterations - 1) + " Newton iterations"));
+  budget.max_total_iterations = r.newton_iterations;
+  CHECK(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.9}, budget).force_N == Approx(r.force_N).epsilon(1e-12));
+}
+
 TEST_CASE("a press beyond the limit point of the corotational path fails, naming where the path ends", "[sim][nonlinear][slow]") {
   // Under the sharp rim the elements fold near 17 % of the thickness on this mesh.
   const Layout layout = punch_block();
