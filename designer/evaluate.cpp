@@ -111,9 +111,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   const auto start = Clock::now();
   const Layout layout = load_layout_with(command.layout_path, command.mesh);
   if (command.out_dir.empty()) throw InputError("--out: a directory for the evaluation report is required");
-  if (command.measured_model != "linear" && command.measured_model != "corotational" && command.measured_model != "neohookean")
-    throw InputError("--measured-model: expected linear, corotational or neohookean, got \"" + command.measured_model + "\"");
-  const Model measured_model = parse_model(command.measured_model);
+  const Model measured_model = parse_model(command.measured_model, "--measured-model");
   // A finite-strain measured model is the more faithful one on the same mesh already.
   const double finest = 0.3, coarsest = measured_model == Model::linear ? 1 - 1e-12 : 1;
   if (!(command.truth_scale >= finest && command.truth_scale <= coarsest))

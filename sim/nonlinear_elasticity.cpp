@@ -12,11 +12,11 @@
 
 namespace cavsim {
 
-Model parse_model(const std::string& name) {
+Model parse_model(const std::string& name, const std::string& option) {
   if (name == "linear") return Model::linear;
   if (name == "corotational") return Model::corotational;
   if (name == "neohookean") return Model::neohookean;
-  throw InputError("--model: expected linear, corotational or neohookean, got \"" + name + "\"");
+  throw InputError(option + ": expected linear, corotational or neohookean, got \"" + name + "\"");
 }
 
 std::string model_name(Model model) {

@@ -20,7 +20,8 @@
 namespace cavsim {
 
 enum class Model { linear, corotational, neohookean };
-Model parse_model(const std::string& name);  // "linear" | "corotational" | "neohookean"
+// "linear" | "corotational" | "neohookean"; anything else is an InputError naming `option`.
+Model parse_model(const std::string& name, const std::string& option = "--model");
 std::string model_name(Model model);
 
 // An elastic body of any model: element kernels for internal forces and tangents at a
