@@ -4,6 +4,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <optional>
 #include <random>
 #include <sstream>
 #include <tuple>
@@ -11,6 +12,7 @@
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
+#include "designer/response_cache.hpp"
 #include "reports/output_files.hpp"
 #include "sim/indentation_sweep.hpp"
 #include "sim/inverse.hpp"
@@ -34,11 +36,18 @@ struct ModelRun {
   SweepData sweep;
   ResponseTable table;
   int nodes = 0;
+  int table_failed_presses = 0;  // of the finite-strain sweep behind a load-dependent table
 };
 
+// The grid and levels of a load-dependent table's finite-strain sweep: mean forces from
+// small load to past the paper's top test level (15 N).
+SweepProtocol table_levels_protocol() { return {"response table levels", {{"grid", 9, 9, {1, 4, 8, 12, 16}}}}; }
+
 // The protocol pressed with the linear fast path, then (model not linear) by the
-// finite-strain sweep at the linear level depths, failed presses skipped.
-ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, bool with_table, bool use_cache, Model model = Model::linear,
+// finite-strain sweep at the linear level depths (cached), failed presses skipped. With a
+// table model, also the response table: linear, or corrected by that model's sweep of
+// table_levels_protocol().
+ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, std::optional<Model> table_model, bool use_cache, Model model = Model::linear,
                    const SweepSettings& settings = {}) {
   const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, use_cache);
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
@@ -46,8 +55,16 @@ ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, bool wit
   ModelRun run;
   run.nodes = meshed.mesh.node_count();
   run.sweep = run_linear_sweep(layout, surface, protocol, settings);
-  if (with_table) run.table = build_response_table(layout, surface, 49, 49);
-  if (model != Model::linear) run.sweep = run_nonlinear_sweep(layout, model, run.sweep, settings, use_cache);
+  if (model != Model::linear) run.sweep = finite_strain_sweep_for(layout, model, run.sweep, settings, use_cache).data;
+  if (table_model) {
+    run.table = build_response_table(layout, surface, 49, 49);
+    if (*table_model != Model::linear) {
+      const SweepData grid = run_linear_sweep(layout, surface, table_levels_protocol(), settings);
+      const SweepData levels = finite_strain_sweep_for(layout, *table_model, grid, settings, use_cache).data;
+      run.table_failed_presses = static_cast<int>(levels.failures.size());
+      run.table = with_finite_strain_levels(run.table, levels);
+    }
+  }
   return run;
 }
 
@@ -86,16 +103,16 @@ Vec2 inside(const Layout& layout, Vec2 p) {
 // The paper's Tables III (pad) and IV (kidney): name, position mean/std mm, F % , F mean/std N.
 nlohmann::json paper_table(const std::string& layout) {
   struct Row { const char* name; double p, ps, f, fm, fs; };
-  std::vector<Row> rows;
-  if (layout == "pad")
-    rows = {{"R-ANN (All)", 0.79, 0.74, 11.46, 1.46, 1.85}, {"R-ANN < 11N", 0.62, 0.60, 3.52, 0.21, 0.20}, {"Opti (All)", 0.79, 0.74, 7.72, 0.68, 0.66},
-            {"Opti > 11N", 1.12, 0.86, 7.95, 1.15, 0.82}, {"Transfer (All)", 2.88, 2.03, 8.34, 0.74, 0.74}};
-  else if (layout == "kidney")
-    rows = {{"R-ANN (All)", 0.64, 0.45, 10.27, 1.20, 1.42}, {"R-ANN < 11N", 0.56, 0.39, 4.00, 0.24, 0.23}, {"Opti (All)", 0.64, 0.45, 7.66, 0.72, 0.77},
-            {"Opti > 11N", 0.80, 0.53, 10.19, 1.38, 0.88}, {"Transfer (All)", 1.94, 0.94, 6.98, 0.64, 0.65}};
+  static const Row pad[] = {{"R-ANN (All)", 0.79, 0.74, 11.46, 1.46, 1.85}, {"R-ANN < 11N", 0.62, 0.60, 3.52, 0.21, 0.20}, {"Opti (All)", 0.79, 0.74, 7.72, 0.68, 0.66},
+                            {"Opti > 11N", 1.12, 0.86, 7.95, 1.15, 0.82}, {"Transfer (All)", 2.88, 2.03, 8.34, 0.74, 0.74}};
+  static const Row kidney[] = {{"R-ANN (All)", 0.64, 0.45, 10.27, 1.20, 1.42}, {"R-ANN < 11N", 0.56, 0.39, 4.00, 0.24, 0.23}, {"Opti (All)", 0.64, 0.45, 7.66, 0.72, 0.77},
+                               {"Opti > 11N", 0.80, 0.53, 10.19, 1.38, 0.88}, {"Transfer (All)", 1.94, 0.94, 6.98, 0.64, 0.65}};
+  const Row *first = nullptr, *last = nullptr;
+  if (layout == "pad") first = std::begin(pad), last = std::end(pad);
+  else if (layout == "kidney") first = std::begin(kidney), last = std::end(kidney);
   nlohmann::json out = nlohmann::json::array();
-  for (const Row& r : rows)
-    out.push_back({{"scenario", r.name}, {"position_error_mm", {{"mean", r.p}, {"std", r.ps}}}, {"force_error_percent", r.f}, {"force_error_N", {{"mean", r.fm}, {"std", r.fs}}}});
+  for (const Row* r = first; r != last; ++r)
+    out.push_back({{"scenario", r->name}, {"position_error_mm", {{"mean", r->p}, {"std", r->ps}}}, {"force_error_percent", r->f}, {"force_error_N", {{"mean", r->fm}, {"std", r->fs}}}});
   return out;
 }
 
@@ -112,6 +129,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   const Layout layout = load_layout_with(command.layout_path, command.mesh);
   if (command.out_dir.empty()) throw InputError("--out: a directory for the evaluation report is required");
   const Model measured_model = parse_model(command.measured_model, "--measured-model");
+  const Model inverting_model = parse_model(command.inverting_model, "--inverting-model");
   // A finite-strain measured model is the more faithful one on the same mesh already.
   const double finest = 0.3, coarsest = measured_model == Model::linear ? 1 - 1e-12 : 1;
   if (!(command.truth_scale >= finest && command.truth_scale <= coarsest))
@@ -131,20 +149,29 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   for (const SweepGrid& g : protocol.grids)
     if (g.set == "train") training.grids.push_back(g);
 
-  say("inverting model: sweep of the training set and response table");
-  const ModelRun inverting = run_model(layout, training, true, command.mesh.use_cache);
+  SweepSettings sweep_settings;
+  sweep_settings.jobs = command.jobs;
+  sweep_settings.keep_going = true;
+  if (command.progress) sweep_settings.progress = say;
+  say("inverting model: sweep of the training set and response table" +
+      (inverting_model == Model::linear ? std::string() : " (" + model_name(inverting_model) + " levels)"));
+  const ModelRun inverting = run_model(layout, training, inverting_model, command.mesh.use_cache, Model::linear, sweep_settings);
   say("measured model: the protocol on " + std::string(command.truth_scale < 1 ? "the finer mesh, " : "meshes of the same sizes, ") + model_name(measured_model));
-  SweepSettings measured_settings;
-  measured_settings.jobs = command.jobs;
-  measured_settings.keep_going = true;
-  if (command.progress) measured_settings.progress = say;
-  const ModelRun measured = run_model(fine, protocol, false, command.mesh.use_cache, measured_model, measured_settings);
+  const ModelRun measured = run_model(fine, protocol, std::nullopt, command.mesh.use_cache, measured_model, sweep_settings);
 
   const VolumeNoise noise;
   std::mt19937 random(command.seed);
   const std::vector<Sample> measured_train = samples(measured.sweep, "train", &random, noise);
   const std::vector<Sample> measured_test = samples(measured.sweep, "test", &random, noise);
-  const std::vector<Sample> virtual_train = samples(inverting.sweep, "train", &random, noise);
+  // The inverting model's own training data: its linear sweep's presses, or with a
+  // load-dependent table that table's prediction F·r(x, y, F) at the same points and forces.
+  SweepData virtual_sweep = inverting.sweep;
+  if (inverting.table.load_dependent())
+    for (SweepPoint& p : virtual_sweep.points) {
+      const Eigen::VectorXd predicted = p.force_N * interpolate(inverting.table, p.at_mm, p.force_N).value;
+      p.volume_change_uL.assign(predicted.data(), predicted.data() + predicted.size());
+    }
+  const std::vector<Sample> virtual_train = samples(virtual_sweep, "train", &random, noise);
   NetworkSettings net_settings;
   net_settings.epochs = command.epochs;
   net_settings.seed = command.seed;
@@ -178,17 +205,24 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
 
   nlohmann::json out;
   out["layout"] = layout.name;
-  out["models"] = {{"inverting", {{"model", "linear"}, {"nodes", inverting.nodes}, {"mesh_size_scale", 1.0}, {"contact", "weak flat punch"}, {"response_lattice", 49}}},
+  nlohmann::json inverting_json = {{"model", "linear"}, {"nodes", inverting.nodes}, {"mesh_size_scale", 1.0}, {"contact", "weak flat punch"}, {"response_lattice", 49}};
+  if (inverting.table.load_dependent()) {
+    const SweepGrid grid = table_levels_protocol().grids[0];
+    inverting_json["response_levels"] = {{"model", model_name(inverting_model)}, {"grid", {grid.nx, grid.ny}}, {"levels_N", grid.levels_N},
+                                         {"failed_presses", inverting.table_failed_presses}, {"top_force_N", inverting.table.forces_N.back()}};
+  }
+  out["models"] = {{"inverting", inverting_json},
                    {"measured", {{"model", model_name(measured_model)},
                                  {"nodes", measured.nodes},
                                  {"mesh_size_scale", command.truth_scale},
                                  {"contact", measured_model == Model::linear ? "weak flat punch"
                                                                              : "unilateral frictionless contact set, mesh conforming to the punch rim at each position"},
                                  {"level_depths", measured_model == Model::linear ? "mean force nominal" : "those of the linear model on the same mesh"}}}};
+  const std::string table_kind = inverting.table.load_dependent() ? "the load-dependent response table (linear, corrected by " + model_name(inverting_model) + " presses)" : "the linear response table";
   out["data"] = {{"R-ANN", "trained on the measured training set (noisy), predicts position and force"},
-                 {"Opti", "position from R-ANN, force by the inverting model at that position"},
-                 {"Transfer", "network trained on the inverting model's training set (noisy) for the position, force by the inverting model"},
-                 {"Model", "position and force by the inverting model alone (response-table search and Gauss-Newton)"},
+                 {"Opti", "position from R-ANN, force by the inverting model at that position (" + table_kind + ")"},
+                 {"Transfer", "network trained on the inverting model's training set (noisy) for the position, force by the inverting model (" + table_kind + ")"},
+                 {"Model", "position and force by the inverting model alone (search and Gauss-Newton on " + table_kind + ")"},
                  {"test", "the measured model's test set (8x8 at 3, 10, 15 N) with sensor noise"}};
   out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}, {"seed", command.seed}};
   out["test_points"] = measured_test.size();

@@ -17,7 +17,10 @@ struct EvaluateCommand {
   std::string out_dir;        // evaluation.json, table.md, index.html, predictions.csv
   double truth_scale = 0.7;   // element sizes of the "measured" model relative to the inverting one
   std::string measured_model = "linear";  // the measured data's model: linear | corotational | neohookean
-  int jobs = 0;               // finite-strain measured model: worker processes (0: one per core)
+  // The inverting model's response table: linear (default), or corotational | neohookean for
+  // a load-dependent table corrected by that model's sweep of a 9 × 9 grid.
+  std::string inverting_model = "linear";
+  int jobs = 0;               // finite-strain sweeps: worker processes (0: one per core)
   unsigned seed = 1;          // sensor noise and network initialisation
   int epochs = 2000;          // network training
   bool progress = true;

@@ -114,7 +114,9 @@ int main(int argc, char** argv) {
   evaluate_cmd->add_option("--out", evaluate.out_dir, "output directory")->required();
   evaluate_cmd->add_option("--truth-scale", evaluate.truth_scale, "element sizes of the measured model relative to the inverting one (default 0.7)");
   evaluate_cmd->add_option("--measured-model", evaluate.measured_model, "model of the measured data: linear (default), corotational or neohookean");
-  evaluate_cmd->add_option("--jobs", evaluate.jobs, "finite-strain measured model: worker processes pressing positions at once (default: one per core)");
+  evaluate_cmd->add_option("--inverting-model", evaluate.inverting_model,
+                           "response table of the inverting model: linear (default), or corotational or neohookean levels from a 9x9 finite-strain sweep");
+  evaluate_cmd->add_option("--jobs", evaluate.jobs, "finite-strain sweeps: worker processes pressing positions at once (default: one per core)");
   evaluate_cmd->add_option("--seed", evaluate.seed, "seed of the sensor noise and the networks (default 1)");
   evaluate_cmd->add_option("--epochs", evaluate.epochs, "network training epochs (default 2000)");
   add_mesh_options(evaluate_cmd, evaluate.mesh);

@@ -99,4 +99,29 @@ CachedNetwork network_for(const Layout& layout, const CachedResponse& response, 
   return out;
 }
 
+CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_cache) {
+  std::ostringstream key;
+  key.precision(17);
+  key << "cavsim-finite-strain-sweep-v1 mesh " << mesh_cache_key(MeshRequest{layout, {}}) << " E " << layout.material.youngs_modulus_MPa << " nu "
+      << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric << " diameter " << layout.indenter.diameter_mm << " model "
+      << model_name(model) << " budget " << settings.newton_budget_per_position << " keep_going " << settings.keep_going << " levels";
+  for (const SweepLevel& l : linear.levels) key << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;
+  key << " positions";
+  for (const SweepPoint& p : linear.points)
+    if (p.level == 0) key << ' ' << p.grid << ':' << p.at_mm[0] << ',' << p.at_mm[1];
+  key << '\n';
+  CachedSweep out;
+  out.path = cache_dir() + "/sweep-" + hex_digest(key.str()) + ".bin";
+  out.data = linear;
+  if (use_cache) {
+    if (const auto payload = cached_payload(out.path, key.str()); payload && deserialize_finite_strain_points(*payload, out.data)) {
+      out.from_cache = true;
+      return out;
+    }
+  }
+  out.data = run_nonlinear_sweep(layout, model, linear, settings, use_cache);
+  write_file_atomically(out.path, key.str() + serialize_finite_strain_points(out.data));
+  return out;
+}
+
 }  // namespace cavsim

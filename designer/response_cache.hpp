@@ -1,10 +1,12 @@
 #pragma once
-// The layout's precomputed response table (sim/response_table.hpp), computed once per
-// geometry, mesh, Poisson ratio and lattice, and kept in the cache directory next to the
-// meshes. Young's modulus is not part of the key: the linear response scales with 1/E.
+// What is computed once and kept in the cache directory next to the meshes: the layout's
+// precomputed response table (sim/response_table.hpp), per geometry, mesh, Poisson ratio and
+// lattice (Young's modulus is not part of the key: the linear response scales with 1/E),
+// the paper's network trained on it, and finite-strain sweeps.
 #include <string>
 
 #include "layouts/layout.hpp"
+#include "sim/indentation_sweep.hpp"
 #include "sim/neural_network.hpp"
 #include "sim/response_table.hpp"
 #include "sim/sensor_model.hpp"
@@ -34,5 +36,17 @@ struct CachedNetwork {
 // Cached next to the table, keyed by it, the modulus, the noise and the settings.
 CachedNetwork network_for(const Layout& layout, const CachedResponse& response, const NetworkSettings& settings, const VolumeNoise& noise,
                           bool use_cache);
+
+struct CachedSweep {
+  SweepData data;
+  bool from_cache = false;
+  std::string path;  // the cache file
+};
+
+// run_nonlinear_sweep(layout, model, linear, settings, use_cache) kept in the cache, keyed by
+// the layout's geometry, mesh settings and material, the indenter, the model, the linear
+// sweep's positions and level depths, the Newton budget and settings.keep_going; a sweep
+// that threw is not kept.
+CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_cache);
 
 }  // namespace cavsim

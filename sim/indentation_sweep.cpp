@@ -177,7 +177,8 @@ struct PositionResult {
   std::string failure;
 };
 
-// Worker messages: plain bytes of ints and doubles (the workers are forks of this program).
+// Worker messages and cache records: plain bytes of ints and doubles (the workers are forks
+// of this program; a cache record is read by the build that wrote it, its key says so).
 template <class T>
 void put(std::string& out, T value) {
   out.append(reinterpret_cast<const char*>(&value), sizeof value);
@@ -190,15 +191,41 @@ T take(const std::string& in, size_t& at) {
   at += sizeof value;
   return value;
 }
+void put_string(std::string& out, const std::string& text) {
+  put(out, text.size());
+  out += text;
+}
+std::string take_string(const std::string& in, size_t& at) {
+  const size_t size = take<size_t>(in, at);
+  if (at + size > in.size()) throw NumericalError("sweep: a record is truncated");
+  at += size;
+  return in.substr(at - size, size);
+}
 
-std::string encode(const PositionResult& r) {
-  std::string out;
-  put(out, r.position), put(out, r.newton_iterations), put(out, r.nodes), put(out, static_cast<int>(r.points.size()));
-  for (const SweepPoint& p : r.points) {
+void put_points(std::string& out, const std::vector<SweepPoint>& points) {
+  put(out, static_cast<int>(points.size()));
+  for (const SweepPoint& p : points) {
     put(out, p.grid), put(out, p.level), put(out, p.at_mm[0]), put(out, p.at_mm[1]), put(out, p.normalised[0]), put(out, p.normalised[1]);
     put(out, p.depth_mm), put(out, p.force_N), put(out, p.contact_area_mm2), put(out, static_cast<int>(p.volume_change_uL.size()));
     for (double v : p.volume_change_uL) put(out, v);
   }
+}
+std::vector<SweepPoint> take_points(const std::string& in, size_t& at) {
+  std::vector<SweepPoint> points(take<int>(in, at));
+  for (SweepPoint& p : points) {
+    p.grid = take<int>(in, at), p.level = take<int>(in, at);
+    p.at_mm[0] = take<double>(in, at), p.at_mm[1] = take<double>(in, at), p.normalised[0] = take<double>(in, at), p.normalised[1] = take<double>(in, at);
+    p.depth_mm = take<double>(in, at), p.force_N = take<double>(in, at), p.contact_area_mm2 = take<double>(in, at);
+    p.volume_change_uL.resize(take<int>(in, at));
+    for (double& v : p.volume_change_uL) v = take<double>(in, at);
+  }
+  return points;
+}
+
+std::string encode(const PositionResult& r) {
+  std::string out;
+  put(out, r.position), put(out, r.newton_iterations), put(out, r.nodes);
+  put_points(out, r.points);
   return out + r.failure;
 }
 
@@ -206,17 +233,12 @@ PositionResult decode(const std::string& in) {
   PositionResult r;
   size_t at = 0;
   r.position = take<int>(in, at), r.newton_iterations = take<int>(in, at), r.nodes = take<int>(in, at);
-  r.points.resize(take<int>(in, at));
-  for (SweepPoint& p : r.points) {
-    p.grid = take<int>(in, at), p.level = take<int>(in, at);
-    p.at_mm[0] = take<double>(in, at), p.at_mm[1] = take<double>(in, at), p.normalised[0] = take<double>(in, at), p.normalised[1] = take<double>(in, at);
-    p.depth_mm = take<double>(in, at), p.force_N = take<double>(in, at), p.contact_area_mm2 = take<double>(in, at);
-    p.volume_change_uL.resize(take<int>(in, at));
-    for (double& v : p.volume_change_uL) v = take<double>(in, at);
-  }
+  r.points = take_points(in, at);
   r.failure = in.substr(at);
   return r;
 }
+
+constexpr char kPointsMagic[] = "cavsim-fs-points-v1";
 
 }  // namespace
 
@@ -334,6 +356,37 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
   }
   data.seconds.points_s = since(start);
   return data;
+}
+
+std::string serialize_finite_strain_points(const SweepData& data) {
+  std::string out(kPointsMagic, sizeof kPointsMagic);
+  put(out, static_cast<int>(data.levels.size()));
+  for (const SweepLevel& l : data.levels) put(out, l.mean_force_N), put(out, l.min_force_N), put(out, l.max_force_N), put(out, l.points);
+  put_points(out, data.points);
+  put(out, static_cast<int>(data.failures.size()));
+  for (const std::string& f : data.failures) put_string(out, f);
+  put(out, data.newton_iterations), put(out, data.jobs), put(out, data.seconds.points_s);
+  return out;
+}
+
+bool deserialize_finite_strain_points(const std::string& in, SweepData& data) {
+  if (in.size() < sizeof kPointsMagic || std::memcmp(in.data(), kPointsMagic, sizeof kPointsMagic) != 0) return false;
+  try {
+    size_t at = sizeof kPointsMagic;
+    if (take<int>(in, at) != static_cast<int>(data.levels.size())) return false;
+    SweepData read = data;
+    for (SweepLevel& l : read.levels)
+      l.mean_force_N = take<double>(in, at), l.min_force_N = take<double>(in, at), l.max_force_N = take<double>(in, at), l.points = take<int>(in, at);
+    read.points = take_points(in, at);
+    read.failures.resize(take<int>(in, at));
+    for (std::string& f : read.failures) f = take_string(in, at);
+    read.newton_iterations = take<int>(in, at), read.jobs = take<int>(in, at), read.seconds.points_s = take<double>(in, at);
+    if (at != in.size()) return false;
+    data = std::move(read);
+    return true;
+  } catch (const std::exception&) {  // truncated, or a count that is not one
+    return false;
+  }
 }
 
 }  // namespace cavsim

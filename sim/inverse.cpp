@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
 
 namespace cavsim {
@@ -26,6 +27,23 @@ double chi2_limit(int k) {
 double weighted_best_force(const Eigen::VectorXd& s, const Eigen::VectorXd& v, const Eigen::VectorXd& w) {
   const double den = (s.array().square() * w.array()).sum();
   return den > 0 ? std::max(0.0, (s.array() * v.array() * w.array()).sum() / den) : 0.0;
+}
+
+// The force >= 0 that best explains v at a point of a table: closed form for a linear table;
+// for a load-dependent one, Gauss–Newton on F with dV/dF = r + F·dr/dF from that start.
+double best_force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& v, const Eigen::VectorXd& w) {
+  double force = weighted_best_force(interpolate(table, at).value, v, w);
+  if (!table.load_dependent()) return force;
+  for (int it = 0; it < 30 && force > 0; ++it) {
+    const InterpolatedResponse r = interpolate(table, at, force);
+    const Eigen::VectorXd slope = r.value + force * r.d_dF;
+    const double curvature = (slope.array().square() * w.array()).sum();
+    if (!(curvature > 0)) break;
+    const double step = (slope.array() * (v - force * r.value).array() * w.array()).sum() / curvature;
+    force = std::max(0.0, force + step);
+    if (std::abs(step) <= 1e-12 * std::max(1.0, force)) break;
+  }
+  return force;
 }
 
 Inversion finish(const Vec2& at, double force, const Eigen::VectorXd& response, const Eigen::VectorXd& v, const Eigen::VectorXd& w, int unknowns) {
@@ -93,12 +111,12 @@ double force_from_total_N(const Eigen::VectorXd& s, const Eigen::VectorXd& v) {
 
 Inversion force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& v, const VolumeNoise& noise) {
   const Eigen::VectorXd w = inverse_variance(v, noise);
-  const Eigen::VectorXd s = interpolate(table, at).value;
-  return finish(at, weighted_best_force(s, v, w), s, v, w, 1);
+  const double force = best_force_at(table, at, v, w);
+  return finish(at, force, interpolate(table, at, force).value, v, w, 1);
 }
 
 Inversion score_estimate(const ResponseTable& table, const Vec2& at, double force, const Eigen::VectorXd& v, const VolumeNoise& noise, int unknowns) {
-  return finish(at, force, interpolate(table, at).value, v, inverse_variance(v, noise), unknowns);
+  return finish(at, force, interpolate(table, at, force).value, v, inverse_variance(v, noise), unknowns);
 }
 
 Inversion force_at_nonlinear(PressPath& path, const Vec2& at, const Eigen::VectorXd& v, const VolumeNoise& noise, double start_force, IndentResult* press,
@@ -135,29 +153,34 @@ Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& a
 Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::VectorXd& v, const VolumeNoise& noise) {
   const Eigen::VectorXd w = inverse_variance(v, noise);
   const auto misfit = [&](const Eigen::VectorXd& s, double f) { return ((v - f * s).array().square() * w.array()).sum(); };
-  // Global search over the lattice: the optimal force at each point is closed-form.
+  // Global search over the lattice: the optimal force at each point is closed-form for a
+  // linear table; a load-dependent one takes three fixed-point updates F <- best F for r(F).
   int best_i = -1, best_j = -1;
-  double best = 1e300;
+  double best = 1e300, force = 0;
   for (int j = 0; j < table.ny; ++j)
     for (int i = 0; i < table.nx; ++i) {
       if (!table.on_body[j * table.nx + i]) continue;
-      const Eigen::VectorXd s = table.at(i, j);
-      const double m = misfit(s, weighted_best_force(s, v, w));
-      if (m < best) best = m, best_i = i, best_j = j;
+      Eigen::VectorXd s = table.at(i, j);
+      double f = weighted_best_force(s, v, w);
+      for (int update = 0; update < 3 && table.load_dependent(); ++update) {
+        s = response_at_lattice(table, i, j, f);
+        f = weighted_best_force(s, v, w);
+      }
+      const double m = misfit(table.load_dependent() ? response_at_lattice(table, i, j, f) : s, f);
+      if (m < best) best = m, best_i = i, best_j = j, force = f;
     }
   if (best_i < 0) return finish(table.origin_mm, 0, Eigen::VectorXd::Zero(v.size()), v, w, 3);  // no finite misfit anywhere
   Vec2 at = table.point_mm(best_i, best_j);
-  double force = weighted_best_force(table.at(best_i, best_j), v, w);
   // Levenberg–Marquardt on (x, y, F) with the C¹ interpolant; a step is taken only if it
   // lowers the misfit and stays on the surface and in the region.
   double damping = 1e-3;
   const Eigen::ArrayXd root_w = w.array().sqrt();
   for (int it = 0; it < 50; ++it) {
-    const InterpolatedResponse r = interpolate(table, at);
+    const InterpolatedResponse r = interpolate(table, at, force);
     Eigen::MatrixXd j(v.size(), 3);
     j.col(0) = (root_w * (force * r.d_dx).array()).matrix();
     j.col(1) = (root_w * (force * r.d_dy).array()).matrix();
-    j.col(2) = (root_w * r.value.array()).matrix();
+    j.col(2) = (root_w * (r.value + force * r.d_dF).array()).matrix();
     const Eigen::VectorXd residual = (root_w * (v - force * r.value).array()).matrix();
     const double current = residual.squaredNorm();
     const Eigen::Matrix3d normal = j.transpose() * j;
@@ -170,7 +193,7 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
       Vec2 next{at[0] + step[0], at[1] + step[1]};
       for (int k = 0; k < 2; ++k) next[k] = std::clamp(next[k], table.origin_mm[k], table.origin_mm[k] + table.size_mm[k]);
       const double next_force = std::max(0.0, force + step[2]);
-      if (on_touch_surface(layout, next) && misfit(interpolate(table, next).value, next_force) < current) {
+      if (on_touch_surface(layout, next) && misfit(interpolate(table, next, next_force).value, next_force) < current) {
         const double moved = std::hypot(next[0] - at[0], next[1] - at[1]);
         at = next;
         force = next_force;
@@ -183,7 +206,7 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
     }
     if (!improved) break;
   }
-  return finish(at, force, interpolate(table, at).value, v, w, 3);
+  return finish(at, force, interpolate(table, at, force).value, v, w, 3);
 }
 
 ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double lo, double hi) {
@@ -209,6 +232,7 @@ ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double lo
 }
 
 ModulusFit fit_modulus(const ResponseTable& table, const std::vector<PressReading>& presses, const VolumeNoise& noise) {
+  if (table.load_dependent()) throw InputError("modulus fit: needs a linear response table (a load-dependent one does not scale as 1/E at a given force)");
   // Each reading v = m·a with m = F·s (the table's prediction) and a = E_table/E.
   std::vector<double> model, measured, weight;
   for (const PressReading& p : presses) {

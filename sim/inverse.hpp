@@ -1,7 +1,8 @@
 #pragma once
 // The inverse-solve core: the contact force, and its location, that best explain measured
-// cavity volume changes under the linear model (paper Sec. IV-B, Eq. 5, and its stated next
-// step: the location as an unknown). Units: mm, N, µL.
+// cavity volume changes under a precomputed response, linear or load-dependent (paper Sec.
+// IV-B, Eq. 5, and its stated next step: the location as an unknown), or through a
+// finite-strain press. Units: mm, N, µL.
 #include <Eigen/Core>
 #include <vector>
 
@@ -31,7 +32,8 @@ struct Inversion {
 };
 
 // Per-cavity force estimate at a known contact point (the paper's Opti scenario): the
-// noise-weighted least squares F >= 0 over every cavity's reading.
+// noise-weighted least squares F >= 0 over every cavity's reading, predicted F·r(x, y, F)
+// (closed form for a linear table, Gauss–Newton on F for a load-dependent one).
 Inversion force_at(const ResponseTable& table, const Vec2& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
 
 // The force at a known point through a nonlinear forward model (paper Eq. 5 with the W of
@@ -47,16 +49,17 @@ Inversion force_at_nonlinear(PressPath& path, const Vec2& at_mm, const Eigen::Ve
                              IndentResult* press = nullptr, int unknowns = 1);
 
 // The misfit of a given estimate (a point and a force, e.g. a network's) against the
-// measured volumes, with the table's prediction F·s(x, y); unknowns as above.
+// measured volumes, with the table's prediction F·r(x, y, F); unknowns as above.
 Inversion score_estimate(const ResponseTable& table, const Vec2& at_mm, double force_N, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise,
                          int unknowns);
 
-// Several simultaneous contacts at known points: one force each (>= 0), by weighted NNLS.
+// Several simultaneous contacts at known points: one force each (>= 0), by weighted NNLS
+// (superposition: the table's small-load response, its first level).
 Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
 
 // Model-based location and force: the best lattice point of the table (with its optimal
-// force), refined by damped Gauss–Newton on the interpolated response over (x, y, F),
-// staying on the touch surface and in the sampling region.
+// force), refined by damped Gauss–Newton on the interpolated prediction F·r(x, y, F) over
+// (x, y, F), staying on the touch surface and in the sampling region.
 Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
 
 // Localization and force errors over a set of presses (Tables III/IV of the paper).
@@ -73,7 +76,7 @@ struct ErrorSummary {
 // Over the presses whose true force (> 0) lies in [min_force_N, max_force_N]; std with n − 1.
 ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double min_force_N, double max_force_N);
 
-// Young's modulus that makes the linear model explain recorded presses at known points:
+// Young's modulus that makes the linear model (a linear table) explain recorded presses at known points:
 // each reading v = F·s(x, y)·E_table/E, so 1/E is a weighted linear least-squares fit in
 // closed form. Readings are weighted by their stated std (or the noise model where none).
 struct ModulusFit {

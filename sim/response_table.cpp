@@ -13,22 +13,24 @@ namespace cavsim {
 Vec2 ResponseTable::point_mm(int i, int j) const { return {origin_mm[0] + spacing_mm(0) * i, origin_mm[1] + spacing_mm(1) * j}; }
 
 namespace {
-// Off-body points take the nearest on-body value (the interpolant's stencil reaches them).
+// Off-body points take the nearest on-body value, at every level (the interpolant's stencil
+// reaches them).
 void fill_off_body(ResponseTable& table) {
-  const int nx = table.nx, ny = table.ny;
+  const int nx = table.nx, ny = table.ny, cells = nx * ny, nc = table.cavities;
   if (std::find(table.on_body.begin(), table.on_body.end(), 1) == table.on_body.end())
     throw InputError("response table: no lattice point lies on the touch surface");
   std::vector<double> filled = table.uL_per_N;
-  for (int cell = 0; cell < nx * ny; ++cell) {
+  for (int cell = 0; cell < cells; ++cell) {
     if (table.on_body[cell]) continue;
     int best = -1;
     double best_d = 1e300;
-    for (int other = 0; other < nx * ny; ++other) {
+    for (int other = 0; other < cells; ++other) {
       if (!table.on_body[other]) continue;
       const double d = std::hypot((cell % nx - other % nx) * table.spacing_mm(0), (cell / nx - other / nx) * table.spacing_mm(1));
       if (d < best_d) best_d = d, best = other;
     }
-    std::copy_n(table.uL_per_N.begin() + best * table.cavities, table.cavities, filled.begin() + cell * table.cavities);
+    for (int level = 0; level < table.levels(); ++level)
+      std::copy_n(table.uL_per_N.begin() + (level * cells + best) * nc, nc, filled.begin() + (level * cells + cell) * nc);
     table.stiffness_N_per_mm[cell] = table.stiffness_N_per_mm[best];
   }
   table.uL_per_N = std::move(filled);
@@ -80,6 +82,7 @@ ResponseTable response_table_from_map(const SensingMap& map, double youngs_modul
 ResponseTable scaled_to_modulus(ResponseTable table, double e) {
   const double factor = table.youngs_modulus_MPa / e;
   for (double& v : table.uL_per_N) v *= factor;
+  for (double& f : table.forces_N) f /= factor;
   for (double& k : table.stiffness_N_per_mm) k /= factor;
   table.youngs_modulus_MPa = e;
   return table;
@@ -120,16 +123,114 @@ Stencil stencil(const ResponseTable& table, const Vec2& at) {
 }
 }  // namespace
 
-InterpolatedResponse interpolate(const ResponseTable& table, const Vec2& at) {
+namespace {
+// The two levels around a force, the weight of the upper one and d(weight)/dF: piecewise
+// linear in between, held beyond the last level.
+struct LevelBracket {
+  int lo = 0, hi = 0;
+  double t = 0, dt_dF = 0;
+};
+LevelBracket bracket(const ResponseTable& table, double force) {
+  const std::vector<double>& f = table.forces_N;
+  if (f.size() < 2) return {};
+  if (force >= f.back()) return {static_cast<int>(f.size()) - 1, static_cast<int>(f.size()) - 1, 0, 0};
+  const int hi = std::max(1, static_cast<int>(std::upper_bound(f.begin(), f.end(), force) - f.begin()));
+  const double span = f[hi] - f[hi - 1];
+  return {hi - 1, hi, std::max(0.0, force - f[hi - 1]) / span, force < f[0] ? 0.0 : 1 / span};
+}
+}  // namespace
+
+InterpolatedResponse interpolate(const ResponseTable& table, const Vec2& at, double force) {
   const Stencil st = stencil(table, at);
-  InterpolatedResponse out{Eigen::VectorXd::Zero(table.cavities), Eigen::VectorXd::Zero(table.cavities), Eigen::VectorXd::Zero(table.cavities)};
+  const LevelBracket level = bracket(table, force);
+  const int n = table.cavities;
+  InterpolatedResponse out{Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n)};
   for (int b = 0; b < 4; ++b)
     for (int a = 0; a < 4; ++a) {
-      const auto v = table.at(st.i[a], st.j[b]);
+      const auto lo = table.at(st.i[a], st.j[b], level.lo), hi = table.at(st.i[a], st.j[b], level.hi);
+      const Eigen::VectorXd v = (1 - level.t) * lo + level.t * hi;
       out.value += st.w[0][a] * st.w[1][b] * v;
       out.d_dx += st.dw[0][a] * st.w[1][b] * v / table.spacing_mm(0);
       out.d_dy += st.w[0][a] * st.dw[1][b] * v / table.spacing_mm(1);
+      if (level.dt_dF != 0) out.d_dF += st.w[0][a] * st.w[1][b] * level.dt_dF * (hi - lo);
     }
+  return out;
+}
+
+Eigen::VectorXd response_at_lattice(const ResponseTable& table, int i, int j, double force) {
+  const LevelBracket level = bracket(table, force);
+  return (1 - level.t) * table.at(i, j, level.lo) + level.t * table.at(i, j, level.hi);
+}
+
+ResponseTable with_finite_strain_levels(const ResponseTable& linear, const SweepData& sweep, int force_levels) {
+  if (linear.load_dependent()) throw InputError("finite-strain levels: the table to correct must be a linear one");
+  if (sweep.protocol.grids.size() != 1 || sweep.protocol.grids[0].nx < 4 || sweep.protocol.grids[0].ny < 4)
+    throw InputError("finite-strain levels: the sweep must be one grid of at least 4 x 4 points over the sampling region");
+  if (force_levels < 1) throw InputError("finite-strain levels: at least one force level above 0 is needed");
+  const int gx = sweep.protocol.grids[0].nx, gy = sweep.protocol.grids[0].ny, nc = linear.cavities, cells = linear.nx * linear.ny;
+  std::vector<double> reference(nc, 0.0);
+  for (int cell = 0; cell < cells; ++cell)
+    for (int c = 0; c < nc; ++c) reference[c] = std::max(reference[c], 0.1 * std::abs(linear.uL_per_N[cell * nc + c]));
+  struct Sample {
+    double force_N;
+    Eigen::VectorXd q;
+  };
+  std::vector<std::vector<Sample>> at_position(gx * gy);
+  double top = 0;
+  for (const SweepPoint& p : sweep.points) {
+    if (!(p.force_N > 0) || static_cast<int>(p.volume_change_uL.size()) != nc) continue;
+    const int i = static_cast<int>(std::lround(p.normalised[0] * (gx - 1))), j = static_cast<int>(std::lround(p.normalised[1] * (gy - 1)));
+    const Eigen::VectorXd s = interpolate(linear, p.at_mm).value;
+    Eigen::VectorXd q(nc);
+    for (int c = 0; c < nc; ++c) q[c] = (p.volume_change_uL[c] - p.force_N * s[c]) / (p.force_N * (std::abs(s[c]) + reference[c]));
+    at_position[j * gx + i].push_back({p.force_N, q});
+    top = std::max(top, p.force_N);
+  }
+  if (!(top > 0)) throw NumericalError("finite-strain levels: no press of the sweep succeeded");
+
+  // q on the force levels, per grid position: a coarse table whose "cavities" are levels × cavities.
+  std::vector<double> forces(force_levels + 1);
+  for (int m = 0; m <= force_levels; ++m) forces[m] = 1.5 * top * m / force_levels;
+  ResponseTable coarse;
+  coarse.nx = gx, coarse.ny = gy, coarse.cavities = (force_levels + 1) * nc;
+  coarse.origin_mm = linear.origin_mm, coarse.size_mm = linear.size_mm;
+  coarse.uL_per_N.assign(gx * gy * coarse.cavities, 0.0);
+  coarse.on_body.assign(gx * gy, 0);
+  coarse.stiffness_N_per_mm.assign(gx * gy, 0.0);
+  for (int k = 0; k < gx * gy; ++k) {
+    std::vector<Sample>& samples = at_position[k];
+    if (samples.empty()) continue;
+    std::sort(samples.begin(), samples.end(), [](const Sample& a, const Sample& b) { return a.force_N < b.force_N; });
+    coarse.on_body[k] = 1;
+    const size_t last = samples.size() - 1;
+    for (int m = 0; m <= force_levels; ++m) {
+      double f = forces[m];
+      Eigen::VectorXd q;
+      if (f <= samples[0].force_N || last == 0) {
+        q = f <= samples[0].force_N ? samples[0].q : samples[last].q;
+      } else {
+        size_t b = 1;
+        while (b < last && samples[b].force_N < f) ++b;
+        const Sample &lo = samples[b - 1], &hi = samples[b];
+        f = std::min(f, hi.force_N + (hi.force_N - lo.force_N));
+        q = lo.q + (f - lo.force_N) / (hi.force_N - lo.force_N) * (hi.q - lo.q);
+      }
+      std::copy_n(q.data(), nc, coarse.uL_per_N.begin() + k * coarse.cavities + m * nc);
+    }
+  }
+  fill_off_body(coarse);
+
+  ResponseTable out = linear;
+  out.forces_N = forces;
+  out.uL_per_N.assign(static_cast<size_t>(force_levels + 1) * cells * nc, 0.0);
+  for (int cell = 0; cell < cells; ++cell) {
+    const Eigen::VectorXd q = interpolate(coarse, linear.point_mm(cell % linear.nx, cell / linear.nx)).value;
+    for (int m = 0; m <= force_levels; ++m)
+      for (int c = 0; c < nc; ++c) {
+        const double s = linear.uL_per_N[cell * nc + c];
+        out.uL_per_N[(m * cells + cell) * nc + c] = s + (std::abs(s) + reference[c]) * q[m * nc + c];
+      }
+  }
   return out;
 }
 
@@ -142,7 +243,7 @@ double stiffness_at(const ResponseTable& table, const Vec2& at) {
 }
 
 namespace {
-constexpr char kMagic[16] = "cavsim-resp-v2";
+constexpr char kMagic[16] = "cavsim-resp-v3";
 template <class T>
 void put(std::string& out, const T& v) {
   out.append(reinterpret_cast<const char*>(&v), sizeof v);
@@ -159,7 +260,8 @@ bool take(const std::string& in, size_t& pos, T& v) {
 std::string serialize(const ResponseTable& t) {
   std::string out(kMagic, sizeof kMagic);
   put(out, t.nx), put(out, t.ny), put(out, t.cavities);
-  put(out, t.origin_mm), put(out, t.size_mm), put(out, t.youngs_modulus_MPa);
+  put(out, t.origin_mm), put(out, t.size_mm), put(out, t.youngs_modulus_MPa), put(out, static_cast<int>(t.forces_N.size()));
+  out.append(reinterpret_cast<const char*>(t.forces_N.data()), t.forces_N.size() * sizeof(double));
   out.append(reinterpret_cast<const char*>(t.uL_per_N.data()), t.uL_per_N.size() * sizeof(double));
   out.append(reinterpret_cast<const char*>(t.stiffness_N_per_mm.data()), t.stiffness_N_per_mm.size() * sizeof(double));
   out.append(t.on_body.data(), t.on_body.size());
@@ -172,8 +274,12 @@ bool deserialize(const std::string& in, ResponseTable& t) {
   if (!take(in, pos, t.nx) || !take(in, pos, t.ny) || !take(in, pos, t.cavities) || !take(in, pos, t.origin_mm) || !take(in, pos, t.size_mm) ||
       !take(in, pos, t.youngs_modulus_MPa))
     return false;
-  if (t.nx < 4 || t.ny < 4 || t.cavities < 0) return false;
-  const size_t values = static_cast<size_t>(t.nx) * t.ny * t.cavities, cells = static_cast<size_t>(t.nx) * t.ny;
+  int levels = 0;
+  if (t.nx < 4 || t.ny < 4 || t.cavities < 0 || !take(in, pos, levels) || levels < 0 || in.size() < pos + levels * sizeof(double)) return false;
+  t.forces_N.resize(levels);
+  std::memcpy(t.forces_N.data(), in.data() + pos, levels * sizeof(double));
+  pos += levels * sizeof(double);
+  const size_t cells = static_cast<size_t>(t.nx) * t.ny, values = cells * t.cavities * t.levels();
   if (in.size() != pos + (values + cells) * sizeof(double) + cells) return false;
   t.uL_per_N.resize(values);
   std::memcpy(t.uL_per_N.data(), in.data() + pos, values * sizeof(double));

@@ -118,6 +118,92 @@ TEST_CASE("inversion recovers the press that produced forward-model volumes") {
   CHECK_FALSE(locate(f.table, f.layout, corrupted, noise).consistent);
 }
 
+namespace {
+// A finite-strain sweep of a 9 × 9 grid whose volumes follow a known law over the linear
+// table: ΔV = F·s + F·(|s| + s_ref)·a·F, the correction q = a·F that the load-dependent table
+// represents exactly (constant in x and y, linear in F). One position has no press (filled
+// from its neighbours), one only its first two levels (extrapolated one level spacing).
+// The law is exact at the fine lattice's points (|s| is not interpolated between them).
+constexpr double kDrift_per_N = -0.02;  // a shrinking cavity loses more volume per newton as the load grows
+std::vector<double> reference_responses(const ResponseTable& linear) {
+  std::vector<double> reference(linear.cavities, 0.0);
+  for (size_t k = 0; k < linear.uL_per_N.size(); ++k) reference[k % linear.cavities] = std::max(reference[k % linear.cavities], 0.1 * std::abs(linear.uL_per_N[k]));
+  return reference;
+}
+Eigen::VectorXd law_volumes(const ResponseTable& linear, const Vec2& at, double force_N) {
+  const std::vector<double> reference = reference_responses(linear);
+  const Eigen::VectorXd s = interpolate(linear, at).value;
+  Eigen::VectorXd v(s.size());
+  for (int c = 0; c < s.size(); ++c) v[c] = force_N * s[c] + force_N * (std::abs(s[c]) + reference[c]) * kDrift_per_N * force_N;
+  return v;
+}
+SweepData law_sweep(const Layout& layout, const ResponseTable& linear) {
+  SweepData sweep;
+  sweep.protocol = {"law", {{"grid", 9, 9, {2, 6, 10, 14}}}};
+  for (int j = 0; j < 9; ++j)
+    for (int i = 0; i < 9; ++i) {
+      if (i == 4 && j == 4) continue;
+      for (int level = 0; level < (i == 8 && j == 0 ? 2 : 4); ++level) {
+        SweepPoint p;
+        p.level = level;
+        p.at_mm = lattice_point_mm(layout.sampling, 9, 9, i, j);
+        p.normalised = {i / 8.0, j / 8.0};
+        p.force_N = 2 + 4 * level + 0.1 * i;  // the force of a depth level varies over the grid
+        const Eigen::VectorXd v = law_volumes(linear, p.at_mm, p.force_N);
+        p.volume_change_uL.assign(v.data(), v.data() + v.size());
+        sweep.points.push_back(p);
+      }
+    }
+  return sweep;
+}
+}  // namespace
+
+TEST_CASE("load-dependent response: reproduces a finite-strain law, derivatives match finite differences, inversion recovers the press") {
+  const PadFixture& f = pad();
+  const ResponseTable table = with_finite_strain_levels(f.table, law_sweep(f.layout, f.table));
+  REQUIRE(table.load_dependent());
+  CHECK(table.forces_N.front() == 0);
+  CHECK(table.forces_N.back() == Approx(1.5 * (14 + 0.8)));
+  for (const Vec2 at : {table.point_mm(14, 30), table.point_mm(24, 24), table.point_mm(30, 10)})
+    for (double force : {2.9, 7.3, 11.6, 14.0}) {
+      const Eigen::VectorXd expected = law_volumes(f.table, at, force);
+      CHECK((force * interpolate(table, at, force).value - expected).norm() < 1e-9 * expected.norm());
+    }
+  // Derivatives against central differences, inside a force level's span.
+  const Vec2 p{20.3, 17.9};
+  const double force = 8.1, h = 1e-5;
+  const InterpolatedResponse r = interpolate(table, p, force);
+  const Eigen::VectorXd fd_x = (interpolate(table, {p[0] + h, p[1]}, force).value - interpolate(table, {p[0] - h, p[1]}, force).value) / (2 * h);
+  const Eigen::VectorXd fd_f = (interpolate(table, p, force + h).value - interpolate(table, p, force - h).value) / (2 * h);
+  CHECK((r.d_dx - fd_x).norm() < 1e-6 * (1 + fd_x.norm()));
+  CHECK((r.d_dF - fd_f).norm() < 1e-6 * (1 + fd_f.norm()));
+  CHECK(fd_f.norm() > 0);
+  // Beyond the last level the response is held.
+  CHECK(interpolate(table, p, 2 * table.forces_N.back()).d_dF.norm() == 0);
+  // Hyperelastic scaling: twice the modulus presses at force F as the table does at F / 2.
+  const ResponseTable stiffer = scaled_to_modulus(table, 2 * table.youngs_modulus_MPa);
+  CHECK((2 * force * interpolate(stiffer, p, 2 * force).value - force * interpolate(table, p, force).value).norm() < 1e-12 * r.value.norm() * force);
+  ResponseTable back;
+  REQUIRE(deserialize(serialize(table), back));
+  CHECK(back.forces_N == table.forces_N);
+  CHECK(back.uL_per_N == table.uL_per_N);
+
+  // Inversion of the law's volumes: the load-dependent table recovers the press; the linear
+  // one, which lacks the drift, overestimates the force.
+  const VolumeNoise noise;
+  for (const Vec2 at : {table.point_mm(14, 30), table.point_mm(24, 24)})
+    for (double force_N : {3.0, 12.0}) {
+      const Eigen::VectorXd v = law_volumes(f.table, at, force_N);
+      const Inversion located = locate(table, f.layout, v, noise);
+      INFO("at (" << at[0] << ", " << at[1] << ") " << force_N << " N -> (" << located.at_mm[0] << ", " << located.at_mm[1] << "), " << located.force_N << " N");
+      CHECK(std::hypot(located.at_mm[0] - at[0], located.at_mm[1] - at[1]) < 1e-4);
+      CHECK(located.force_N == Approx(force_N).epsilon(1e-6));
+      CHECK(located.consistent);
+      CHECK(force_at(table, at, v, noise).force_N == Approx(force_N).epsilon(1e-9));
+      CHECK(force_at(f.table, at, v, noise).force_N > force_N * (1 - 0.5 * kDrift_per_N * force_N));
+    }
+}
+
 TEST_CASE("modulus fit recovers the modulus that produced the volumes") {
   const PadFixture& f = pad();
   // Volumes of a material twice as stiff, two cavities of each press measured, one not.

@@ -320,4 +320,16 @@ TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and k
   CHECK(pressed.points[0].level == 0);
   CHECK(pressed.points[0].depth_mm == Approx(linear.levels[0].depth_mm).epsilon(1e-12));
   CHECK(pressed.levels[1].points == 0);
+  // The cache record restores what the finite-strain sweep added to the linear one.
+  SweepData restored = linear;
+  REQUIRE(deserialize_finite_strain_points(serialize_finite_strain_points(pressed), restored));
+  CHECK(restored.failures == pressed.failures);
+  REQUIRE(restored.points.size() == 1);
+  CHECK(restored.points[0].volume_change_uL == pressed.points[0].volume_change_uL);
+  CHECK(restored.points[0].force_N == pressed.points[0].force_N);
+  CHECK(restored.levels[0].mean_force_N == pressed.levels[0].mean_force_N);
+  CHECK(restored.newton_iterations == pressed.newton_iterations);
+  std::string truncated = serialize_finite_strain_points(pressed);
+  truncated.pop_back();
+  CHECK_FALSE(deserialize_finite_strain_points(truncated, restored));
 }
