@@ -2,6 +2,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <string_view>
@@ -358,8 +359,14 @@ nlohmann::json run_invert(const InvertCommand& command) {
   if (volumes.cwiseAbs().maxCoeff() <= noise.floor_uL)
     throw InputError("--volumes: every volume is within the sensor's noise floor (" + std::to_string(noise.floor_uL) + " uL): no press to invert");
   const Model model = parse_model(command.model);
+  const Model response_model = parse_model(command.response, "--response");
   check_deformed_path(command.deformed_path);
-  const CachedResponse response = response_for(layout, command.lattice, command.mesh.use_cache);
+  std::optional<ResponseLevels> levels;
+  if (response_model != Model::linear) {
+    levels = ResponseLevels{response_model, {}};
+    if (command.progress) levels->settings.progress = [](const std::string& line) { std::fprintf(stderr, "invert: %s\n", line.c_str()); };
+  }
+  const CachedResponse response = response_for(layout, command.lattice, command.mesh.use_cache, levels);
   const auto invert_start = Clock::now();
   nlohmann::json out;
   Inversion result;
@@ -399,7 +406,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
       if (!command.deformed_path.empty()) write_deformed(command.deformed_path, meshed.mesh, press.displacement_mm, body.element_stress(press.displacement_mm));
       out["force_iterations"] = result.iterations;
       out["newton_iterations"] = press.newton_iterations;
-      if (!command.at_mm) out["located_by"] = command.method == "ann" ? "network" : "linear response table";
+      if (!command.at_mm) out["located_by"] = command.method == "ann" ? "network" : model_name(response_model) + " response table";
     }
     out["press"] = {{"depth_mm", press.depth_mm},
                     {"force_N", press.force_N},
@@ -418,7 +425,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
   // With no more readings than unknowns every answer fits exactly: nothing to judge.
   out["consistent"] = result.degrees_of_freedom > 0 ? nlohmann::json(result.consistent) : nlohmann::json(nullptr);
   out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}};
-  out["response"] = {{"from_cache", response.from_cache}, {"lattice", command.lattice}, {"seconds", response.seconds}};
+  out["response"] = {{"model", model_name(response_model)}, {"from_cache", response.from_cache}, {"lattice", command.lattice}, {"seconds", response.seconds}};
   out["seconds"] = {{"invert", invert_s}, {"total", seconds_since(start)}};
   return out;
 }

@@ -90,10 +90,12 @@ struct InvertCommand {
   bool method_given = false;        // --method was on the command line
   int lattice = 49;                 // response table points per axis
   std::string model = "linear";     // linear | corotational | neohookean (force iterated through it)
+  std::string response = "linear";  // the response table: linear, or corotational | neohookean levels (load-dependent)
+  bool progress = true;             // progress lines on stderr while a load-dependent table is computed
   std::string deformed_path;        // .vtu or .msh: the deformed mesh of the press found
 };
 // JSON: method, x_mm, y_mm, force_N, residual_uL, predicted_uL {name: value}, chi2,
-// degrees_of_freedom, consistent, noise, response {from_cache, lattice, seconds}, seconds.
+// degrees_of_freedom, consistent, noise, response {model, from_cache, lattice, seconds}, seconds.
 nlohmann::json run_invert(const InvertCommand& command);
 
 }  // namespace cavsim

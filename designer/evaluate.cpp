@@ -34,37 +34,18 @@ struct Sample {
 
 struct ModelRun {
   SweepData sweep;
-  ResponseTable table;
   int nodes = 0;
-  int table_failed_presses = 0;  // of the finite-strain sweep behind a load-dependent table
 };
 
-// The grid and levels of a load-dependent table's finite-strain sweep: mean forces from
-// small load to past the paper's top test level (15 N).
-SweepProtocol table_levels_protocol() { return {"response table levels", {{"grid", 9, 9, {1, 4, 8, 12, 16}}}}; }
-
 // The protocol pressed with the linear fast path, then (model not linear) by the
-// finite-strain sweep at the linear level depths (cached), failed presses skipped. With a
-// table model, also the response table: linear, or corrected by that model's sweep of
-// table_levels_protocol().
-ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, std::optional<Model> table_model, bool use_cache, Model model = Model::linear,
-                   const SweepSettings& settings = {}) {
+// finite-strain sweep at the linear level depths (cached), failed presses skipped.
+ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, bool use_cache, Model model, const SweepSettings& settings) {
   const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, use_cache);
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
-  const TouchCompliance surface = condense_for_sweep(layout, body, settings);
   ModelRun run;
   run.nodes = meshed.mesh.node_count();
-  run.sweep = run_linear_sweep(layout, surface, protocol, settings);
+  run.sweep = run_linear_sweep(layout, condense_for_sweep(layout, body, settings), protocol, settings);
   if (model != Model::linear) run.sweep = finite_strain_sweep_for(layout, model, run.sweep, settings, use_cache).data;
-  if (table_model) {
-    run.table = build_response_table(layout, surface, 49, 49);
-    if (*table_model != Model::linear) {
-      const SweepData grid = run_linear_sweep(layout, surface, table_levels_protocol(), settings);
-      const SweepData levels = finite_strain_sweep_for(layout, *table_model, grid, settings, use_cache).data;
-      run.table_failed_presses = static_cast<int>(levels.failures.size());
-      run.table = with_finite_strain_levels(run.table, levels);
-    }
-  }
   return run;
 }
 
@@ -155,9 +136,13 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   if (command.progress) sweep_settings.progress = say;
   say("inverting model: sweep of the training set and response table" +
       (inverting_model == Model::linear ? std::string() : " (" + model_name(inverting_model) + " levels)"));
-  const ModelRun inverting = run_model(layout, training, inverting_model, command.mesh.use_cache, Model::linear, sweep_settings);
+  const ModelRun inverting = run_model(layout, training, command.mesh.use_cache, Model::linear, sweep_settings);
+  std::optional<ResponseLevels> levels;
+  if (inverting_model != Model::linear) levels = ResponseLevels{inverting_model, sweep_settings};
+  const CachedResponse response = response_for(layout, 49, command.mesh.use_cache, levels);
+  const ResponseTable& table = response.table;
   say("measured model: the protocol on " + std::string(command.truth_scale < 1 ? "the finer mesh, " : "meshes of the same sizes, ") + model_name(measured_model));
-  const ModelRun measured = run_model(fine, protocol, std::nullopt, command.mesh.use_cache, measured_model, sweep_settings);
+  const ModelRun measured = run_model(fine, protocol, command.mesh.use_cache, measured_model, sweep_settings);
 
   const VolumeNoise noise;
   std::mt19937 random(command.seed);
@@ -166,9 +151,9 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   // The inverting model's own training data: its linear sweep's presses, or with a
   // load-dependent table that table's prediction F·r(x, y, F) at the same points and forces.
   SweepData virtual_sweep = inverting.sweep;
-  if (inverting.table.load_dependent())
+  if (table.load_dependent())
     for (SweepPoint& p : virtual_sweep.points) {
-      const Eigen::VectorXd predicted = p.force_N * interpolate(inverting.table, p.at_mm, p.force_N).value;
+      const Eigen::VectorXd predicted = p.force_N * interpolate(table, p.at_mm, p.force_N).value;
       p.volume_change_uL.assign(predicted.data(), predicted.data() + predicted.size());
     }
   const std::vector<Sample> virtual_train = samples(virtual_sweep, "train", &random, noise);
@@ -186,10 +171,10 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
     const Eigen::VectorXd r = r_ann.predict(s.volumes_uL), t = transfer_ann.predict(s.volumes_uL);
     est_r.push_back({{r[0], r[1]}, r[2]});
     const Vec2 r_at = inside(layout, {r[0], r[1]}), t_at = inside(layout, {t[0], t[1]});
-    est_opti.push_back({{r[0], r[1]}, force_at(inverting.table, r_at, s.volumes_uL, noise).force_N});
-    est_transfer.push_back({{t[0], t[1]}, force_at(inverting.table, t_at, s.volumes_uL, noise).force_N});
+    est_opti.push_back({{r[0], r[1]}, force_at(table, r_at, s.volumes_uL, noise).force_N});
+    est_transfer.push_back({{t[0], t[1]}, force_at(table, t_at, s.volumes_uL, noise).force_N});
     const auto t0 = Clock::now();
-    const Inversion m = locate(inverting.table, layout, s.volumes_uL, noise);
+    const Inversion m = locate(table, layout, s.volumes_uL, noise);
     model_seconds += since(t0);
     inconsistent += m.consistent ? 0 : 1;
     est_model.push_back({m.at_mm, m.force_N});
@@ -205,11 +190,11 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
 
   nlohmann::json out;
   out["layout"] = layout.name;
-  nlohmann::json inverting_json = {{"model", "linear"}, {"nodes", inverting.nodes}, {"mesh_size_scale", 1.0}, {"contact", "weak flat punch"}, {"response_lattice", 49}};
-  if (inverting.table.load_dependent()) {
-    const SweepGrid grid = table_levels_protocol().grids[0];
+  nlohmann::json inverting_json = {{"model", "linear"}, {"nodes", inverting.nodes}, {"mesh_size_scale", 1.0}, {"contact", "weak flat punch"}, {"response_lattice", 49}, {"response_from_cache", response.from_cache}};
+  if (table.load_dependent()) {
+    const SweepGrid grid = response_levels_protocol().grids[0];
     inverting_json["response_levels"] = {{"model", model_name(inverting_model)}, {"grid", {grid.nx, grid.ny}}, {"levels_N", grid.levels_N},
-                                         {"failed_presses", inverting.table_failed_presses}, {"top_force_N", inverting.table.forces_N.back()}};
+                                         {"top_force_N", table.forces_N.back()}};
   }
   out["models"] = {{"inverting", inverting_json},
                    {"measured", {{"model", model_name(measured_model)},
@@ -218,7 +203,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
                                  {"contact", measured_model == Model::linear ? "weak flat punch"
                                                                              : "unilateral frictionless contact set, mesh conforming to the punch rim at each position"},
                                  {"level_depths", measured_model == Model::linear ? "mean force nominal" : "those of the linear model on the same mesh"}}}};
-  const std::string table_kind = inverting.table.load_dependent() ? "the load-dependent response table (linear, corrected by " + model_name(inverting_model) + " presses)" : "the linear response table";
+  const std::string table_kind = table.load_dependent() ? "the load-dependent response table (linear, corrected by " + model_name(inverting_model) + " presses)" : "the linear response table";
   out["data"] = {{"R-ANN", "trained on the measured training set (noisy), predicts position and force"},
                  {"Opti", "position from R-ANN, force by the inverting model at that position (" + table_kind + ")"},
                  {"Transfer", "network trained on the inverting model's training set (noisy) for the position, force by the inverting model (" + table_kind + ")"},

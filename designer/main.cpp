@@ -105,6 +105,8 @@ int main(int argc, char** argv) {
   auto* method = invert_cmd->add_option("--method", invert.method, "model (default: locate and force from the response), ann (the paper's network, trained on the response) or opti (force at --at)");
   invert_cmd->add_option("--lattice", invert.lattice, "response table points per axis over the sampling region (default 49)");
   invert_cmd->add_option("--model", invert.model, "linear (default), corotational or neohookean: the force is iterated through a press of this model");
+  invert_cmd->add_option("--response", invert.response,
+                         "response table: linear (default), or corotational or neohookean for a load-dependent table (a 9x9 finite-strain sweep, computed once, cached)");
   invert_cmd->add_option("--deformed", invert.deformed_path, "write the deformed mesh of the press found (.vtu or .msh)");
   add_mesh_options(invert_cmd, invert.mesh);
 
@@ -194,6 +196,7 @@ int main(int argc, char** argv) {
     if (*invert_cmd) {
       if (!invert_at.empty()) invert.at_mm = parse_point(invert_at, "--at");
       invert.method_given = method->count() > 0;
+      invert.progress = !json;
       result = cavsim::run_invert(invert);
     }
     if (*trace_cmd) result = cavsim::run_trace(trace);

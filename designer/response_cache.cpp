@@ -25,15 +25,26 @@ std::optional<std::string> cached_payload(const std::string& path, const std::st
 }
 }  // namespace
 
-CachedResponse response_for(const Layout& layout, int lattice, bool use_cache) {
+SweepProtocol response_levels_protocol() { return {"response table levels", {{"grid", 9, 9, {1, 4, 8, 12, 16}}}}; }
+
+CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, const std::optional<ResponseLevels>& levels) {
   require_sharp_flat_indenter(layout);
+  if (levels && levels->model == Model::linear) throw InputError("response levels: need a finite-strain model (corotational or neohookean)");
   const auto start = std::chrono::steady_clock::now();
   const MeshRequest request{layout, {}};
   std::ostringstream key;
   key.precision(17);
-  key << "cavsim-response-v2 mesh " << mesh_cache_key(request) << " nu " << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric
+  key << "cavsim-response-v3 mesh " << mesh_cache_key(request) << " nu " << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric
       << " diameter " << layout.indenter.diameter_mm << " lattice " << lattice << " sampling " << layout.sampling.origin_mm[0] << ' '
-      << layout.sampling.origin_mm[1] << ' ' << layout.sampling.size_mm[0] << ' ' << layout.sampling.size_mm[1] << '\n';
+      << layout.sampling.origin_mm[1] << ' ' << layout.sampling.size_mm[0] << ' ' << layout.sampling.size_mm[1];
+  if (levels) {
+    key << " levels " << model_name(levels->model) << " budget " << levels->settings.newton_budget_per_position;
+    for (const SweepGrid& g : response_levels_protocol().grids) {
+      key << " grid " << g.nx << 'x' << g.ny;
+      for (double f : g.levels_N) key << ' ' << f;
+    }
+  }
+  key << '\n';
   CachedResponse out;
   out.path = cache_dir() + "/response-" + hex_digest(key.str()) + ".bin";
   if (use_cache) {
@@ -46,9 +57,19 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache) {
   }
   const MeshResult meshed = mesh_layout(request, use_cache);
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
+  SweepSettings settings = levels ? levels->settings : SweepSettings{};
+  settings.keep_going = true;
+  // The level grid's sweep draws its (unused) maps on the table's lattice: their reach, one
+  // spacing past the region, is then the condensed region's.
+  settings.map_nx = settings.map_ny = lattice;
+  // The region covers the punch at every lattice point and every point of the level grid.
   const double reach = std::max(layout.sampling.size_mm[0], layout.sampling.size_mm[1]) / (lattice - 1);
   const TouchCompliance surface(body, touch_nodes_in_region(meshed.mesh, layout.sampling.origin_mm, layout.sampling.size_mm, layout.indenter.diameter_mm / 2 + reach));
   out.table = build_response_table(layout, surface, lattice, lattice);
+  if (levels) {
+    const SweepData grid = run_linear_sweep(layout, surface, response_levels_protocol(), settings);
+    out.table = with_finite_strain_levels(out.table, finite_strain_sweep_for(layout, levels->model, grid, settings, use_cache).data);
+  }
   write_file_atomically(out.path, key.str() + serialize(out.table));
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
@@ -84,7 +105,7 @@ CachedNetwork network_for(const Layout& layout, const CachedResponse& response, 
         for (int i = 0; i < grid.nx; ++i) {
           const Vec2 at = lattice_point_mm(layout.sampling, grid.nx, grid.ny, i, j);
           if (!on_touch_surface(layout, at)) continue;
-          Eigen::VectorXd volumes = force * interpolate(response.table, at).value;
+          Eigen::VectorXd volumes = force * interpolate(response.table, at, force).value;
           for (int c = 0; c < volumes.size(); ++c) volumes[c] += (noise.relative * std::abs(volumes[c]) + noise.floor_uL) * gauss(random);
           inputs.push_back(volumes);
           targets.emplace_back(at[0], at[1], force);
@@ -105,6 +126,8 @@ CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const Swe
   key << "cavsim-finite-strain-sweep-v1 mesh " << mesh_cache_key(MeshRequest{layout, {}}) << " E " << layout.material.youngs_modulus_MPa << " nu "
       << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric << " diameter " << layout.indenter.diameter_mm << " model "
       << model_name(model) << " budget " << settings.newton_budget_per_position << " keep_going " << settings.keep_going << " levels";
+  // Depths to 10 digits: round-off of the linear solve (summation order) must not miss the cache.
+  key.precision(10);
   for (const SweepLevel& l : linear.levels) key << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;
   key << " positions";
   for (const SweepPoint& p : linear.points)

@@ -3,6 +3,7 @@
 // precomputed response table (sim/response_table.hpp), per geometry, mesh, Poisson ratio and
 // lattice (Young's modulus is not part of the key: the linear response scales with 1/E),
 // the paper's network trained on it, and finite-strain sweeps.
+#include <optional>
 #include <string>
 
 #include "layouts/layout.hpp"
@@ -16,12 +17,25 @@ namespace cavsim {
 struct CachedResponse {
   ResponseTable table;  // for the layout's own Young's modulus
   bool from_cache = false;
-  double seconds = 0;   // to load, or to mesh, factorise and press every lattice point
+  double seconds = 0;   // to load, or to mesh, factorise and press every lattice point (and the finite-strain grid)
   std::string path;     // the cache file
 };
 
-// lattice: points per axis over the sampling region (>= 4).
-CachedResponse response_for(const Layout& layout, int lattice, bool use_cache);
+// The finite-strain correction of a load-dependent table (sim/response_table.hpp,
+// with_finite_strain_levels): the model, and the sweep that measures it.
+struct ResponseLevels {
+  Model model = Model::neohookean;  // corotational or neohookean
+  SweepSettings settings;           // jobs, progress, Newton budget; failed presses are always left out
+};
+// The grid and levels of that sweep: 9 × 9 over the sampling region at mean forces 1, 4, 8,
+// 12 and 16 N (from small load to past the paper's top test level, 15 N).
+SweepProtocol response_levels_protocol();
+
+// lattice: points per axis over the sampling region (>= 4). With `levels`, the
+// load-dependent table (a finite-strain sweep of response_levels_protocol(), minutes; its
+// key adds the model and the Newton budget). Young's modulus stays out of both keys: the
+// linear response scales with 1/E, the finite-strain one as scaled_to_modulus says.
+CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, const std::optional<ResponseLevels>& levels = std::nullopt);
 
 struct CachedNetwork {
   NeuralNetwork network;  // cavity volumes (µL) -> (x mm, y mm, F N)
@@ -32,7 +46,7 @@ struct CachedNetwork {
 
 // The paper's learned baseline (its Transfer scenario's network) for `response`: trained on
 // virtual presses of the table at the paper protocol's training points on the touch surface
-// (11 × 11 at 0.5, 3, 9 N and 7 × 7 at 4, 10 N), volumes F·s(x, y) plus seeded sensor noise.
+// (11 × 11 at 0.5, 3, 9 N and 7 × 7 at 4, 10 N), volumes F·r(x, y, F) plus seeded sensor noise.
 // Cached next to the table, keyed by it, the modulus, the noise and the settings.
 CachedNetwork network_for(const Layout& layout, const CachedResponse& response, const NetworkSettings& settings, const VolumeNoise& noise,
                           bool use_cache);

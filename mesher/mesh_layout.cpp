@@ -426,7 +426,12 @@ void mesh_in_worker(const std::string& request_text, const std::string& base) {
     std::snprintf(limit, sizeof limit, "%g", worker.timeout_s);
     throw NumericalError("mesher: gmsh did not finish within " + std::string(limit) + " s and was stopped (time limit: CAVSIM_MESH_TIMEOUT_S)");
   }
-  if (WIFSIGNALED(status)) throw NumericalError("mesher: gmsh crashed (signal " + std::to_string(WTERMSIG(status)) + ")");
+  if (WIFSIGNALED(status)) {
+    // gmsh's last words (an assertion, an OCC exception) say more than the signal.
+    const size_t line = stderr_text.find_last_of('\n');
+    const std::string last = stderr_text.substr(line == std::string::npos ? 0 : line + 1, 300);
+    throw NumericalError("mesher: gmsh crashed (signal " + std::to_string(WTERMSIG(status)) + ")" + (last.empty() ? "" : ": " + last));
+  }
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
     throw NumericalError(stderr_text.empty() ? "mesher: the mesh worker failed (exit status " + std::to_string(WEXITSTATUS(status)) + ")" : stderr_text);
 }

@@ -201,6 +201,8 @@ ResponseTable with_finite_strain_levels(const ResponseTable& linear, const Sweep
     std::vector<Sample>& samples = at_position[k];
     if (samples.empty()) continue;
     std::sort(samples.begin(), samples.end(), [](const Sample& a, const Sample& b) { return a.force_N < b.force_N; });
+    // Two levels of (almost) the same force would make a zero-length segment.
+    samples.erase(std::unique(samples.begin(), samples.end(), [&](const Sample& a, const Sample& b) { return b.force_N - a.force_N <= 1e-9 * top; }), samples.end());
     coarse.on_body[k] = 1;
     const size_t last = samples.size() - 1;
     for (int m = 0; m <= force_levels; ++m) {
