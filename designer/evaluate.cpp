@@ -9,10 +9,10 @@
 #include <sstream>
 #include <tuple>
 
+#include "designer/response_cache.hpp"
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
-#include "designer/response_cache.hpp"
 #include "reports/output_files.hpp"
 #include "sim/indentation_sweep.hpp"
 #include "sim/inverse.hpp"
@@ -215,7 +215,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   out["model_inconsistent_points"] = inconsistent;
   out["scenarios"] = scenarios;
   out["paper"] = paper_table(layout.name);
-  out["seconds"] = {{"model_inversion_mean", model_seconds / std::max<size_t>(1, measured_test.size())}, {"total", since(start)}};
+  out["seconds"] = {{"model_inversion_mean", model_seconds / std::max<size_t>(1, measured_test.size())}, {"response", response.seconds}, {"total", since(start)}};
 
   std::ostringstream md;
   md << error_table_markdown(scenarios);

@@ -9,6 +9,7 @@
 #include <fstream>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <string_view>
 #include <unordered_map>
 
@@ -361,8 +362,11 @@ MeshWorker& mesh_worker() {
 constexpr std::string_view kWorkerSeparator = "\n--cache-base--\n";
 
 // Runs the worker on one request and waits for it, at most timeout_s. On success the
-// worker has written base + ".bin" and base + ".msh".
-void mesh_in_worker(const std::string& request_text, const std::string& base) {
+// worker has written base + ".bin" and base + ".msh" and nothing is returned; when gmsh
+// crashed, what it said. attempt (1 or 2) goes into the worker's environment: gmsh follows
+// its heap, which a variable of another length shifts, so a second attempt at a request
+// that crashed gmsh meshes it on another (equally reproducible) path.
+std::optional<std::string> mesh_in_worker(const std::string& request_text, const std::string& base, int attempt) {
   const MeshWorker& worker = mesh_worker();
   int input[2], errors[2];
   if (::pipe2(input, O_CLOEXEC) != 0 || ::pipe2(errors, O_CLOEXEC) != 0) throw NumericalError("mesher: cannot create pipes for the mesh worker");
@@ -378,7 +382,8 @@ void mesh_in_worker(const std::string& request_text, const std::string& base) {
   // A fixed environment: the caller's variables sit on the worker's stack and in what the C
   // library copies at start-up, and gmsh's result was seen to change with their length.
   char tunables[] = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1";
-  char* environment[] = {tunables, nullptr};
+  std::string attempt_text = "CAVSIM_MESH_ATTEMPT=" + std::to_string(attempt);
+  char* environment[] = {tunables, attempt > 1 ? attempt_text.data() : nullptr, nullptr};
   pid_t pid = 0;
   const int spawned = posix_spawn(&pid, exe.data(), &actions, nullptr, argv, environment);
   posix_spawn_file_actions_destroy(&actions);
@@ -430,10 +435,11 @@ void mesh_in_worker(const std::string& request_text, const std::string& base) {
     // gmsh's last words (an assertion, an OCC exception) say more than the signal.
     const size_t line = stderr_text.find_last_of('\n');
     const std::string last = stderr_text.substr(line == std::string::npos ? 0 : line + 1, 300);
-    throw NumericalError("mesher: gmsh crashed (signal " + std::to_string(WTERMSIG(status)) + ")" + (last.empty() ? "" : ": " + last));
+    return "gmsh crashed (signal " + std::to_string(WTERMSIG(status)) + ")" + (last.empty() ? "" : ": " + last);
   }
   if (!WIFEXITED(status) || WEXITSTATUS(status) != 0)
     throw NumericalError(stderr_text.empty() ? "mesher: the mesh worker failed (exit status " + std::to_string(WEXITSTATUS(status)) + ")" : stderr_text);
+  return std::nullopt;
 }
 
 }  // namespace
@@ -508,7 +514,8 @@ MeshResult mesh_layout(const MeshRequest& request, bool use_cache) {
       finish_mesh(result.mesh);
       write_cached_mesh(base + ".bin", text, result.mesh);
     } else {
-      mesh_in_worker(text, base);
+      if (const auto crash = mesh_in_worker(text, base, 1))
+        if (const auto again = mesh_in_worker(text, base, 2)) throw NumericalError("mesher: " + *crash + "; a second attempt: " + *again);
       if (!read_cached_mesh(base + ".bin", text, result.mesh)) throw NumericalError("mesher: cannot read the mesh worker's result " + base + ".bin");
     }
   }
