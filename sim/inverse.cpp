@@ -157,16 +157,18 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
   // linear table; a load-dependent one takes three fixed-point updates F <- best F for r(F).
   int best_i = -1, best_j = -1;
   double best = 1e300, force = 0;
+  Eigen::VectorXd s(v.size());
   for (int j = 0; j < table.ny; ++j)
     for (int i = 0; i < table.nx; ++i) {
       if (!table.on_body[j * table.nx + i]) continue;
-      Eigen::VectorXd s = table.at(i, j);
+      s = table.at(i, j);
       double f = weighted_best_force(s, v, w);
       for (int update = 0; update < 3 && table.load_dependent(); ++update) {
-        s = response_at_lattice(table, i, j, f);
+        response_at_lattice(table, i, j, f, s);
         f = weighted_best_force(s, v, w);
       }
-      const double m = misfit(table.load_dependent() ? response_at_lattice(table, i, j, f) : s, f);
+      if (table.load_dependent()) response_at_lattice(table, i, j, f, s);
+      const double m = misfit(s, f);
       if (m < best) best = m, best_i = i, best_j = j, force = f;
     }
   if (best_i < 0) return finish(table.origin_mm, 0, Eigen::VectorXd::Zero(v.size()), v, w, 3);  // no finite misfit anywhere

@@ -145,21 +145,23 @@ InterpolatedResponse interpolate(const ResponseTable& table, const Vec2& at, dou
   const LevelBracket level = bracket(table, force);
   const int n = table.cavities;
   InterpolatedResponse out{Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n)};
+  const double hx = table.spacing_mm(0), hy = table.spacing_mm(1);
+  // Expressions over the two levels' maps, so that no temporary is allocated per stencil point.
   for (int b = 0; b < 4; ++b)
     for (int a = 0; a < 4; ++a) {
       const auto lo = table.at(st.i[a], st.j[b], level.lo), hi = table.at(st.i[a], st.j[b], level.hi);
-      const Eigen::VectorXd v = (1 - level.t) * lo + level.t * hi;
-      out.value += st.w[0][a] * st.w[1][b] * v;
-      out.d_dx += st.dw[0][a] * st.w[1][b] * v / table.spacing_mm(0);
-      out.d_dy += st.w[0][a] * st.dw[1][b] * v / table.spacing_mm(1);
-      if (level.dt_dF != 0) out.d_dF += st.w[0][a] * st.w[1][b] * level.dt_dF * (hi - lo);
+      const double w = st.w[0][a] * st.w[1][b], wx = st.dw[0][a] * st.w[1][b] / hx, wy = st.w[0][a] * st.dw[1][b] / hy;
+      out.value.noalias() += (w * (1 - level.t)) * lo + (w * level.t) * hi;
+      out.d_dx.noalias() += (wx * (1 - level.t)) * lo + (wx * level.t) * hi;
+      out.d_dy.noalias() += (wy * (1 - level.t)) * lo + (wy * level.t) * hi;
+      if (level.dt_dF != 0) out.d_dF.noalias() += (w * level.dt_dF) * (hi - lo);
     }
   return out;
 }
 
-Eigen::VectorXd response_at_lattice(const ResponseTable& table, int i, int j, double force) {
+void response_at_lattice(const ResponseTable& table, int i, int j, double force, Eigen::Ref<Eigen::VectorXd> out) {
   const LevelBracket level = bracket(table, force);
-  return (1 - level.t) * table.at(i, j, level.lo) + level.t * table.at(i, j, level.hi);
+  out.noalias() = (1 - level.t) * table.at(i, j, level.lo) + level.t * table.at(i, j, level.hi);
 }
 
 ResponseTable with_finite_strain_levels(const ResponseTable& linear, const SweepData& sweep, int force_levels) {

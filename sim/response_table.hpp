@@ -71,8 +71,9 @@ struct InterpolatedResponse {
   Eigen::VectorXd value, d_dx, d_dy, d_dF;
 };
 InterpolatedResponse interpolate(const ResponseTable& table, const Vec2& at_mm, double force_N = 0);
-// The response at lattice point (i, j) and a force: the interpolant's value there.
-Eigen::VectorXd response_at_lattice(const ResponseTable& table, int i, int j, double force_N);
+// The response at lattice point (i, j) and a force (the interpolant's value there), into
+// `out` (one value per cavity).
+void response_at_lattice(const ResponseTable& table, int i, int j, double force_N, Eigen::Ref<Eigen::VectorXd> out);
 // Punch stiffness (N/mm) at a point, interpolated the same way.
 double stiffness_at(const ResponseTable& table, const Vec2& at_mm);
 
