@@ -151,6 +151,12 @@ InterpolatedResponse interpolate(const ResponseTable& table, const Vec2& at, dou
     for (int a = 0; a < 4; ++a) {
       const auto lo = table.at(st.i[a], st.j[b], level.lo), hi = table.at(st.i[a], st.j[b], level.hi);
       const double w = st.w[0][a] * st.w[1][b], wx = st.dw[0][a] * st.w[1][b] / hx, wy = st.w[0][a] * st.dw[1][b] / hy;
+      if (level.lo == level.hi) {  // a linear table, or beyond the last level: one level to read
+        out.value.noalias() += w * lo;
+        out.d_dx.noalias() += wx * lo;
+        out.d_dy.noalias() += wy * lo;
+        continue;
+      }
       out.value.noalias() += (w * (1 - level.t)) * lo + (w * level.t) * hi;
       out.d_dx.noalias() += (wx * (1 - level.t)) * lo + (wx * level.t) * hi;
       out.d_dy.noalias() += (wy * (1 - level.t)) * lo + (wy * level.t) * hi;
