@@ -360,11 +360,15 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
 
 TEST_CASE("a press that collapses a cavity until its walls meet exits 1 naming the cavity and writes nothing", "[cli][slow]") {
   // The small layout's sphere (radius 1.5 mm, its top 2.5 mm under the surface) flattens
-  // under a 6 mm punch and folds shut before the punch is 2 mm deep.
-  const std::string layout = write_layout("small.toml", kSmallLayout);
+  // under a spherical indenter (radius 5 mm) and folds shut near 2 mm of depth. A flat
+  // punch is not used here: whether its rim folds the elements under it (a limit point,
+  // another exit-1 message) before the cavity shuts depends on the mesh.
+  std::string text = kSmallLayout;
+  text.replace(text.find("[indenter]\ndiameter_mm = 6\n"), std::string("[indenter]\ndiameter_mm = 6\n").size(), "[indenter]\nshape = \"sphere\"\nradius_mm = 5\n");
+  const std::string layout = write_layout("collapsing.toml", text);
   const std::string deformed = scratch_dir() + "/collapsed.vtu";
   std::filesystem::remove(deformed);
-  const Run run = run_cavsim("indent " + layout + " --at 10,10 --depth 2 --model neohookean --deformed " + deformed + " --json");
+  const Run run = run_cavsim("indent " + layout + " --at 10,10 --depth 2.5 --model neohookean --deformed " + deformed + " --json");
   CHECK(run.status == 1);
   CHECK(run.out.empty());
   CHECK(run.err.find("the walls of cavity a meet") != std::string::npos);
