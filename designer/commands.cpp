@@ -291,8 +291,10 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
   const double assemble_s = seconds_since(assemble_start);
   const SweepData linear = run_linear_sweep(layout, condense_for_sweep(layout, body, settings), protocol, settings);
-  // A finite-strain sweep presses at the linear sweep's level depths and keeps its maps.
-  const SweepData data = model == Model::linear ? linear : run_nonlinear_sweep(layout, model, linear, settings, command.mesh.use_cache);
+  // A finite-strain sweep presses at the linear sweep's level depths and keeps its maps;
+  // it is cached, and a stopped one resumes from its journal.
+  const CachedSweep finite = model == Model::linear ? CachedSweep{} : finite_strain_sweep_for(layout, model, linear, settings, command.mesh.use_cache);
+  const SweepData& data = model == Model::linear ? linear : finite.data;
 
   const auto report_start = Clock::now();
   nlohmann::json out;
@@ -307,6 +309,8 @@ nlohmann::json run_sweep(const SweepCommand& command) {
     out["level_depths_from"] = "the linear sweep (mean force nominal there)";
     out["newton_iterations"] = data.newton_iterations;
     out["jobs"] = data.jobs;
+    out["finite_strain_from_cache"] = finite.from_cache;
+    out["resumed_positions"] = data.resumed_positions;
   }
   out["indentations"] = data.points.size();
   out["grids"] = nlohmann::json::array();

@@ -1,6 +1,7 @@
 #include "designer/response_cache.hpp"
 
 #include <chrono>
+#include <filesystem>
 #include <fstream>
 #include <optional>
 #include <random>
@@ -142,8 +143,16 @@ CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const Swe
       return out;
     }
   }
-  out.data = run_nonlinear_sweep(layout, model, linear, settings, use_cache);
+  // The journal lets a sweep of hours that was stopped resume (sim/indentation_sweep.hpp);
+  // once the result is stored it is of no more use.
+  SweepSettings journaled = settings;
+  if (use_cache) journaled.journal_path = out.path.substr(0, out.path.size() - 4) + ".journal";
+  out.data = run_nonlinear_sweep(layout, model, linear, journaled, use_cache);
   write_file_atomically(out.path, key.str() + serialize_finite_strain_points(out.data));
+  if (use_cache) {
+    std::error_code ignored;
+    std::filesystem::remove(journaled.journal_path, ignored);
+  }
   return out;
 }
 

@@ -16,6 +16,7 @@
 #include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
+#include <sys/mman.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -352,6 +353,7 @@ struct MeshWorker {
   std::string executable;  // empty: mesh in this process
   double timeout_s = 300;
   std::string identity;    // what makes the meshes: a digest of the worker program, or "in-process"
+  int program_fd = -1;     // read-only descriptor of the program's in-memory copy
 };
 MeshWorker& mesh_worker() {
   static MeshWorker worker;
@@ -375,17 +377,19 @@ std::optional<std::string> mesh_in_worker(const std::string& request_text, const
   posix_spawn_file_actions_adddup2(&actions, input[0], 0);
   posix_spawn_file_actions_adddup2(&actions, errors[1], 2);
   posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
-  char flag[] = "--mesh-worker";
-  std::vector<char> exe(worker.executable.begin(), worker.executable.end());
-  exe.push_back('\0');
-  char* argv[] = {exe.data(), flag, nullptr};
+  // The program runs from its in-memory copy (see use_mesh_worker) through /proc/self/fd/3.
+  // The dup2 onto 3 is the last action, and the copy's descriptor is above 9, so it never
+  // meets itself (which would leave close-on-exec set).
+  posix_spawn_file_actions_adddup2(&actions, worker.program_fd, 3);
+  char exe[] = "/proc/self/fd/3", name[] = "cavsim-mesh-worker", flag[] = "--mesh-worker";
+  char* argv[] = {name, flag, nullptr};
   // A fixed environment: the caller's variables sit on the worker's stack and in what the C
   // library copies at start-up, and gmsh's result was seen to change with their length.
   char tunables[] = "GLIBC_TUNABLES=glibc.malloc.hugetlb=1";
   std::string attempt_text = "CAVSIM_MESH_ATTEMPT=" + std::to_string(attempt);
   char* environment[] = {tunables, attempt > 1 ? attempt_text.data() : nullptr, nullptr};
   pid_t pid = 0;
-  const int spawned = posix_spawn(&pid, exe.data(), &actions, nullptr, argv, environment);
+  const int spawned = posix_spawn(&pid, exe, &actions, nullptr, argv, environment);
   posix_spawn_file_actions_destroy(&actions);
   ::close(input[0]);
   ::close(errors[1]);
@@ -451,7 +455,30 @@ void use_mesh_worker(const std::string& executable, double timeout_s) {
   // heap): its digest is part of every cache key, so a stale mesh is never reused.
   std::ifstream program(executable, std::ios::binary);
   const std::string bytes((std::istreambuf_iterator<char>(program)), {});
+  if (bytes.empty()) throw NumericalError("mesher: cannot read the mesh worker " + executable);
   mesh_worker().identity = "worker " + hex_digest(bytes);
+  // The worker runs from a copy in memory, never from `executable`: gmsh keeps the path of
+  // its program (from /proc/self/exe) on the heap, and the same request was meshed
+  // differently from /work/main/build and from /tmp/ci-clone/build. A memfd's path is the
+  // same wherever cavsim is installed. The writable descriptor is closed once the copy is
+  // written (exec refuses a file open for writing), a read-only one kept.
+  MeshWorker& worker = mesh_worker();
+  if (worker.program_fd >= 0) ::close(worker.program_fd);
+  worker.program_fd = -1;
+  const int copy = ::memfd_create("cavsim-mesh-worker", MFD_CLOEXEC);
+  bool written = copy >= 0;
+  for (size_t at = 0; written && at < bytes.size();) {
+    const ssize_t n = ::write(copy, bytes.data() + at, bytes.size() - at);
+    written = n > 0;
+    at += written ? static_cast<size_t>(n) : 0;
+  }
+  if (written) {
+    const int reader = ::open(("/proc/self/fd/" + std::to_string(copy)).c_str(), O_RDONLY | O_CLOEXEC);
+    if (reader >= 0) worker.program_fd = ::fcntl(reader, F_DUPFD_CLOEXEC, 10);
+    if (reader >= 0) ::close(reader);
+  }
+  if (copy >= 0) ::close(copy);
+  if (worker.program_fd < 0) throw NumericalError("mesher: cannot make the in-memory copy of the mesh worker " + executable);
   if (const char* text = std::getenv("CAVSIM_MESH_TIMEOUT_S"); text && *text) {
     char* end = nullptr;
     const double value = std::strtod(text, &end);

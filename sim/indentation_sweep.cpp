@@ -4,7 +4,11 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdint>
 #include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
 
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
@@ -240,6 +244,48 @@ PositionResult decode(const std::string& in) {
 
 constexpr char kPointsMagic[] = "cavsim-fs-points-v1";
 
+// A journal: a header line naming the sweep (its level depths and positions, to 10 digits
+// like the sweep cache key: round-off of the linear solve must not orphan a journal), then
+// one record per finished position, a 4-byte length and the position's worker message.
+// Reads the records of the journal at `path` if its header is `header`, and leaves the file
+// holding exactly the header and those records: a record cut short (the run stopped while
+// writing it) is cut off, a file of another sweep is started afresh.
+std::vector<PositionResult> read_journal(const std::string& path, const std::string& header, size_t positions) {
+  std::string bytes;
+  if (std::ifstream in(path, std::ios::binary); in) bytes.assign(std::istreambuf_iterator<char>(in), {});
+  std::vector<PositionResult> records;
+  if (bytes.compare(0, header.size(), header) != 0) {
+    std::ofstream out(path, std::ios::binary | std::ios::trunc);
+    out << header;
+    if (!out.flush()) throw NumericalError("sweep: cannot write the journal " + path);
+    return records;
+  }
+  size_t at = header.size();
+  while (at + sizeof(std::uint32_t) <= bytes.size()) {
+    std::uint32_t length = 0;
+    std::memcpy(&length, bytes.data() + at, sizeof length);
+    if (at + sizeof length + length > bytes.size()) break;
+    try {
+      PositionResult r = decode(bytes.substr(at + sizeof length, length));
+      if (r.position < 0 || static_cast<size_t>(r.position) >= positions) break;
+      records.push_back(std::move(r));
+    } catch (const NumericalError&) {
+      break;
+    }
+    at += sizeof length + length;
+  }
+  if (at != bytes.size()) std::filesystem::resize_file(path, at);
+  return records;
+}
+
+void append_to_journal(const std::string& path, const std::string& message) {
+  std::ofstream out(path, std::ios::binary | std::ios::app);
+  const auto length = static_cast<std::uint32_t>(message.size());
+  out.write(reinterpret_cast<const char*>(&length), sizeof length);
+  out << message;
+  if (!out.flush()) throw NumericalError("sweep: cannot append to the journal " + path);
+}
+
 }  // namespace
 
 SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_mesh_cache) {
@@ -302,7 +348,28 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
 
   const auto start = Clock::now();
   std::vector<PositionResult> results(positions.size());
+  std::vector<bool> finished(positions.size(), false);
   int done = 0;
+  const std::string& journal = settings.journal_path;
+  if (!journal.empty()) {
+    std::ostringstream header;
+    header.precision(10);
+    header << "cavsim-fs-journal-v1 " << model_name(model) << " levels";
+    for (const SweepLevel& l : data.levels) header << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;
+    header << " positions";
+    for (const Position& p : positions) header << ' ' << p.grid << ':' << p.at_mm[0] << ',' << p.at_mm[1];
+    header << '\n';
+    for (PositionResult& r : read_journal(journal, header.str(), positions.size())) {
+      // Without keep_going a failure stops the sweep: press that position again, and fail there.
+      if (finished[r.position] || (!r.failure.empty() && !settings.keep_going)) continue;
+      if (!r.failure.empty()) data.failures.push_back(r.failure);
+      finished[r.position] = true;
+      results[r.position] = std::move(r);
+      ++done;
+    }
+    data.resumed_positions = done;
+    if (done > 0) report(settings, "sweep: " + std::to_string(done) + " of " + std::to_string(positions.size()) + " positions read from the journal " + journal);
+  }
   std::string failure;
   // Keeps a finished position; false (stop) at the first failure.
   const auto collect = [&](PositionResult r) {
@@ -311,22 +378,26 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
       return false;
     }
     if (!r.failure.empty()) data.failures.push_back(r.failure);
+    if (!journal.empty()) append_to_journal(journal, encode(r));
     report(settings, "sweep: " + model_name(model) + " position " + std::to_string(++done) + "/" + std::to_string(positions.size()) + " done (" +
                          std::to_string(r.nodes) + " nodes, " + std::to_string(since(start)) + " s so far)" + (r.failure.empty() ? "" : "; left out: " + r.failure));
     results[r.position] = std::move(r);
     return true;
   };
+  std::vector<int> to_press;
+  for (int k = 0; k < static_cast<int>(positions.size()); ++k)
+    if (!finished[k]) to_press.push_back(k);
   const int cores = available_cores();
-  const int jobs = std::max(1, std::min<int>(settings.jobs > 0 ? settings.jobs : cores, static_cast<int>(positions.size())));
+  const int jobs = std::max(1, std::min<int>(settings.jobs > 0 ? settings.jobs : cores, static_cast<int>(to_press.size())));
   data.jobs = jobs;
   if (jobs <= 1) {
-    for (int k = 0; k < static_cast<int>(positions.size()); ++k)
+    for (int k : to_press)
       if (!collect(press_position(k))) break;
   } else {
     const std::string failed = run_items_in_worker_processes(
-        static_cast<int>(positions.size()), jobs, std::max(1, cores / jobs),
-        [&](int k, const auto& send) {
-          const PositionResult r = press_position(k);
+        static_cast<int>(to_press.size()), jobs, std::max(1, cores / jobs),
+        [&](int item, const auto& send) {
+          const PositionResult r = press_position(to_press[item]);
           send(encode(r));
           return r.failure.empty() || settings.keep_going;
         },

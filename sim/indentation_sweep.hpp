@@ -44,6 +44,12 @@ struct SweepSettings {
   // Finite-strain sweeps: Newton iterations one position may spend on all its levels
   // (0: no limit); a position that needs more fails, as a collapsing press does.
   int newton_budget_per_position = 400;
+  // Finite-strain sweeps: a journal file that keeps every finished position (optional, ""
+  // for none). A sweep reads the positions a stopped run of the same protocol finished
+  // there, presses only the others and appends each one as it finishes, so that a run cut
+  // off after hours resumes where it stopped. The caller names one file per sweep (e.g. by
+  // its cache key) and removes it once the sweep's result is stored.
+  std::string journal_path;
 };
 
 // One level of one grid.
@@ -87,6 +93,7 @@ struct SweepData {
   int newton_iterations = 0;  // finite-strain sweeps: in all
   int jobs = 1;               // finite-strain sweeps: worker processes used
   std::vector<std::string> failures;  // finite-strain sweeps with keep_going: one message per failed press
+  int resumed_positions = 0;          // finite-strain sweeps: positions read from the journal, not pressed again
 };
 
 // Throws InputError naming the option when a protocol or the map settings are unusable.
@@ -118,7 +125,9 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
 // the cores shared out between them. Throws NumericalError naming the position and level
 // when a press fails (a limit point, a collapsing cavity): the first failure stops the sweep,
 // unless settings.keep_going: the position's higher levels are then skipped and the
-// failure is listed in SweepData::failures.
+// failure is listed in SweepData::failures. With settings.journal_path, finished positions
+// are read from and appended to that journal (see SweepSettings); a journal of another
+// protocol, or a record cut short by a stopped run, is discarded from there on.
 SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_mesh_cache);
 
 // Binary form of what a finite-strain sweep adds to the linear sweep it follows: the levels'

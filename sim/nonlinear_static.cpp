@@ -295,12 +295,24 @@ class PunchSolver {
     }
   }
 
+  // Names the load where the path ends and why. A cavity that has lost a quarter of its
+  // volume or more there is the likely cause: its wall snaps through as it folds shut (on
+  // some meshes the walls are caught meeting first, on others Newton stops at the snap).
   std::string limit_point_message(const PunchState& state, bool force_controlled, double goal, const char* why) const {
-    char text[400];
-    std::snprintf(text, sizeof text,
-                  "nonlinear indent: no equilibrium beyond depth %.4g mm, force %.4g N (asked: %.4g %s); %s: the body buckles or elements "
-                  "fold at the indenter rim there",
-                  state.depth_mm, state.force_N, goal, force_controlled ? "N" : "mm", why);
+    int collapsing = -1;
+    double kept = 0.75;
+    for (size_t c = 0; c < mesh_.cavities.size(); ++c) {
+      const double ratio = cavity_volume_mm3(mesh_, mesh_.cavities[c], state.u) / cavity_volume_mm3(mesh_, mesh_.cavities[c]);
+      if (ratio < kept) kept = ratio, collapsing = static_cast<int>(c);
+    }
+    char text[600];
+    const int length = std::snprintf(text, sizeof text,
+                                     "nonlinear indent: no equilibrium beyond depth %.4g mm, force %.4g N (asked: %.4g %s); %s: the body buckles or "
+                                     "elements fold at the indenter rim there",
+                                     state.depth_mm, state.force_N, goal, force_controlled ? "N" : "mm", why);
+    if (collapsing >= 0 && length > 0 && length < static_cast<int>(sizeof text))
+      std::snprintf(text + length, sizeof text - length, ", or cavity %s, which has lost %.0f %% of its volume, folds shut (self-contact is not modelled)",
+                    mesh_.cavities[collapsing].name.c_str(), 100 * (1 - kept));
     return text;
   }
 

@@ -24,10 +24,10 @@ std::string scratch_dir() {
   return dir;
 }
 
-// Runs cavsim with extra environment assignments ("NAME=value ...", may be empty).
-Run run_cavsim_with(const std::string& environment, const std::string& args) {
+// Runs a cavsim program with extra environment assignments ("NAME=value ...", may be empty).
+Run run_program_with(const std::string& program, const std::string& environment, const std::string& args) {
   const std::string err_file = scratch_dir() + "/stderr.txt";
-  const std::string command = (environment.empty() ? "" : "env " + environment + " ") + std::string(CAVSIM_BINARY) + " " + args + " 2>" + err_file;
+  const std::string command = (environment.empty() ? "" : "env " + environment + " ") + program + " " + args + " 2>" + err_file;
   Run run{-1, "", ""};
   FILE* pipe = popen(command.c_str(), "r");
   REQUIRE(pipe != nullptr);
@@ -43,6 +43,7 @@ Run run_cavsim_with(const std::string& environment, const std::string& args) {
   return run;
 }
 
+Run run_cavsim_with(const std::string& environment, const std::string& args) { return run_program_with(CAVSIM_BINARY, environment, args); }
 Run run_cavsim(const std::string& args) { return run_cavsim_with("", args); }
 
 std::string write_layout(const std::string& name, const std::string& text) {
@@ -306,10 +307,13 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
   const std::string layout = write_layout("small.toml", kSmallLayout);
   const std::string dir = scratch_dir() + "/sweep-corotational";
   std::filesystem::remove_all(dir);
-  const Run run = run_cavsim("sweep " + layout + " --grid 2x1 --levels 0.5,1 --map-grid 6x5 --model corotational --out " + dir + " --json");
+  // --no-cache: these runs press; the cached sweep is checked at the end.
+  const Run run = run_cavsim("sweep " + layout + " --grid 2x1 --levels 0.5,1 --map-grid 6x5 --model corotational --no-cache --out " + dir + " --json");
   INFO(run.err);
   REQUIRE(run.status == 0);
   const auto j = nlohmann::json::parse(run.out);
+  CHECK(j["finite_strain_from_cache"] == false);
+  CHECK(j["resumed_positions"] == 0);
   CHECK(j["model"] == "corotational");
   CHECK(j["maps_model"] == "linear");
   CHECK(j["indentations"] == 4);
@@ -340,7 +344,7 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
   CHECK(j["jobs"] == 2);
   const std::string serial_dir = dir + "-serial";
   std::filesystem::remove_all(serial_dir);
-  const Run serial = run_cavsim("sweep " + layout + " --grid 2x1 --levels 0.5,1 --map-grid 6x5 --model corotational --jobs 1 --out " + serial_dir + " --json");
+  const Run serial = run_cavsim("sweep " + layout + " --grid 2x1 --levels 0.5,1 --map-grid 6x5 --model corotational --jobs 1 --no-cache --out " + serial_dir + " --json");
   REQUIRE(serial.status == 0);
   CHECK(nlohmann::json::parse(serial.out)["jobs"] == 1);
   std::ifstream parallel_csv(dir + "/points.csv"), serial_csv(serial_dir + "/points.csv");
@@ -356,13 +360,24 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
     ++rows;
   }
   CHECK(rows == 5);  // header and 2 positions x 2 levels
+  // Cached: the second of two runs presses nothing and writes the serial run's points.
+  const std::string cached_dir = dir + "-cached";
+  const std::string cached_args = "sweep " + layout + " --grid 2x1 --levels 0.5,1 --map-grid 6x5 --model corotational --jobs 1 --out " + cached_dir + " --json";
+  REQUIRE(run_cavsim(cached_args).status == 0);
+  const Run cached = run_cavsim(cached_args);
+  REQUIRE(cached.status == 0);
+  CHECK(nlohmann::json::parse(cached.out)["finite_strain_from_cache"] == true);
+  const auto read = [](const std::string& path) {
+    std::ifstream in(path);
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+  };
+  CHECK(read(cached_dir + "/points.csv") == read(serial_dir + "/points.csv"));
 }
 
 TEST_CASE("a press that collapses a cavity until its walls meet exits 1 naming the cavity and writes nothing", "[cli][slow]") {
   // The small layout's sphere (radius 1.5 mm, its top 2.5 mm under the surface) flattens
-  // under a spherical indenter (radius 5 mm) and folds shut near 2 mm of depth. A flat
-  // punch is not used here: whether its rim folds the elements under it (a limit point,
-  // another exit-1 message) before the cavity shuts depends on the mesh.
+  // under a spherical indenter (radius 5 mm) and folds shut near 2 mm of depth (a flat
+  // punch's rim might fold the elements under it first).
   std::string text = kSmallLayout;
   text.replace(text.find("[indenter]\ndiameter_mm = 6\n"), std::string("[indenter]\ndiameter_mm = 6\n").size(), "[indenter]\nshape = \"sphere\"\nradius_mm = 5\n");
   const std::string layout = write_layout("collapsing.toml", text);
@@ -371,7 +386,10 @@ TEST_CASE("a press that collapses a cavity until its walls meet exits 1 naming t
   const Run run = run_cavsim("indent " + layout + " --at 10,10 --depth 2.5 --model neohookean --deformed " + deformed + " --json");
   CHECK(run.status == 1);
   CHECK(run.out.empty());
-  CHECK(run.err.find("the walls of cavity a meet") != std::string::npos);
+  // Caught either as the walls meeting or as the snap of the folding wall (a limit point
+  // of the press): which one comes first depends on the mesh.
+  INFO(run.err);
+  CHECK((run.err.find("the walls of cavity a meet") != std::string::npos || run.err.find("or cavity a, which has lost") != std::string::npos));
   CHECK(run.err.find("self-contact is not modelled") != std::string::npos);
   CHECK(!std::filesystem::exists(deformed));
 }
@@ -387,10 +405,23 @@ TEST_CASE("meshing is reproducible: runs from different environments write ident
   // A long variable moves everything the process start-up lays out after the environment.
   const std::string long_setting = " UNRELATED_SETTING=" + std::string(5000, 'x');
   REQUIRE(run_cavsim_with("CAVSIM_CACHE_DIR=" + other_cache + long_setting, "mesh " + layout + " --no-cache -o " + b).status == 0);
-  std::ifstream fa(a, std::ios::binary), fb(b, std::ios::binary);
-  const std::string ta((std::istreambuf_iterator<char>(fa)), {}), tb((std::istreambuf_iterator<char>(fb)), {});
+  // Nor where the programs are installed: the same build copied under a longer path (the
+  // kernel puts the executable's path on the worker's stack; CI checks out elsewhere).
+  const std::filesystem::path build = std::filesystem::path(CAVSIM_BINARY).parent_path();
+  const std::filesystem::path elsewhere = scratch_dir() + "/installed-under-a-directory-of-another-length";
+  std::filesystem::create_directories(elsewhere);
+  for (const char* program : {"cavsim", "cavsim-mesh-worker"})
+    std::filesystem::copy_file(build / program, elsewhere / program, std::filesystem::copy_options::overwrite_existing);
+  const std::string c = scratch_dir() + "/third.msh";
+  REQUIRE(run_program_with((elsewhere / "cavsim").string(), "", "mesh " + layout + " --no-cache -o " + c).status == 0);
+  const auto read = [](const std::string& path) {
+    std::ifstream in(path, std::ios::binary);
+    return std::string((std::istreambuf_iterator<char>(in)), {});
+  };
+  const std::string ta = read(a);
   CHECK(!ta.empty());
-  CHECK(ta == tb);
+  CHECK(ta == read(b));
+  CHECK(ta == read(c));
 }
 
 TEST_CASE("a mesher that exceeds its time limit is stopped and reported", "[cli]") {

@@ -1,6 +1,7 @@
 // Finite-strain flat-punch indentation: consistency with the linear model at small depth,
 // force control, unilateral contact, and clear failures.
 #include <catch2/catch.hpp>
+#include <filesystem>
 
 #include "sim/friction.hpp"
 #include "sim/indentation_sweep.hpp"
@@ -332,4 +333,51 @@ TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and k
   std::string truncated = serialize_finite_strain_points(pressed);
   truncated.pop_back();
   CHECK_FALSE(deserialize_finite_strain_points(truncated, restored));
+}
+
+TEST_CASE("a finite-strain sweep resumes from its journal: finished positions are read, a record cut short is pressed again", "[sim][nonlinear]") {
+  const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
+  const TetMesh mesh = test::mesh_of(layout);
+  const LinearBody linear_body = make_linear_body(mesh, layout.material, Volumetric::mean);
+  SweepSettings settings;
+  settings.map_nx = settings.map_ny = 3;
+  settings.jobs = 1;
+  const SweepProtocol protocol{"row", {{"grid", 2, 1, {1.0}}}};
+  const TouchCompliance surface = condense_for_sweep(layout, linear_body, settings);
+  const SweepData linear = run_linear_sweep(layout, surface, protocol, settings);
+  REQUIRE(linear.points.size() == 2);
+  const std::string journal = std::filesystem::temp_directory_path().string() + "/cavsim-journal-test.journal";
+  std::filesystem::remove(journal);
+  settings.journal_path = journal;
+  const SweepData full = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
+  CHECK(full.resumed_positions == 0);
+  const auto same_points = [&](const SweepData& other) {
+    REQUIRE(other.points.size() == full.points.size());
+    for (size_t k = 0; k < full.points.size(); ++k) {
+      CHECK(other.points[k].at_mm == full.points[k].at_mm);
+      CHECK(other.points[k].force_N == full.points[k].force_N);
+      CHECK(other.points[k].volume_change_uL == full.points[k].volume_change_uL);
+    }
+    CHECK(other.levels[0].mean_force_N == Approx(full.levels[0].mean_force_N).epsilon(1e-14));
+  };
+  // A run stopped while writing its second record: the first is read, the second pressed again.
+  const auto complete_size = std::filesystem::file_size(journal);
+  std::filesystem::resize_file(journal, complete_size - 7);
+  const SweepData resumed = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
+  CHECK(resumed.resumed_positions == 1);
+  same_points(resumed);
+  CHECK(std::filesystem::file_size(journal) == complete_size);
+  // A complete journal: nothing is pressed, and the Newton count is the sum of its records.
+  const SweepData replayed = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
+  CHECK(replayed.resumed_positions == 2);
+  CHECK(replayed.newton_iterations == full.newton_iterations);
+  same_points(replayed);
+  // The journal of another protocol (other level depths) is not read.
+  SweepData deeper = linear;
+  for (SweepLevel& level : deeper.levels) level.depth_mm *= 1.01;
+  for (SweepPoint& point : deeper.points) point.depth_mm *= 1.01;
+  const SweepData other = run_nonlinear_sweep(layout, Model::corotational, deeper, settings, true);
+  CHECK(other.resumed_positions == 0);
+  CHECK(other.points[0].force_N > full.points[0].force_N);
+  std::filesystem::remove(journal);
 }
