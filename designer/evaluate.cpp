@@ -1,6 +1,7 @@
 #include "designer/evaluate.hpp"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -142,7 +143,14 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   const CachedResponse response = response_for(layout, 49, command.mesh.use_cache, levels);
   const ResponseTable& table = response.table;
   say("measured model: the protocol on " + std::string(command.truth_scale < 1 ? "the finer mesh, " : "meshes of the same sizes, ") + model_name(measured_model));
-  const ModelRun measured = run_model(fine, protocol, command.mesh.use_cache, measured_model, sweep_settings);
+  SweepProtocol measured_protocol = protocol;
+  if (command.measured_test_only) {
+    measured_protocol = {"paper test set", {}};
+    for (const SweepGrid& g : protocol.grids)
+      if (g.set == "test") measured_protocol.grids.push_back(g);
+  }
+  const ModelRun measured = run_model(fine, measured_protocol, command.mesh.use_cache, measured_model, sweep_settings);
+  const bool with_r_ann = !command.measured_test_only;
 
   const VolumeNoise noise;
   std::mt19937 random(command.seed);
@@ -160,28 +168,31 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   NetworkSettings net_settings;
   net_settings.epochs = command.epochs;
   net_settings.seed = command.seed;
-  say("training the networks (R-ANN on measured, Transfer on virtual data)");
-  const NeuralNetwork r_ann = train_network(measured_train, net_settings);
+  say(with_r_ann ? "training the networks (R-ANN on measured, Transfer on virtual data)" : "training the Transfer network (virtual data)");
+  const std::optional<NeuralNetwork> r_ann = with_r_ann ? std::optional(train_network(measured_train, net_settings)) : std::nullopt;
   const NeuralNetwork transfer_ann = train_network(virtual_train, net_settings);
 
   std::vector<Estimate> est_r, est_opti, est_transfer, est_model;
   double model_seconds = 0;
   int inconsistent = 0;
   for (const Sample& s : measured_test) {
-    const Eigen::VectorXd r = r_ann.predict(s.volumes_uL), t = transfer_ann.predict(s.volumes_uL);
-    est_r.push_back({{r[0], r[1]}, r[2]});
-    const Vec2 r_at = inside(layout, {r[0], r[1]}), t_at = inside(layout, {t[0], t[1]});
-    est_opti.push_back({{r[0], r[1]}, force_at(table, r_at, s.volumes_uL, noise).force_N});
-    est_transfer.push_back({{t[0], t[1]}, force_at(table, t_at, s.volumes_uL, noise).force_N});
+    if (r_ann) {
+      const Eigen::VectorXd r = r_ann->predict(s.volumes_uL);
+      est_r.push_back({{r[0], r[1]}, r[2]});
+      est_opti.push_back({{r[0], r[1]}, force_at(table, inside(layout, {r[0], r[1]}), s.volumes_uL, noise).force_N});
+    }
+    const Eigen::VectorXd t = transfer_ann.predict(s.volumes_uL);
+    est_transfer.push_back({{t[0], t[1]}, force_at(table, inside(layout, {t[0], t[1]}), s.volumes_uL, noise).force_N});
     const auto t0 = Clock::now();
     const Inversion m = locate(table, layout, s.volumes_uL, noise);
     model_seconds += since(t0);
     inconsistent += m.consistent ? 0 : 1;
     est_model.push_back({m.at_mm, m.force_N});
   }
+  std::vector<std::pair<std::string, const std::vector<Estimate>*>> scored_scenarios{{"Transfer", &est_transfer}, {"Model", &est_model}};
+  if (with_r_ann) scored_scenarios.insert(scored_scenarios.begin(), {{"R-ANN", &est_r}, {"Opti", &est_opti}});
   nlohmann::json scenarios = nlohmann::json::array();
-  for (const auto& [name, estimates] : std::vector<std::pair<std::string, const std::vector<Estimate>*>>{
-           {"R-ANN", &est_r}, {"Opti", &est_opti}, {"Transfer", &est_transfer}, {"Model", &est_model}}) {
+  for (const auto& [name, estimates] : scored_scenarios) {
     std::vector<ScoredPress> scored;
     for (size_t i = 0; i < measured_test.size(); ++i)
       scored.push_back({measured_test[i].at_mm, (*estimates)[i].at_mm, measured_test[i].force_N, (*estimates)[i].force_N});
@@ -209,6 +220,12 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
                  {"Transfer", "network trained on the inverting model's training set (noisy) for the position, force by the inverting model (" + table_kind + ")"},
                  {"Model", "position and force by the inverting model alone (search and Gauss-Newton on " + table_kind + ")"},
                  {"test", "the measured model's test set (8x8 at 3, 10, 15 N) with sensor noise"}};
+  out["scenarios_left_out"] = nlohmann::json::array();
+  if (!with_r_ann) {
+    out["data"].erase("R-ANN");
+    out["data"].erase("Opti");
+    out["scenarios_left_out"] = {"R-ANN", "Opti"};  // --measured-test-only: no measured training set
+  }
   out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}, {"seed", command.seed}};
   out["test_points"] = measured_test.size();
   out["measured_failed_presses"] = measured.sweep.failures;
@@ -227,11 +244,15 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   }
   std::ostringstream csv;
   csv << "x_mm,y_mm,force_N";
-  for (const char* name : {"r_ann", "opti", "transfer", "model"}) csv << ',' << name << "_x_mm," << name << "_y_mm," << name << "_force_N";
+  for (const auto& [name, estimates] : scored_scenarios) {
+    std::string column = name;
+    std::transform(column.begin(), column.end(), column.begin(), [](char c) { return c == '-' ? '_' : static_cast<char>(std::tolower(c)); });
+    csv << ',' << column << "_x_mm," << column << "_y_mm," << column << "_force_N";
+  }
   csv << '\n';
   for (size_t i = 0; i < measured_test.size(); ++i) {
     csv << measured_test[i].at_mm[0] << ',' << measured_test[i].at_mm[1] << ',' << measured_test[i].force_N;
-    for (const auto* e : {&est_r, &est_opti, &est_transfer, &est_model}) csv << ',' << (*e)[i].at_mm[0] << ',' << (*e)[i].at_mm[1] << ',' << (*e)[i].force_N;
+    for (const auto& [name, estimates] : scored_scenarios) csv << ',' << (*estimates)[i].at_mm[0] << ',' << (*estimates)[i].at_mm[1] << ',' << (*estimates)[i].force_N;
     csv << '\n';
   }
   const std::string html = "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim evaluate: " + layout.name +

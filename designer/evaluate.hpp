@@ -23,10 +23,13 @@ struct EvaluateCommand {
   int jobs = 0;               // finite-strain sweeps: worker processes (0: one per core)
   unsigned seed = 1;          // sensor noise and network initialisation
   int epochs = 2000;          // network training
+  // The measured model presses the protocol's test set only: R-ANN (trained on the measured
+  // training set) and Opti (R-ANN's position) are then left out of the report.
+  bool measured_test_only = false;
   bool progress = true;
 };
 // JSON: layout, models {inverting, measured}, data (which model made which data), noise,
-// test_points, model_inconsistent_points, scenarios [{name, subset, points,
+// test_points, model_inconsistent_points, scenarios_left_out (names), scenarios [{name, subset, points,
 // position_error_mm {mean, std}, force_error_percent, force_error_N {mean, std}}], paper
 // (the paper's table for the pad or the kidney, when the layout is one of them), out_dir,
 // seconds.

@@ -121,6 +121,8 @@ int main(int argc, char** argv) {
   evaluate_cmd->add_option("--jobs", evaluate.jobs, "finite-strain sweeps: worker processes pressing positions at once (default: one per core)");
   evaluate_cmd->add_option("--seed", evaluate.seed, "seed of the sensor noise and the networks (default 1)");
   evaluate_cmd->add_option("--epochs", evaluate.epochs, "network training epochs (default 2000)");
+  evaluate_cmd->add_flag("--measured-test-only", evaluate.measured_test_only,
+                         "the measured model presses the test set only (a third of the presses); R-ANN and Opti, which need its training set, are left out");
   add_mesh_options(evaluate_cmd, evaluate.mesh);
 
   cavsim::TraceCommand trace;

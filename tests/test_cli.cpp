@@ -529,6 +529,22 @@ TEST_CASE("cavsim evaluate scores the four scenarios and says which model made w
   for (const char* file : {"evaluation.json", "table.md", "index.html", "predictions.csv"}) CHECK(std::filesystem::exists(dir + "/" + file));
   // Subsets partition the test set.
   CHECK(j["scenarios"][1]["points"].get<int>() + j["scenarios"][2]["points"].get<int>() == 192);
+  CHECK(j["scenarios_left_out"].empty());
+  // The measured model on the test set only: the scenarios that need its training set go.
+  const std::string test_only_dir = dir + "-test-only";
+  const Run test_only = run_cavsim("evaluate " + layout + " --out " + test_only_dir + " --epochs 20 --measured-test-only --json");
+  REQUIRE(test_only.status == 0);
+  const auto t = nlohmann::json::parse(test_only.out);
+  CHECK(t["test_points"] == 192);
+  CHECK(t["scenarios_left_out"] == nlohmann::json::array({"R-ANN", "Opti"}));
+  REQUIRE(t["scenarios"].size() == 6);
+  CHECK(t["scenarios"][0]["name"] == "Transfer");
+  CHECK(t["scenarios"][3]["name"] == "Model");
+  CHECK_FALSE(t["data"].contains("R-ANN"));
+  std::ifstream predictions(test_only_dir + "/predictions.csv");
+  std::string header;
+  std::getline(predictions, header);
+  CHECK(header == "x_mm,y_mm,force_N,transfer_x_mm,transfer_y_mm,transfer_force_N,model_x_mm,model_y_mm,model_force_N");
 }
 
 TEST_CASE("cavsim bench writes a trace that cavsim trace turns back into the presses", "[cli]") {
