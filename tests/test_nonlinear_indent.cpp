@@ -301,17 +301,23 @@ TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bon
   CHECK(mid < bonded);
 }
 
+namespace {
+// The linear sweep of `protocol` on the layout's plain mesh (the finite-strain sweeps' input).
+SweepData linear_sweep_of(const Layout& layout, const SweepProtocol& protocol, const SweepSettings& settings) {
+  const TetMesh mesh = test::mesh_of(layout);
+  const LinearBody body = make_linear_body(mesh, layout.material, Volumetric::mean);
+  return run_linear_sweep(layout, condense_for_sweep(layout, body, settings), protocol, settings);
+}
+}  // namespace
+
 TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and keeps the levels before it", "[sim][nonlinear]") {
   // The centre of a block whose sphere lies 2 mm under the surface, pressed at 1 N and
   // 10 N (linear level depths): the corotational press folds the sphere shut before the
   // second depth.
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
-  const TetMesh mesh = test::mesh_of(layout);
-  const LinearBody linear_body = make_linear_body(mesh, layout.material, Volumetric::mean);
   SweepSettings settings;
   settings.map_nx = settings.map_ny = 3;
-  const SweepProtocol protocol{"centre", {{"grid", 1, 1, {1.0, 10.0}}}};
-  const SweepData linear = run_linear_sweep(layout, condense_for_sweep(layout, linear_body, settings), protocol, settings);
+  const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {1.0, 10.0}}}}, settings);
   REQUIRE(linear.points.size() == 2);
   settings.keep_going = true;
   const SweepData pressed = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
@@ -337,14 +343,10 @@ TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and k
 
 TEST_CASE("a finite-strain sweep resumes from its journal: finished positions are read, a record cut short is pressed again", "[sim][nonlinear]") {
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
-  const TetMesh mesh = test::mesh_of(layout);
-  const LinearBody linear_body = make_linear_body(mesh, layout.material, Volumetric::mean);
   SweepSettings settings;
   settings.map_nx = settings.map_ny = 3;
   settings.jobs = 1;
-  const SweepProtocol protocol{"row", {{"grid", 2, 1, {1.0}}}};
-  const TouchCompliance surface = condense_for_sweep(layout, linear_body, settings);
-  const SweepData linear = run_linear_sweep(layout, surface, protocol, settings);
+  const SweepData linear = linear_sweep_of(layout, {"row", {{"grid", 2, 1, {1.0}}}}, settings);
   REQUIRE(linear.points.size() == 2);
   const std::string journal = std::filesystem::temp_directory_path().string() + "/cavsim-journal-test.journal";
   std::filesystem::remove(journal);
