@@ -143,15 +143,11 @@ void reexec_for_speed_and_reproducibility(char** argv) {
 }
 }  // namespace
 
-std::optional<int> start_process(int argc, char** argv) {
-  if (argc == 2 && std::string_view(argv[1]) == "--mesh-worker") return run_mesh_worker();
+void start_process(char** argv) {
   reexec_for_speed_and_reproducibility(argv);
-  // The dedicated worker beside this program when it is there (its meshes do not depend on
-  // how this program was built), else this program itself.
   std::error_code ec;
-  const auto dedicated = std::filesystem::read_symlink("/proc/self/exe", ec).parent_path() / "cavsim-mesh-worker";
-  use_mesh_worker(!ec && std::filesystem::exists(dedicated) ? dedicated.string() : "/proc/self/exe");
-  return std::nullopt;
+  const auto program = std::filesystem::read_symlink("/proc/self/exe", ec);
+  use_mesh_worker((program.parent_path() / "cavsim-mesh-worker").string());
 }
 
 Layout load_layout_with(const std::string& path, const MeshOverrides& overrides) {
@@ -357,7 +353,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
   if (command.method == "opti" && !command.at_mm) throw InputError("--method opti: needs the contact point --at X,Y");
   if (command.method == "model" && command.at_mm && command.method_given)
     throw InputError("--method model: locates the press; with a known point --at use --method opti (or leave --method out)");
-  if (command.at_mm) check_indent_point(layout, *command.at_mm, "--at");
+  if (command.at_mm) check_sampled_point(layout, *command.at_mm, "--at");
   if (command.lattice < 4 || command.lattice > 400) throw InputError("--lattice: expected 4 to 400 points per axis");
   const VolumeNoise noise;
   if (volumes.cwiseAbs().maxCoeff() <= noise.floor_uL)

@@ -22,10 +22,10 @@ struct MeshOverrides {
 //   instead of 4 kB ones, which measured 15-30 % faster assembly and factorisation here;
 // - without address-space randomisation: gmsh's 3D mesher and high-order optimiser visit
 //   entities in pointer order, so only then are two runs' meshes byte-identical.
-// Then either runs the mesh worker (argv[1] == "--mesh-worker": returns its exit status)
-// or routes this process's meshing through workers of the same executable (mesher.hpp)
-// and returns nothing. Every cavsim program's main starts with it.
-std::optional<int> start_process(int argc, char** argv);
+// Then routes this process's meshing through the worker program cavsim-mesh-worker beside
+// it (mesher.hpp; the worker inherits the fixed address layout). Every cavsim program's
+// main starts with it.
+void start_process(char** argv);
 
 // "NxM" -> (N, M) with 1 <= N, M <= 1000; InputError naming `key` otherwise.
 std::pair<int, int> parse_grid(const std::string& text, const std::string& key);

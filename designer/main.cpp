@@ -47,7 +47,7 @@ void add_mesh_options(CLI::App* command, cavsim::MeshOverrides& mesh) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (const auto worker = cavsim::start_process(argc, argv)) return *worker;
+  cavsim::start_process(argv);
   CLI::App app{"cavsim: design and simulation of pneumatic soft mechanosensors (units: mm, N, MPa, kPa for --pressure, uL)"};
   app.require_subcommand(1);
   bool json = false;

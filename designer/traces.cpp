@@ -97,7 +97,7 @@ nlohmann::json run_trace(const TraceCommand& command) {
 
 nlohmann::json run_bench(const BenchCommand& command) {
   const Layout layout = load_layout_with(command.layout_path, command.mesh);
-  check_indent_point(layout, command.at_mm, "--at");
+  check_sampled_point(layout, command.at_mm, "--at");
   if (command.levels_N.empty()) throw InputError("--levels: give at least one force level in N");
   for (double f : command.levels_N)
     if (!(f > 0) || !std::isfinite(f)) throw InputError("--levels: every level must be a finite number > 0 N");
@@ -174,7 +174,7 @@ nlohmann::json run_calibrate(const CalibrateCommand& command) {
   const std::vector<RecordedPress> recorded = parse_recorded_presses(read_text(command.presses_path), command.presses_path, names);
   std::vector<PressReading> readings;
   for (const RecordedPress& p : recorded) {
-    check_indent_point(layout, {p.x_mm, p.y_mm}, command.presses_path + ": press point");
+    check_sampled_point(layout, {p.x_mm, p.y_mm}, command.presses_path + ": press point");
     readings.push_back({{p.x_mm, p.y_mm}, p.force_N, p.volume_uL, p.volume_std_uL});
   }
   // E in closed form for a given ν; ν (optional) by golden-section search on the fit's χ²,
@@ -193,11 +193,14 @@ nlohmann::json run_calibrate(const CalibrateCommand& command) {
     double a = 0.40, b = 0.4995;
     const double golden = 0.5 * (std::sqrt(5.0) - 1);
     std::vector<std::pair<double, double>> tried;  // (ν, χ²)
+    int volume_readings = 0;                       // the fit's data points: every cavity of every press
     const auto chi2 = [&](double x) {
       const ModulusFit f = fit_at(x, nullptr);
-      const double value = f.youngs_modulus_MPa > 0 ? f.chi2 : 1e300;
+      const bool fitted = f.youngs_modulus_MPa > 0;
+      const double value = fitted ? f.chi2 : 1e300;
+      volume_readings = std::max(volume_readings, f.readings);
       tried.emplace_back(x, value);
-      profile.push_back({{"poisson_ratio", x}, {"youngs_modulus_MPa", f.youngs_modulus_MPa}, {"chi2", f.chi2}});
+      profile.push_back({{"poisson_ratio", x}, {"youngs_modulus_MPa", f.youngs_modulus_MPa}, {"chi2", fitted ? nlohmann::json(f.chi2) : nlohmann::json()}});
       return value;
     };
     double c = b - golden * (b - a), d = a + golden * (b - a), fc = chi2(c), fd = chi2(d);
@@ -214,7 +217,7 @@ nlohmann::json run_calibrate(const CalibrateCommand& command) {
       const auto [x1, y1] = tried[1];
       const auto [x2, y2] = tried[2];
       const double curvature = 2 * ((y1 - y0) / (x1 - x0) - (y2 - y0) / (x2 - x0)) / (x1 - x2);
-      const int dof = std::max(1, static_cast<int>(readings.size()) - 2);
+      const int dof = std::max(1, volume_readings - 2);  // two parameters fitted: E and ν
       if (curvature > 0) nu_error = std::sqrt(2 * std::max(1.0, y0 / dof) / curvature);
     }
   }

@@ -1,5 +1,5 @@
 #pragma once
-// Layout -> TetMesh with gmsh (OCC kernel). The only place in cavsim that calls gmsh.
+// Layout -> TetMesh with gmsh (OCC kernel), meshed by the worker program and cached.
 #include <string>
 #include <vector>
 
@@ -39,27 +39,22 @@ struct MeshResult {
 // NumericalError when gmsh fails or an element is inverted.
 MeshResult mesh_layout(const MeshRequest& request, bool use_cache = true);
 
-// Meshes in a child process from now on: `executable --mesh-worker` (the program
-// cavsim-mesh-worker, or one whose main dispatches that flag to run_mesh_worker() before
-// anything else), started with a fixed environment. A gmsh hang is then
-// cut off after timeout_s (overridden by $CAVSIM_MESH_TIMEOUT_S), a gmsh crash becomes a
-// NumericalError, and the mesh depends on the request alone: gmsh's element order follows
-// its heap layout, which in a fresh worker that reads only the request is the same for
-// every caller (and, with cavsim-mesh-worker, for every build of the rest of cavsim).
-// Without this call, gmsh runs in the calling process.
+// Sets the worker program that meshes: cavsim-mesh-worker (mesher/gmsh_mesher.hpp), the
+// only program that links gmsh. It is read on first use (NumericalError when it cannot
+// be) and runs from an in-memory copy, in a child process with a fixed environment, for
+// every mesh that is not cached: a gmsh hang is cut off after timeout_s (overridden by
+// $CAVSIM_MESH_TIMEOUT_S), a gmsh crash becomes a NumericalError, and the mesh depends on
+// the request alone (gmsh's element order follows its heap layout, which in a fresh worker
+// that reads only the request is the same for every caller and installation path). Must
+// be called before mesh_layout.
 void use_mesh_worker(const std::string& executable, double timeout_s = 300);
-
-// The worker's main: reads a request on stdin, meshes it, writes the cache files.
-// Exit status 0, or 1 with the error on stderr.
-int run_mesh_worker();
 
 // Cache directory: $CAVSIM_CACHE_DIR, else $XDG_CACHE_HOME/cavsim, else ~/.cache/cavsim.
 std::string cache_dir();
 
 // Hex digest of everything in the request that affects the mesh, and of the mesher that
-// makes it (the worker program's bytes, or the in-process mesher).
+// makes it (the worker program's bytes).
 std::string mesh_cache_key(const MeshRequest& request);
-
 
 // Target element size (mm) at point p: the graded size field used by mesh_layout.
 double mesh_size_at(const MeshRequest& request, const Vec3& p_mm);

@@ -99,12 +99,12 @@ void put_patch(std::ofstream& out, const SurfacePatch& p) {
 bool get_patch(std::ifstream& in, SurfacePatch& p) { return get_string(in, p.name) && get_matrix(in, p.triangles); }
 }  // namespace
 
-void write_cached_mesh(const std::string& path, const std::string& request_text, const TetMesh& mesh) {
+bool write_cached_mesh(const std::string& path, const std::string& request_text, const TetMesh& mesh) {
   // Write to a temporary name, then rename: a reader never sees a half-written file.
   const std::string tmp = path + ".tmp" + std::to_string(::getpid());
   {
     std::ofstream out(tmp, std::ios::binary);
-    if (!out) return;  // an unwritable cache is not an error: the mesh is just not reused
+    if (!out) return false;
     out.write(kMagic, sizeof kMagic);
     put_string(out, request_text);
     put(out, static_cast<std::int32_t>(mesh.order));
@@ -116,12 +116,15 @@ void write_cached_mesh(const std::string& path, const std::string& request_text,
     const Eigen::VectorXi bottom = Eigen::Map<const Eigen::VectorXi>(mesh.bottom_nodes.data(), mesh.bottom_nodes.size());
     put_matrix(out, bottom);
     put(out, mesh.quality);
+    out.close();
     if (!out) {
       std::remove(tmp.c_str());
-      return;
+      return false;
     }
   }
-  std::rename(tmp.c_str(), path.c_str());
+  if (std::rename(tmp.c_str(), path.c_str()) == 0) return true;
+  std::remove(tmp.c_str());
+  return false;
 }
 
 bool read_cached_mesh(const std::string& path, const std::string& request_text, TetMesh& mesh) {

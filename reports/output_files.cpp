@@ -19,6 +19,7 @@ void write_file_atomically(const std::string& path, const std::string& text) {
   {
     std::ofstream out(tmp, std::ios::binary);
     out << text;
+    out.close();  // a write error may show only when the buffer is flushed
     if (!out) {
       fs::remove(tmp, ec);
       throw InputError(path + ": cannot write file");

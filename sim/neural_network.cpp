@@ -88,6 +88,15 @@ NeuralNetwork NeuralNetwork::train(const Eigen::MatrixXd& inputs, const Eigen::M
   };
   const Eigen::MatrixXd x = standardise(inputs, net.in_mean_, net.in_scale_);
   const Eigen::MatrixXd y = standardise(targets, net.out_mean_, net.out_scale_);
+  // The mini-batch products are small (128 x 32): Eigen's OpenMP split of each gains
+  // nothing, and when another process shares the cores every product waits at its
+  // barrier. Measured on the CLI test's network (461 presses): 5.4 s alone with one
+  // thread or two, but 5.6 s against over 150 s beside a niced two-process job.
+  struct SerialEigen {
+    int threads = Eigen::nbThreads();
+    SerialEigen() { Eigen::setNbThreads(1); }
+    ~SerialEigen() { Eigen::setNbThreads(threads); }
+  } serial;
   // Adam (Kingma & Ba 2015) with the usual constants.
   Eigen::VectorXd p = net.parameters(), m = Eigen::VectorXd::Zero(p.size()), v = Eigen::VectorXd::Zero(p.size()), g;
   const double beta1 = 0.9, beta2 = 0.999, eps = 1e-8;

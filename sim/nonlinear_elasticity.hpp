@@ -44,7 +44,6 @@ class NonlinearBody {
 
   const TetMesh& mesh() const { return *mesh_; }
   Model model() const { return model_; }
-  const BlockPattern& pattern() const { return pattern_; }
 
   // Element-level evaluation (exposed for finite-difference tests): element force (3N) and
   // tangent (3N × 3N; each skipped when empty) of tet t at nodal displacements ue (3N);

@@ -52,7 +52,7 @@ class FixedPatternSolver {
       while (it && it.row() < col) ++it;
       for (int p = lower_.outerIndexPtr()[col]; p < lower_.outerIndexPtr()[col + 1]; ++p, ++it, ++value) {
         const int row = lower_.innerIndexPtr()[p];
-        *value = constrained[row] || constrained[col] ? (row == col ? 1.0 : 0.0) : it.value() * (row == col ? 1 + shift : 1.0);
+        *value = constrained[row] || constrained[col] ? (row == col ? 1.0 : 0.0) : it.value() + (row == col ? shift * std::abs(it.value()) : 0.0);
       }
     }
     ++factorizations;

@@ -1,6 +1,7 @@
 #include "sim/worker_processes.hpp"
 
 #include <omp.h>
+#include <sched.h>
 #include <signal.h>
 #include <sys/mman.h>
 #include <sys/wait.h>
@@ -22,7 +23,20 @@
 
 namespace cavsim {
 
-int available_cores() { return std::max(1u, std::thread::hardware_concurrency()); }
+int available_cores() {
+  // The CPUs this process may run on (a batch job's allocation or taskset), not the
+  // machine's: forking one finite-element process per core of the node would oversubscribe.
+  cpu_set_t allowed;
+  int cores = ::sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? CPU_COUNT(&allowed) : static_cast<int>(std::thread::hardware_concurrency());
+  // A cgroup v2 CPU quota ("quota period", or "max" for none) caps it further.
+  if (std::FILE* file = std::fopen("/sys/fs/cgroup/cpu.max", "r")) {
+    long long quota = 0, period = 0;
+    if (std::fscanf(file, "%lld %lld", &quota, &period) == 2 && quota > 0 && period > 0)
+      cores = std::min<long long>(cores, (quota + period - 1) / period);
+    std::fclose(file);
+  }
+  return std::max(1, cores);
+}
 
 std::string run_in_worker_processes(int count, int threads_per_worker,
                                     const std::function<void(int, const std::function<void(const std::string&)>&)>& body,
@@ -48,7 +62,10 @@ std::string run_in_worker_processes(int count, int threads_per_worker,
       set_blas_threads(threads_per_worker);
       // A length prefix and the bytes in one write: atomic on a pipe up to PIPE_BUF.
       const auto send = [&](const std::string& message) {
-        const std::uint32_t length = static_cast<std::uint32_t>(std::min(message.size(), kMaxWorkerMessageBytes));
+        if (message.size() > kMaxWorkerMessageBytes)
+          throw NumericalError("worker processes: a message of " + std::to_string(message.size()) + " bytes exceeds the limit of " +
+                               std::to_string(kMaxWorkerMessageBytes));
+        const std::uint32_t length = static_cast<std::uint32_t>(message.size());
         std::string record(sizeof length, '\0');
         std::memcpy(record.data(), &length, sizeof length);
         record.append(message, 0, length);
@@ -70,17 +87,25 @@ std::string run_in_worker_processes(int count, int threads_per_worker,
   std::string pending;
   char buffer[8192];
   bool stopped = false;
-  for (ssize_t n; !stopped && (n = ::read(channel[0], buffer, sizeof buffer)) != 0;) {
-    if (n < 0 && errno == EINTR) continue;
-    if (n < 0) break;
-    pending.append(buffer, static_cast<size_t>(n));
-    std::uint32_t length = 0;
-    while (!stopped && pending.size() >= sizeof length) {
-      std::memcpy(&length, pending.data(), sizeof length);
-      if (pending.size() < sizeof length + length) break;
-      stopped = !receive(pending.substr(sizeof length, length));
-      pending.erase(0, sizeof length + length);
+  try {
+    for (ssize_t n; !stopped && (n = ::read(channel[0], buffer, sizeof buffer)) != 0;) {
+      if (n < 0 && errno == EINTR) continue;
+      if (n < 0) break;
+      pending.append(buffer, static_cast<size_t>(n));
+      std::uint32_t length = 0;
+      while (!stopped && pending.size() >= sizeof length) {
+        std::memcpy(&length, pending.data(), sizeof length);
+        if (pending.size() < sizeof length + length) break;
+        stopped = !receive(pending.substr(sizeof length, length));
+        pending.erase(0, sizeof length + length);
+      }
     }
+  } catch (...) {
+    // receive threw: no worker may outlive the call, pressing on for minutes.
+    for (pid_t w : workers) ::kill(w, SIGKILL);
+    ::close(channel[0]);
+    for (pid_t w : workers) ::waitpid(w, nullptr, 0);
+    throw;
   }
   if (stopped)
     for (pid_t w : workers) ::kill(w, SIGKILL);

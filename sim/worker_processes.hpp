@@ -14,9 +14,10 @@ constexpr std::size_t kMaxWorkerMessageBytes = 4000;
 
 // Forks `count` workers and runs body(job, send) in each (job = 0 … count-1), with OpenMP
 // and BLAS set to threads_per_worker threads. send(bytes) passes one message (at most
-// kMaxWorkerMessageBytes; longer ones are cut) to the parent, which calls receive(bytes)
+// kMaxWorkerMessageBytes; a longer one throws NumericalError in the worker) to the parent, which calls receive(bytes)
 // for every message in arrival order until all workers have exited. receive may return
-// false to stop: the workers are then killed. An exception escaping body ends that worker
+// false to stop: the workers are then killed, as they are when receive throws (the
+// exception then propagates). An exception escaping body ends that worker
 // with status 1 after its message (what()) went to stderr. Returns "" when every worker
 // exited with status 0, else a sentence naming the workers that failed or died.
 std::string run_in_worker_processes(int count, int threads_per_worker,
@@ -31,7 +32,8 @@ std::string run_items_in_worker_processes(int items, int count, int threads_per_
                                           const std::function<bool(int item, const std::function<void(const std::string&)>& send)>& body,
                                           const std::function<bool(const std::string&)>& receive);
 
-// Cores of this machine (at least 1).
+// Cores this process may use (at least 1): its CPU affinity set, capped by a cgroup v2
+// CPU quota.
 int available_cores();
 
 }  // namespace cavsim

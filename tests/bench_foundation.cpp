@@ -316,7 +316,7 @@ void reuse_benchmark() {
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (const auto worker = start_process(argc, argv)) return *worker;
+  start_process(argv);
   const std::string which = argc > 1 ? argv[1] : "all";
   if (which == "reuse" || which == "all") reuse_benchmark();
   if (which == "pad" || which == "all") pad_series();

@@ -6,6 +6,6 @@
 #include "designer/commands.hpp"
 
 int main(int argc, char** argv) {
-  if (const auto worker = cavsim::start_process(argc, argv)) return *worker;
+  cavsim::start_process(argv);
   return Catch::Session().run(argc, argv);
 }

@@ -1,6 +1,7 @@
 // The `cavsim` command end to end: JSON keys, exit codes and messages for bad input, and
 // that nothing is written when a command fails.
 #include <catch2/catch.hpp>
+#include <unistd.h>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -18,10 +19,19 @@ struct Run {
   std::string out, err;
 };
 
+// One directory per test process, removed when it ends: two suites running at once do not
+// share files.
+struct ScratchDirectory {
+  std::string path = std::filesystem::temp_directory_path().string() + "/cavsim-cli-test-" + std::to_string(::getpid());
+  ScratchDirectory() { std::filesystem::create_directories(path); }
+  ~ScratchDirectory() {
+    std::error_code ec;
+    std::filesystem::remove_all(path, ec);
+  }
+};
 std::string scratch_dir() {
-  const std::string dir = std::filesystem::temp_directory_path().string() + "/cavsim-cli-test";
-  std::filesystem::create_directories(dir);
-  return dir;
+  static const ScratchDirectory directory;
+  return directory.path;
 }
 
 // Runs a cavsim program with extra environment assignments ("NAME=value ...", may be empty).
@@ -162,6 +172,8 @@ TEST_CASE("cavsim indent and pressurize give signed volume changes", "[cli]") {
 
 TEST_CASE("bad input exits 2 with a message naming file, key and reason, and writes nothing", "[cli]") {
   const std::string good = write_layout("small.toml", kSmallLayout);
+  // Its response is computed over x, y in [4, 16] only: (2, 10) is on the surface, outside.
+  const std::string narrow = write_layout("narrow.toml", kSmallLayout + "[sampling]\norigin_mm = [4, 4]\nsize_mm = [12, 12]\n");
   const std::string result = scratch_dir() + "/never-written.json";
   std::filesystem::remove(result);
   struct Case {
@@ -220,6 +232,9 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"trace " + scratch_dir() + "/missing.csv", "missing.csv: cannot read"},
       {"trace " + write_layout("bad-trace.csv", "time_s,flow_a_uL_per_s\n0,1\n0,2\n") + " --layout " + good, "bad-trace.csv:3: time_s 0 does not increase"},
       {"bench " + good + " --at 30,10 --levels 1 --out " + scratch_dir() + "/never.csv", "off the touch surface"},
+      {"bench " + narrow + " --at 2,10 --levels 1 --out " + scratch_dir() + "/never.csv", "--at: point (2, 10) mm is outside the sampling region [4, 16] x [4, 16] mm"},
+      {"invert " + narrow + " --volumes a=-1 --at 2,10", "--at: point (2, 10) mm is outside the sampling region"},
+      {"calibrate " + narrow + " --presses " + write_layout("outside.csv", "x_mm,y_mm,force_N,dV_a_uL\n2,10,1,-1\n"), "press point: point (2, 10) mm is outside the sampling region"},
       {"bench " + good + " --at 10,10 --levels 1,-1 --out " + scratch_dir() + "/never.csv", "--levels"},
       {"invert " + good + " --volumes a=1e200", "|value| <= 1e6"},
       {"invert " + good + " --volumes a=0", "noise floor"},

@@ -1,5 +1,6 @@
 // Stress recovery against a uniform-strain closed form, and the deformed-mesh files.
 #include <catch2/catch.hpp>
+#include <unistd.h>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -52,7 +53,7 @@ TEST_CASE("deformed mesh files: VTU and gmsh views with displacement and stress"
   strain(0, 0) = 0.01;
   const Eigen::VectorXd u = uniform_strain_field(mesh, strain);
   const StressField stress = linear_element_stress(mesh, {1.0, 0.45}, Volumetric::mean, u);
-  const std::string dir = std::filesystem::temp_directory_path().string() + "/cavsim-deformed-test";
+  const std::string dir = std::filesystem::temp_directory_path().string() + "/cavsim-deformed-test-" + std::to_string(::getpid());
   std::filesystem::create_directories(dir);
   auto read = [](const std::string& path) {
     std::ifstream in(path);

@@ -99,8 +99,9 @@ TEST_CASE("inversion recovers the press that produced forward-model volumes") {
     CHECK(std::hypot(located.at_mm[0] - at[0], located.at_mm[1] - at[1]) < 0.2);
     CHECK(located.force_N == Approx(3.0).epsilon(0.02));
     CHECK(located.consistent);
-    // Paper Eq. 5 at the true point: the summed form, exact for noise-free data.
-    CHECK(force_from_total_N(f.volumes(at, 1.0), v) == Approx(3.0).epsilon(1e-9));
+    // Paper Eq. 5 at the true point with the table's interpolated response (what the
+    // inversion has, not the forward model's): the summed form, within the interpolant's error.
+    CHECK(force_from_total_N(interpolate(f.table, at).value, v) == Approx(3.0).epsilon(0.02));
   }
   // At a lattice point the interpolant is exact: the Opti force is the true one.
   const Vec2 node = f.table.point_mm(10, 14);

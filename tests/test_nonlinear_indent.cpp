@@ -1,6 +1,7 @@
 // Finite-strain flat-punch indentation: consistency with the linear model at small depth,
 // force control, unilateral contact, and clear failures.
 #include <catch2/catch.hpp>
+#include <unistd.h>
 #include <filesystem>
 
 #include "sim/friction.hpp"
@@ -348,7 +349,7 @@ TEST_CASE("a finite-strain sweep resumes from its journal: finished positions ar
   settings.jobs = 1;
   const SweepData linear = linear_sweep_of(layout, {"row", {{"grid", 2, 1, {1.0}}}}, settings);
   REQUIRE(linear.points.size() == 2);
-  const std::string journal = std::filesystem::temp_directory_path().string() + "/cavsim-journal-test.journal";
+  const std::string journal = std::filesystem::temp_directory_path().string() + "/cavsim-journal-test-" + std::to_string(::getpid()) + ".journal";
   std::filesystem::remove(journal);
   settings.journal_path = journal;
   const SweepData full = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
