@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <numeric>
+#include <optional>
 #include <sstream>
 
 #include "layouts/errors.hpp"
@@ -50,10 +51,17 @@ std::string csv_row(const ExplorationInfo& info, const nlohmann::json& r, double
   std::ostringstream row;
   row.precision(10);
   row << r["index"].get<int>() << ',' << r["status"].get<std::string>() << ',' << r.value("origin", "sample");
-  for (const std::string& key : info.parameters) row << ',' << r["parameters"][key].get<double>();
+  // Design files of an older build may lack a parameter or metric: an empty cell then.
+  const auto number = [](const nlohmann::json& table, const std::string& key) {
+    return table.is_object() && table.contains(key) && table[key].is_number() ? std::optional<double>(table[key].get<double>()) : std::nullopt;
+  };
+  for (const std::string& key : info.parameters) {
+    row << ',';
+    if (const auto value = number(r.value("parameters", nlohmann::json()), key)) row << *value;
+  }
   for (const Objective& o : info.objectives) {
     row << ',';
-    if (is_ok(r) && r["metrics"][o.metric].is_number()) row << r["metrics"][o.metric].get<double>();
+    if (const auto value = number(r.value("metrics", nlohmann::json()), o.metric); value && is_ok(r)) row << *value;
   }
   row << ',';
   if (std::isfinite(score)) row << score;

@@ -146,6 +146,7 @@ class DesignEvaluator {
   nlohmann::json evaluate(const Design& design) {
     nlohmann::json result = {{"index", design.index}, {"origin", design.origin}, {"space_digest", space_.digest}, {"parameters", nlohmann::json::object()}};
     for (size_t j = 0; j < space_.parameters.size(); ++j) result["parameters"][space_.parameters[j].key] = design.values[j];
+    std::vector<std::pair<std::string, std::string>> heatmaps;  // (map key, SVG text)
     try {
       const Layout layout = design_layout(space_, design.values);
       prepare(layout);
@@ -156,10 +157,9 @@ class DesignEvaluator {
       result["metrics"]["min_wall_mm"] = thinnest_wall_mm(layout);
       add_inversion_metrics(result["metrics"], layout, *shared_.surface, data, protocol_, settings_);
       result["nodes"] = shared_.meshed.mesh.node_count();
-      const std::string maps = dir_ + "/designs/design-" + std::to_string(design.index);
       for (const MapLayer& layer : sensing_layers(layout, data.map))
         if (std::find(design_map_keys().begin(), design_map_keys().end(), layer.key) != design_map_keys().end())
-          write_file_atomically(maps + "/" + layer.key + ".svg", heatmap_svg(layout, data.map, layer));
+          heatmaps.emplace_back(layer.key, heatmap_svg(layout, data.map, layer));
     } catch (const InputError& e) {
       result["status"] = "infeasible";
       result["reason"] = e.what();
@@ -168,7 +168,11 @@ class DesignEvaluator {
       result["reason"] = e.what();
       shared_ = SharedBody{};
     }
-    write_file_atomically(dir_ + "/designs/design-" + std::to_string(design.index) + ".json", json_text(result));
+    // Outside the try: a file that cannot be written stops the run (exit 2) instead of
+    // branding the design infeasible.
+    const std::string base = dir_ + "/designs/design-" + std::to_string(design.index);
+    for (const auto& [key, svg] : heatmaps) write_file_atomically(base + "/" + key + ".svg", svg);
+    write_file_atomically(base + ".json", json_text(result));
     return result;
   }
 
@@ -338,8 +342,16 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     if (!groups.count(design.body_key)) group_order.push_back(design.body_key);
     groups[design.body_key].push_back(design);
   }
+  // A result file of a design about to run is from an earlier run: gone now, it cannot be
+  // read back below as this run's when the worker evaluating the design dies.
   int pending = 0;
-  for (const auto& [key, list] : groups) pending += static_cast<int>(list.size());
+  for (const auto& [key, list] : groups) {
+    pending += static_cast<int>(list.size());
+    for (const Design& design : list) {
+      std::error_code ec;
+      std::filesystem::remove(dir + "/designs/design-" + std::to_string(design.index) + ".json", ec);
+    }
+  }
 
   // Jobs × threads per job stays within the cores; BLAS follows the same budget. Jobs are
   // processes, not threads: OpenBLAS called from two threads at once sums in a different
@@ -380,7 +392,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     for (const Design& design : list) {
       const std::string file = dir + "/designs/design-" + std::to_string(design.index) + ".json";
       nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
-      if (result.is_discarded()) {
+      if (!result.is_object() || result.value("index", -1) != design.index || result.value("space_digest", "") != space.digest) {
         result = {{"index", design.index}, {"origin", design.origin}, {"space_digest", space.digest}, {"parameters", nlohmann::json::object()},
                   {"status", "failed"}, {"reason", "the worker process evaluating this design died (see the messages above)"}};
         for (size_t j = 0; j < space.parameters.size(); ++j) result["parameters"][space.parameters[j].key] = design.values[j];

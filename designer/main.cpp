@@ -89,7 +89,7 @@ int main(int argc, char** argv) {
   auto* grid = sweep_cmd->add_option("--grid", sweep.grid, "NxM: one grid spanning the sampling region instead of the protocol");
   protocol->excludes(grid);
   sweep_cmd->add_option("--levels", sweep.levels_N, "with --grid: nominal mean forces in N, comma separated (default 3)")->delimiter(',');
-  sweep_cmd->add_option("--model", sweep.model, "linear (default)");
+  sweep_cmd->add_option("--model", sweep.model, "linear (default; the condensed fast path), corotational or neohookean (a press per position, in --jobs worker processes)");
   sweep_cmd->add_option("--out", sweep.out_dir, "output directory")->required();
   sweep_cmd->add_option("--map-grid", sweep.map_grid, "NxM resolution of the sensing maps (default 25x25)");
   sweep_cmd->add_option("--map-force", sweep.map_force_N, "force (N) at which the error bounds are evaluated (default 3)");

@@ -1,12 +1,14 @@
 #include "designer/response_cache.hpp"
 
 #include <chrono>
+#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <optional>
 #include <random>
 #include <sstream>
 
+#include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "reports/output_files.hpp"
@@ -23,6 +25,16 @@ std::optional<std::string> cached_payload(const std::string& path, const std::st
   const std::string bytes((std::istreambuf_iterator<char>(in)), {});
   if (bytes.compare(0, guard.size(), guard) != 0) return std::nullopt;
   return bytes.substr(guard.size());
+}
+
+// Stores a computed result for reuse. A cache that cannot be written costs the reuse, not
+// the result (which may have taken hours): a warning on stderr, and the command goes on.
+void store_in_cache(const std::string& path, const std::string& bytes) {
+  try {
+    write_file_atomically(path, bytes);
+  } catch (const InputError& e) {
+    std::fprintf(stderr, "cavsim: warning: %s (cache; the result is not kept for reuse)\n", e.what());
+  }
 }
 }  // namespace
 
@@ -71,7 +83,7 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
     const SweepData grid = run_linear_sweep(layout, surface, response_levels_protocol(), settings);
     out.table = with_finite_strain_levels(out.table, finite_strain_sweep_for(layout, levels->model, grid, settings, use_cache).data);
   }
-  write_file_atomically(out.path, key.str() + serialize(out.table));
+  store_in_cache(out.path, key.str() + serialize(out.table));
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }
@@ -116,7 +128,7 @@ CachedNetwork network_for(const Layout& layout, const CachedResponse& response, 
   for (size_t k = 0; k < inputs.size(); ++k) x.row(k) = inputs[k].transpose(), y.row(k) = targets[k].transpose();
   out.network = NeuralNetwork::train(x, y, settings);
   out.samples = static_cast<int>(inputs.size());
-  write_file_atomically(path, guard + out.network.serialize());
+  store_in_cache(path, guard + out.network.serialize());
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }
@@ -148,7 +160,7 @@ CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const Swe
   SweepSettings journaled = settings;
   if (use_cache) journaled.journal_path = out.path.substr(0, out.path.size() - 4) + ".journal";
   out.data = run_nonlinear_sweep(layout, model, linear, journaled, use_cache);
-  write_file_atomically(out.path, key.str() + serialize_finite_strain_points(out.data));
+  store_in_cache(out.path, key.str() + serialize_finite_strain_points(out.data));
   if (use_cache) {
     std::error_code ignored;
     std::filesystem::remove(journaled.journal_path, ignored);

@@ -115,13 +115,15 @@ TEST_CASE("calculix: default mean-dilatation P2 within 1 % of refined C3D10 at n
   INFO("closed form (infinite body) " << closed_form << " uL; extrapolated C3D10 relative to it " << converged / closed_form - 1);
   INFO("cavsim default mean P2 (" << default_case.mesh.node_count() << " nodes): " << dv_default << " uL, relative to converged C3D10 "
                                   << dv_default / converged - 1 << ", to finest C3D10 " << dv_default / dv_ccx[2] - 1);
-  // The meshes come from a multi-threaded mesher and vary slightly from run to run, which
-  // makes the three-level extrapolation too noisy to assert on; it is reported above. The
-  // checks: C3D10 converges monotonically from below, its finest level is within 1 % of the
-  // closed form, and the default element agrees with that converged C3D10 result to 1 %.
+  // Measured (meshes are reproducible): order 3.47, extrapolated C3D10 +0.065 % from the
+  // closed form, the default element −0.89 % from it and −0.18 % from the finest level.
+  // C3D10 converges monotonically from below at an order near the theoretical 4, to the
+  // closed form within the cube's 0.1 % plus the extrapolation's error; the default
+  // element agrees with that converged C3D10 result to 1 %.
   CHECK(dv_ccx[0] < dv_ccx[1]);
   CHECK(dv_ccx[1] < dv_ccx[2]);
-  CHECK(dv_ccx[2] < closed_form * 1.001);
-  CHECK(std::abs(dv_ccx[2] / closed_form - 1) < 0.01);
-  CHECK(std::abs(dv_default / dv_ccx[2] - 1) < 0.01);
+  CHECK(order > 2.5);
+  CHECK(order < 5.0);
+  CHECK(std::abs(converged / closed_form - 1) < 0.003);
+  CHECK(std::abs(dv_default / converged - 1) < 0.01);
 }

@@ -1,6 +1,7 @@
 #include <catch2/catch.hpp>
 #include <string>
 
+#include "layouts/design_space.hpp"
 #include "layouts/geometry2d.hpp"
 #include "layouts/layouts.hpp"
 
@@ -290,4 +291,13 @@ TEST_CASE("segment distances in 2D and 3D", "[layouts]") {
   CHECK(segment_distance<3>({0, 0, 0}, {1, 0, 0}, {3, 0, 0}, {4, 0, 0}) == Approx(2));       // collinear
   CHECK(segment_distance<2>({0, 0}, {2, 2}, {0, 2}, {2, 0}) == Approx(0).margin(1e-12));     // crossing
   CHECK(segment_distance<2>({1, 1}, {1, 1}, {0, 0}, {4, 0}) == Approx(1));                   // a point
+}
+
+TEST_CASE("a design parameter on an integer generator key stays an integer", "[layouts]") {
+  DesignSpace space;
+  space.source = "space.toml";
+  space.base_path = std::string(CAVSIM_SOURCE_DIR) + "/layouts/kidney.toml";
+  space.parameters = {{"generator.cavity_count", {7}}};
+  CHECK(design_layout(space, {7.0}).cavities.size() == 7);
+  CHECK_THROWS_WITH(design_layout(space, {7.5}), Catch::Contains("generator.cavity_count: the base layout's value is an integer"));
 }
