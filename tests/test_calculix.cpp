@@ -109,7 +109,7 @@ TEST_CASE("calculix: default mean-dilatation P2 within 1 % of refined C3D10 at n
   }
   const double order = observed_order(dv_ccx, levels);
   const double converged = dv_ccx[2] + (dv_ccx[2] - dv_ccx[1]) / (std::pow(levels[1] / levels[2], order) - 1);
-  // π a³ p / μ with a = 1 mm, E = 1 MPa; a cube of 30 a changes it by < 0.1 % (VALIDATION.md).
+  // π a³ p / μ with a = 1 mm, E = 1 MPa; a cube of 30 a changes it by < 0.1 % (../shared/VALIDATION.md, the project's validation notes).
   const double closed_form = test::kPi * kPressure_MPa * 2 * (1 + nu);
   INFO("ccx C3D10:" << sequence.str() << " observed order " << order << ", extrapolated " << converged << " uL");
   INFO("closed form (infinite body) " << closed_form << " uL; extrapolated C3D10 relative to it " << converged / closed_form - 1);

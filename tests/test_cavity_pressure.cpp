@@ -1,5 +1,6 @@
 // A small spherical cavity in a large block under internal pressure against the closed
-// form ΔV = π a³ p / μ (VALIDATION.md), and the convergence of the error under refinement.
+// form ΔV = π a³ p / μ (../shared/VALIDATION.md, the project's validation notes); the error's
+// convergence under refinement is measured by `cavsim_bench sphere` (README, Benchmarks).
 #include <catch2/catch.hpp>
 #include <cstdio>
 

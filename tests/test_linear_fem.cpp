@@ -158,7 +158,7 @@ TEST_CASE("Maxwell-Betti: volume change under a surface load equals load times t
 
 TEST_CASE("flat punch on a bonded layer: force within 5 % of Hayes et al. (a/h = 0.25, nu = 0.45)", "[sim][validation]") {
   // Punch radius a = 2.5 mm on a layer h = 10 mm thick bonded to a rigid base, lateral
-  // extent 6h; VALIDATION.md gives κ(0.25, 0.45) ≈ 1.330. A small cavity sits in a far corner
+  // extent 6h; the project's validation notes (../shared/VALIDATION.md) give κ(0.25, 0.45) ≈ 1.330. A small cavity sits in a far corner
   // because a layout needs one; its effect on the punch is far below the tolerance.
   const double a = 2.5, h = 10, e = 1.0, nu = 0.45;
   Layout layout = test::block_with_sphere(60, 0.5, e, nu);

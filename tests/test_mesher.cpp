@@ -53,7 +53,7 @@ TEST_CASE("meshed pad and kidney: cavity volumes, closed walls, surfaces and sup
   REQUIRE(!mesh.bottom_nodes.empty());
   for (int v : mesh.bottom_nodes) CHECK(std::abs(mesh.nodes_mm(2, v)) < 1e-9);
   CHECK(mesh.quality.inverted_elements == 0);
-  // Valid curved elements (the exact minimum varies between runs: HXT meshes with 2 threads).
+  // Valid curved elements.
   CHECK(mesh.quality.min_jacobian_ratio > 0);
 }
 

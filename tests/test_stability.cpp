@@ -140,7 +140,7 @@ TEST_CASE("stability: depths to 30 % of the thickness, walls down to 0.5 mm, coa
 
 TEST_CASE("stability: distorted meshes give the answer of the regular one within the discretisation error", "[slow][stability]") {
   // Interior nodes moved by 20 % of their shortest edge. The continuum answer is the same;
-  // the two discretisations differ by their errors (measured: 0.1 to 0.15 %), well under 1 %.
+  // the two discretisations differ by their errors (measured: 0.1 to 0.15 %), under 0.5 %.
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0);
   for (Model model : {Model::linear, Model::corotational, Model::neohookean}) {
     const Outcome regular = press(layout, model, 0.6, 20), moved = press(layout, model, 0.6, 20, 0.2);
@@ -148,7 +148,7 @@ TEST_CASE("stability: distorted meshes give the answer of the regular one within
     check_sound(moved, model_name(model) + " distorted mesh");
     REQUIRE(regular.converged);
     REQUIRE(moved.converged);
-    CHECK(moved.result.force_N == Approx(regular.result.force_N).epsilon(0.01));
-    CHECK(moved.result.volume_change_uL[0] == Approx(regular.result.volume_change_uL[0]).epsilon(0.01));
+    CHECK(moved.result.force_N == Approx(regular.result.force_N).epsilon(0.005));
+    CHECK(moved.result.volume_change_uL[0] == Approx(regular.result.volume_change_uL[0]).epsilon(0.005));
   }
 }
