@@ -134,6 +134,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   SweepSettings sweep_settings;
   sweep_settings.jobs = command.jobs;
   sweep_settings.keep_going = true;
+  sweep_settings.maps = false;  // the scenarios use the pressed points only
   if (command.progress) sweep_settings.progress = say;
   say("inverting model: sweep of the training set and response table" +
       (inverting_model == Model::linear ? std::string() : " (" + model_name(inverting_model) + " levels)"));

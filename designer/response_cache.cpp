@@ -72,8 +72,9 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
   SweepSettings settings = levels ? levels->settings : SweepSettings{};
   settings.keep_going = true;
-  // The level grid's sweep draws its (unused) maps on the table's lattice: their reach, one
-  // spacing past the region, is then the condensed region's.
+  // The level grid's sweep needs its points only. Its map lattice is still the table's: the
+  // condensed region reaches one map spacing past the sampling region.
+  settings.maps = false;
   settings.map_nx = settings.map_ny = lattice;
   // The region covers the punch at every lattice point and every point of the level grid.
   const double reach = std::max(layout.sampling.size_mm[0], layout.sampling.size_mm[1]) / (lattice - 1);

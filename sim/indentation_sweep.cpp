@@ -116,6 +116,7 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
     report(settings, "sweep: grid " + std::to_string(g + 1) + "/" + std::to_string(protocol.grids.size()) + " done (" + std::to_string(positions.size()) + " points)");
   }
   data.seconds.points_s = since(points_start);
+  if (!settings.maps) return data;
 
   // Maps: sensitivity from the unit-force response; position derivatives by central
   // differences between lattice neighbours (one-sided where a neighbour is off the body),

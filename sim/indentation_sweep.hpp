@@ -50,6 +50,9 @@ struct SweepSettings {
   // off after hours resumes where it stopped. The caller names one file per sweep (e.g. by
   // its cache key) and removes it once the sweep's result is stored.
   std::string journal_path;
+  // False: no sensing maps (SweepData::map left empty), for callers that use the points
+  // alone (a response table's level grid, evaluate's data sets).
+  bool maps = true;
 };
 
 // One level of one grid.

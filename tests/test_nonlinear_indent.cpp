@@ -311,6 +311,24 @@ SweepData linear_sweep_of(const Layout& layout, const SweepProtocol& protocol, c
 }
 }  // namespace
 
+TEST_CASE("a linear sweep without maps presses the same points and skips the maps", "[sim]") {
+  const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
+  SweepSettings settings;
+  settings.map_nx = settings.map_ny = 5;
+  const SweepProtocol protocol{"grid", {{"grid", 3, 2, {1.0, 2.0}}}};
+  const SweepData with_maps = linear_sweep_of(layout, protocol, settings);
+  settings.maps = false;
+  const SweepData points_only = linear_sweep_of(layout, protocol, settings);
+  CHECK(with_maps.map.at_mm.size() == 25);
+  CHECK(points_only.map.at_mm.empty());
+  REQUIRE(points_only.points.size() == with_maps.points.size());
+  for (size_t k = 0; k < with_maps.points.size(); ++k) {
+    CHECK(points_only.points[k].depth_mm == with_maps.points[k].depth_mm);
+    CHECK(points_only.points[k].force_N == with_maps.points[k].force_N);
+    CHECK(points_only.points[k].volume_change_uL == with_maps.points[k].volume_change_uL);
+  }
+}
+
 TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and keeps the levels before it", "[sim][nonlinear]") {
   // The centre of a block whose sphere lies 2 mm under the surface, pressed at 1 N and
   // 10 N (linear level depths): the corotational press folds the sphere shut before the
