@@ -187,6 +187,7 @@ int main(int argc, char** argv) {
   }
 
   try {
+    if (!result_path.empty()) cavsim::check_writable_file_path(result_path, "--result");
     nlohmann::json result;
     if (*mesh_cmd) result = cavsim::run_mesh(mesh);
     if (*pressurize_cmd) result = cavsim::run_pressurize(pressurize);

@@ -32,6 +32,16 @@ void write_file_atomically(const std::string& path, const std::string& text) {
   }
 }
 
+void check_writable_file_path(const std::string& path, const std::string& key) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (fs::is_directory(path, ec)) throw InputError(key + ": " + path + " is a directory, not a file name");
+  fs::path ancestor = fs::absolute(fs::path(path), ec).parent_path();
+  while (!ancestor.empty() && !fs::exists(ancestor, ec) && ancestor != ancestor.root_path()) ancestor = ancestor.parent_path();
+  if (!fs::is_directory(ancestor, ec) || ::access(ancestor.c_str(), W_OK | X_OK) != 0)
+    throw InputError(key + ": " + path + " cannot be written (" + ancestor.string() + " is not a writable directory)");
+}
+
 void copy_file_atomically(const std::string& from, const std::string& to) {
   std::ifstream in(from, std::ios::binary);
   if (!in) throw InputError(from + ": cannot read file");

@@ -10,6 +10,11 @@ namespace cavsim {
 // InputError naming the path when it cannot be written.
 void write_file_atomically(const std::string& path, const std::string& text);
 
+// Checks, before any work, that write_file_atomically(path, ...) can succeed: path is not a
+// directory and its nearest existing ancestor is a writable directory. Writes nothing;
+// InputError naming `key` and the path otherwise.
+void check_writable_file_path(const std::string& path, const std::string& key);
+
 // Throws NumericalError naming the first key whose number is NaN or infinite.
 void require_finite(const nlohmann::json& value, const std::string& where = "");
 

@@ -264,6 +264,18 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
   }
 }
 
+TEST_CASE("an unwritable --result is refused before any work, and no output is written", "[cli]") {
+  const std::string good = write_layout("small.toml", kSmallLayout);
+  const std::string out = scratch_dir() + "/unwritten-sweep";
+  std::filesystem::remove_all(out);
+  // A file name inside a file: its directory cannot exist.
+  const Run run = run_cavsim("sweep " + good + " --grid 2x2 --out " + out + " --result " + good + "/result.json");
+  INFO(run.err);
+  CHECK(run.status == 2);
+  CHECK(run.err.find("--result: " + good + "/result.json cannot be written") != std::string::npos);
+  CHECK(!std::filesystem::exists(out));
+}
+
 TEST_CASE("cavsim --help exits 0", "[cli]") {
   CHECK(run_cavsim("--help").status == 0);
   CHECK(run_cavsim("indent --help").status == 0);
