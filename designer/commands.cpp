@@ -147,7 +147,9 @@ void start_process(char** argv) {
   reexec_for_speed_and_reproducibility(argv);
   std::error_code ec;
   const auto program = std::filesystem::read_symlink("/proc/self/exe", ec);
-  use_mesh_worker((program.parent_path() / "cavsim-mesh-worker").string());
+  // Unknown own path: no worker (the first mesh then says so), never a bare name looked up
+  // in the working directory.
+  use_mesh_worker(ec ? std::string() : (program.parent_path() / "cavsim-mesh-worker").string());
 }
 
 Layout load_layout_with(const std::string& path, const MeshOverrides& overrides) {

@@ -168,8 +168,9 @@ class DesignEvaluator {
       result["reason"] = e.what();
       shared_ = SharedBody{};
     }
-    // Outside the try: a file that cannot be written stops the run (exit 2) instead of
-    // branding the design infeasible.
+    // Outside the try: a file that cannot be written is an error of the run (exit 2 with
+    // one job; with several, that job's designs are recorded as failed), not a verdict
+    // on the design.
     const std::string base = dir_ + "/designs/design-" + std::to_string(design.index);
     for (const auto& [key, svg] : heatmaps) write_file_atomically(base + "/" + key + ".svg", svg);
     write_file_atomically(base + ".json", json_text(result));
@@ -342,14 +343,17 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     if (!groups.count(design.body_key)) group_order.push_back(design.body_key);
     groups[design.body_key].push_back(design);
   }
-  // A result file of a design about to run is from an earlier run: gone now, it cannot be
-  // read back below as this run's when the worker evaluating the design dies.
+  // A result file (and map folder) of a design about to run is from an earlier run: gone
+  // now, it cannot be read back below, or merged, as this run's when the worker evaluating
+  // the design dies.
   int pending = 0;
   for (const auto& [key, list] : groups) {
     pending += static_cast<int>(list.size());
     for (const Design& design : list) {
+      const std::string base = dir + "/designs/design-" + std::to_string(design.index);
       std::error_code ec;
-      std::filesystem::remove(dir + "/designs/design-" + std::to_string(design.index) + ".json", ec);
+      std::filesystem::remove(base + ".json", ec);
+      std::filesystem::remove_all(base, ec);
     }
   }
 

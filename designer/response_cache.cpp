@@ -28,12 +28,15 @@ std::optional<std::string> cached_payload(const std::string& path, const std::st
 }
 
 // Stores a computed result for reuse. A cache that cannot be written costs the reuse, not
-// the result (which may have taken hours): a warning on stderr, and the command goes on.
-void store_in_cache(const std::string& path, const std::string& bytes) {
+// the result (which may have taken hours): a warning on stderr, false, and the command
+// goes on.
+bool store_in_cache(const std::string& path, const std::string& bytes) {
   try {
     write_file_atomically(path, bytes);
+    return true;
   } catch (const InputError& e) {
     std::fprintf(stderr, "cavsim: warning: %s (cache; the result is not kept for reuse)\n", e.what());
+    return false;
   }
 }
 }  // namespace
@@ -161,8 +164,8 @@ CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const Swe
   SweepSettings journaled = settings;
   if (use_cache) journaled.journal_path = out.path.substr(0, out.path.size() - 4) + ".journal";
   out.data = run_nonlinear_sweep(layout, model, linear, journaled, use_cache);
-  store_in_cache(out.path, key.str() + serialize_finite_strain_points(out.data));
-  if (use_cache) {
+  // The journal goes only once the result is stored: it is all that is kept otherwise.
+  if (store_in_cache(out.path, key.str() + serialize_finite_strain_points(out.data)) && use_cache) {
     std::error_code ignored;
     std::filesystem::remove(journaled.journal_path, ignored);
   }

@@ -461,15 +461,14 @@ Layout design_layout(const DesignSpace& space, const std::vector<double>& values
     const size_t dot = key.find('.');
     toml::table* section = base[key.substr(0, dot)].as_table();
     if (!section) throw InputError(space.source + ": parameter " + key + ": the base layout " + space.base_path + " has no [" + key.substr(0, dot) + "] table");
-    // An integer key of the base (a cavity count, say) takes an integral value as an integer.
+    // An integral value is written as an integer where the base has one (a cavity count,
+    // which must stay an integer; a number key accepts either). A fractional value on an
+    // integer key then fails as the layout's own "expected an integer".
     const toml::node* current = section->get(key.substr(dot + 1));
-    if (current && current->is_integer()) {
-      if (values[j] != std::round(values[j]))
-        throw InputError(space.source + ": parameter " + key + ": the base layout's value is an integer, but the design asks for " + format_number(values[j]));
+    if (current && current->is_integer() && values[j] == std::round(values[j]))
       section->insert_or_assign(key.substr(dot + 1), static_cast<std::int64_t>(std::llround(values[j])));
-    } else {
+    else
       section->insert_or_assign(key.substr(dot + 1), values[j]);
-    }
     label << (j ? ", " : "") << key << " = " << values[j];
   }
   std::ostringstream text;

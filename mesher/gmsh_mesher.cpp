@@ -25,7 +25,8 @@ namespace {
 
 using DimTags = std::vector<std::pair<int, int>>;
 
-// gmsh keeps one global model: serialise every use of it.
+// gmsh keeps one global model: serialise every use of it (the worker meshes one request,
+// but the lock costs nothing and keeps run_gmsh safe to call from threads).
 std::mutex& gmsh_mutex() {
   static std::mutex m;
   return m;

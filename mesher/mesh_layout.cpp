@@ -43,7 +43,7 @@ const MeshWorker& ready_worker() {
   std::lock_guard<std::mutex> lock(mutex);
   MeshWorker& worker = mesh_worker();
   if (worker.program_fd >= 0) return worker;
-  if (worker.executable.empty()) throw NumericalError("mesher: no mesh worker program was set (use_mesh_worker)");
+  if (worker.executable.empty()) throw NumericalError("mesher: no mesh worker program (cavsim-mesh-worker beside this program could not be located)");
   // Another build of the worker may mesh the same request differently (gmsh follows its
   // heap): its digest is part of every cache key, so a stale mesh is never reused.
   std::ifstream program(worker.executable, std::ios::binary);
@@ -86,10 +86,13 @@ std::optional<std::string> mesh_in_worker(const std::string& request_text, const
   posix_spawn_file_actions_adddup2(&actions, input[0], 0);
   posix_spawn_file_actions_adddup2(&actions, errors[1], 2);
   posix_spawn_file_actions_addopen(&actions, 1, "/dev/null", O_WRONLY, 0);
-  // The program runs from its in-memory copy (see use_mesh_worker) through /proc/self/fd/3.
+  // The program runs from its in-memory copy (see ready_worker) through /proc/self/fd/3.
   // The dup2 onto 3 is the last action, and the copy's descriptor is above 9, so it never
   // meets itself (which would leave close-on-exec set).
   posix_spawn_file_actions_adddup2(&actions, worker.program_fd, 3);
+  // A fixed argv too. The worker does not read the flag (a relic of the time when cavsim
+  // itself could mesh); it stays because it sits on the worker's stack, and dropping it
+  // would move every mesh.
   char exe[] = "/proc/self/fd/3", name[] = "cavsim-mesh-worker", flag[] = "--mesh-worker";
   char* argv[] = {name, flag, nullptr};
   // A fixed environment: the caller's variables sit on the worker's stack and in what the C

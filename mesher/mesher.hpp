@@ -53,7 +53,7 @@ void use_mesh_worker(const std::string& executable, double timeout_s = 300);
 std::string cache_dir();
 
 // Hex digest of everything in the request that affects the mesh, and of the mesher that
-// makes it (the worker program's bytes).
+// makes it (the worker program's bytes: NumericalError when that program cannot be read).
 std::string mesh_cache_key(const MeshRequest& request);
 
 // Target element size (mm) at point p: the graded size field used by mesh_layout.

@@ -395,10 +395,22 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     for (int k : to_press)
       if (!collect(press_position(k))) break;
   } else {
+    // A worker reports a position in one message: its points must fit (the levels of the
+    // largest grid, every cavity's volume), a failure text is cut to what is left.
+    size_t most_levels = 0;
+    for (const std::vector<int>& order : levels_of_grid) most_levels = std::max(most_levels, order.size());
+    PositionResult largest;
+    largest.points.assign(most_levels, SweepPoint{0, 0, {0, 0}, {0, 0}, 0, 0, 0, std::vector<double>(layout.cavities.size(), 0.0)});
+    const size_t points_bytes = encode(largest).size();
+    if (points_bytes > kMaxWorkerMessageBytes)
+      throw InputError("sweep: " + std::to_string(most_levels) + " levels per position with " + std::to_string(layout.cavities.size()) +
+                       " cavities do not fit in a worker's message (" + std::to_string(points_bytes) + " of at most " + std::to_string(kMaxWorkerMessageBytes) +
+                       " bytes): use fewer levels or --jobs 1");
     const std::string failed = run_items_in_worker_processes(
         static_cast<int>(to_press.size()), jobs, std::max(1, cores / jobs),
         [&](int item, const auto& send) {
-          const PositionResult r = press_position(to_press[item]);
+          PositionResult r = press_position(to_press[item]);
+          if (r.failure.size() > kMaxWorkerMessageBytes - points_bytes) r.failure.resize(kMaxWorkerMessageBytes - points_bytes);
           send(encode(r));
           return r.failure.empty() || settings.keep_going;
         },

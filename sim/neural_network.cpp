@@ -93,9 +93,8 @@ NeuralNetwork NeuralNetwork::train(const Eigen::MatrixXd& inputs, const Eigen::M
   // barrier. Measured on the CLI test's network (461 presses): 5.4 s alone with one
   // thread or two, but 5.6 s against over 150 s beside a niced two-process job.
   struct SerialEigen {
-    int threads = Eigen::nbThreads();
     SerialEigen() { Eigen::setNbThreads(1); }
-    ~SerialEigen() { Eigen::setNbThreads(threads); }
+    ~SerialEigen() { Eigen::setNbThreads(0); }  // 0: follow OpenMP again (cavsim sets no other count)
   } serial;
   // Adam (Kingma & Ba 2015) with the usual constants.
   Eigen::VectorXd p = net.parameters(), m = Eigen::VectorXd::Zero(p.size()), v = Eigen::VectorXd::Zero(p.size()), g;

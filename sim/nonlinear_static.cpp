@@ -150,14 +150,17 @@ class FixedPatternSolver {
 
 // Solves the tangent system for the columns of rhs. With reuse, conjugate gradients
 // preconditioned by the last factorisation come first. When `tangent` is not positive
-// definite, small diagonal shifts are tried first (the direction stays close to Newton's),
+// definite, a diagonal shift of 1e-2 is tried first (the direction stays close to Newton's;
+// smaller shifts, 1e-6 and 1e-4, never factorised where the plain tangent failed in the
+// pad presses of `cavsim_bench nonlinear 1.5 neohookean 9.42 / 15`, 0 of 69 times, and
+// cost a failed factorisation each; 9.42 N: 24 -> 18 factorisations, 18.0 -> 17.0 s),
 // then the positive semi-definite approximation that `project` writes into `tangent` (a
 // descent direction for the potential however indefinite the exact tangent), plain and
 // shifted. False when nothing factorises.
 bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const std::function<void(SparseMatrix&)>& project, const Eigen::MatrixXd& rhs,
                        const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained, bool reuse, Eigen::MatrixXd& solution) {
   if (reuse && solver.solve_preconditioned(tangent, constrained, rhs, prescribed, solution)) return true;
-  const std::pair<bool, double> attempts[] = {{false, 0.0}, {false, 1e-6}, {false, 1e-4}, {false, 1e-2}, {true, 0.0}, {true, 1e-6}, {true, 1e-2}};
+  const std::pair<bool, double> attempts[] = {{false, 0.0}, {false, 1e-2}, {true, 0.0}, {true, 1e-6}, {true, 1e-2}};
   bool projected = false;
   for (const auto& [use_projection, shift] : attempts) {
     try {

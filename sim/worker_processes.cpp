@@ -15,6 +15,7 @@
 #include <cstring>
 #include <exception>
 #include <new>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -28,12 +29,24 @@ int available_cores() {
   // machine's: forking one finite-element process per core of the node would oversubscribe.
   cpu_set_t allowed;
   int cores = ::sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? CPU_COUNT(&allowed) : static_cast<int>(std::thread::hardware_concurrency());
-  // A cgroup v2 CPU quota ("quota period", or "max" for none) caps it further.
-  if (std::FILE* file = std::fopen("/sys/fs/cgroup/cpu.max", "r")) {
-    long long quota = 0, period = 0;
-    if (std::fscanf(file, "%lld %lld", &quota, &period) == 2 && quota > 0 && period > 0)
-      cores = std::min<long long>(cores, (quota + period - 1) / period);
+  // A cgroup v2 CPU quota ("quota period", or "max" for none) of this process's cgroup or
+  // of any cgroup above it caps it further.
+  std::string group;
+  if (std::FILE* file = std::fopen("/proc/self/cgroup", "r")) {
+    char line[4096];
+    while (std::fgets(line, sizeof line, file))
+      if (std::strncmp(line, "0::", 3) == 0) group = std::string(line + 3, std::strcspn(line + 3, "\n"));
     std::fclose(file);
+  }
+  for (;;) {
+    if (std::FILE* file = std::fopen(("/sys/fs/cgroup" + group + "/cpu.max").c_str(), "r")) {
+      long long quota = 0, period = 0;
+      if (std::fscanf(file, "%lld %lld", &quota, &period) == 2 && quota > 0 && period > 0)
+        cores = static_cast<int>(std::min<long long>(cores, (quota + period - 1) / period));
+      std::fclose(file);
+    }
+    if (group.empty() || group == "/") break;
+    group = group.substr(0, group.find_last_of('/'));
   }
   return std::max(1, cores);
 }

@@ -32,8 +32,8 @@ std::string run_items_in_worker_processes(int items, int count, int threads_per_
                                           const std::function<bool(int item, const std::function<void(const std::string&)>& send)>& body,
                                           const std::function<bool(const std::string&)>& receive);
 
-// Cores this process may use (at least 1): its CPU affinity set, capped by a cgroup v2
-// CPU quota.
+// Cores this process may use (at least 1): its CPU affinity set, capped by the cgroup v2
+// CPU quotas of its cgroup and the cgroups above it.
 int available_cores();
 
 }  // namespace cavsim

@@ -819,3 +819,15 @@ evaluations = 3
     radii.push_back(r);
   }
 }
+
+TEST_CASE("without its mesh worker program cavsim still starts, and meshing says what is missing", "[cli]") {
+  const std::string dir = scratch_dir() + "/lonely";
+  std::filesystem::create_directories(dir);
+  std::filesystem::copy_file(CAVSIM_BINARY, dir + "/cavsim", std::filesystem::copy_options::overwrite_existing);
+  CHECK(run_program_with(dir + "/cavsim", "", "--help").status == 0);
+  const Run run = run_program_with(dir + "/cavsim", "CAVSIM_CACHE_DIR=" + dir + "/cache", "mesh " + write_layout("small.toml", kSmallLayout) + " --json");
+  INFO(run.err);
+  CHECK(run.status == 1);
+  CHECK(run.err.find("cannot read the mesh worker program " + dir + "/cavsim-mesh-worker") != std::string::npos);
+  CHECK(run.out.empty());
+}

@@ -85,4 +85,6 @@ TEST_CASE("deformed mesh files: VTU and gmsh views with displacement and stress"
   // Uniaxial strain 1 %: σxx = (λ + 2μ) ε, von Mises |σxx − σyy| = 2μ ε.
   const double mu = 1.0 / (2 * 1.45);
   CHECK(von_mises(stress).maxCoeff() == Approx(2 * mu * 0.01).epsilon(1e-9));
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
 }

@@ -1,4 +1,8 @@
 #include <catch2/catch.hpp>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
 #include <string>
 
 #include "layouts/design_space.hpp"
@@ -299,5 +303,14 @@ TEST_CASE("a design parameter on an integer generator key stays an integer", "[l
   space.base_path = std::string(CAVSIM_SOURCE_DIR) + "/layouts/kidney.toml";
   space.parameters = {{"generator.cavity_count", {7}}};
   CHECK(design_layout(space, {7.0}).cavities.size() == 7);
-  CHECK_THROWS_WITH(design_layout(space, {7.5}), Catch::Contains("generator.cavity_count: the base layout's value is an integer"));
+  CHECK_THROWS_WITH(design_layout(space, {7.5}), Catch::Contains("cavity_count") && Catch::Contains("expected an integer"));
+  // A number key the base spells as an integer still takes fractional values.
+  std::ifstream kidney(space.base_path);
+  std::string text((std::istreambuf_iterator<char>(kidney)), {});
+  text.replace(text.find("thickness_mm = 14.0"), 19, "thickness_mm = 14");
+  space.base_path = std::filesystem::temp_directory_path().string() + "/cavsim-integer-base-" + std::to_string(::getpid()) + ".toml";
+  std::ofstream(space.base_path) << text;
+  space.parameters = {{"generator.thickness_mm", {14}}};
+  CHECK(design_layout(space, {14.5}).body.top_z_mm() == 14.5);
+  std::filesystem::remove(space.base_path);
 }

@@ -1,10 +1,13 @@
 // Forked worker processes claiming items from a shared counter: every item once, slow
 // items do not hold up the rest, and a worker can stop claiming.
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
+#include <cerrno>
 #include <chrono>
 #include <map>
+#include <stdexcept>
 #include <thread>
 
 #include "sim/worker_processes.hpp"
@@ -60,4 +63,32 @@ TEST_CASE("a worker whose body returns false claims no further item", "[sim][wor
   CHECK(failures.empty());
   REQUIRE(got.worker_of_item.size() == 4);
   CHECK(got.worker_of_item.rbegin()->first == 3);
+}
+
+TEST_CASE("a message too long for the pipe fails its worker instead of arriving cut", "[sim][workers]") {
+  int received = 0;
+  const std::string failures = run_in_worker_processes(
+      1, 1, [](int, const auto& send) { send(std::string(kMaxWorkerMessageBytes + 1, 'x')); },
+      [&](const std::string&) {
+        ++received;
+        return true;
+      });
+  CHECK(received == 0);
+  CHECK(failures == "worker processes: worker 0 failed");
+}
+
+TEST_CASE("when the parent's receive throws, the workers are stopped and reaped before it propagates", "[sim][workers]") {
+  const auto start = std::chrono::steady_clock::now();
+  CHECK_THROWS_WITH(run_in_worker_processes(
+                        2, 1,
+                        [](int job, const auto& send) {
+                          send(std::to_string(job));
+                          std::this_thread::sleep_for(std::chrono::seconds(30));  // still pressing
+                        },
+                        [](const std::string&) -> bool { throw std::runtime_error("receive failed"); }),
+                    "receive failed");
+  CHECK(std::chrono::steady_clock::now() - start < std::chrono::seconds(10));
+  // No child is left: neither running nor a zombie.
+  CHECK(::waitpid(-1, nullptr, WNOHANG) == -1);
+  CHECK(errno == ECHILD);
 }
