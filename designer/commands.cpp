@@ -376,8 +376,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
     const CachedNetwork net = network_for(layout, response, NetworkSettings{}, noise, command.mesh.use_cache);
     const auto predict_start = Clock::now();
     const Eigen::VectorXd estimate = net.network.predict(volumes);
-    Vec2 at{estimate[0], estimate[1]};
-    for (int k = 0; k < 2; ++k) at[k] = std::clamp(at[k], layout.sampling.origin_mm[k], layout.sampling.origin_mm[k] + layout.sampling.size_mm[k]);
+    const Vec2 at = clamped_to_sampling(layout, {estimate[0], estimate[1]});
     result = score_estimate(response.table, at, std::max(0.0, estimate[2]), volumes, noise, 3);
     out["network"] = {{"from_cache", net.from_cache}, {"seconds", net.seconds}, {"predict_seconds", seconds_since(predict_start)}};
     if (!net.from_cache) out["network"]["training_presses"] = net.samples;

@@ -77,11 +77,6 @@ struct Estimate {
   double force_N;
 };
 
-Vec2 inside(const Layout& layout, Vec2 p) {
-  for (int k = 0; k < 2; ++k) p[k] = std::clamp(p[k], layout.sampling.origin_mm[k], layout.sampling.origin_mm[k] + layout.sampling.size_mm[k]);
-  return p;
-}
-
 // The paper's Tables III (pad) and IV (kidney): name, position mean/std mm, F % , F mean/std N.
 nlohmann::json paper_table(const std::string& layout) {
   struct Row { const char* name; double p, ps, f, fm, fs; };
@@ -180,10 +175,10 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
     if (r_ann) {
       const Eigen::VectorXd r = r_ann->predict(s.volumes_uL);
       est_r.push_back({{r[0], r[1]}, r[2]});
-      est_opti.push_back({{r[0], r[1]}, force_at(table, inside(layout, {r[0], r[1]}), s.volumes_uL, noise).force_N});
+      est_opti.push_back({{r[0], r[1]}, force_at(table, clamped_to_sampling(layout, {r[0], r[1]}), s.volumes_uL, noise).force_N});
     }
     const Eigen::VectorXd t = transfer_ann.predict(s.volumes_uL);
-    est_transfer.push_back({{t[0], t[1]}, force_at(table, inside(layout, {t[0], t[1]}), s.volumes_uL, noise).force_N});
+    est_transfer.push_back({{t[0], t[1]}, force_at(table, clamped_to_sampling(layout, {t[0], t[1]}), s.volumes_uL, noise).force_N});
     const auto t0 = Clock::now();
     const Inversion m = locate(table, layout, s.volumes_uL, noise);
     model_seconds += since(t0);

@@ -122,6 +122,9 @@ struct SharedBody {
   std::unique_ptr<TouchCompliance> surface;
 };
 
+// A design's files in an exploration folder: base + ".json", its maps in the folder base.
+std::string design_base(const std::string& dir, int index) { return dir + "/designs/design-" + std::to_string(index); }
+
 std::string body_key(const Layout& layout) {
   char nu[40];
   std::snprintf(nu, sizeof nu, "%.17g", layout.material.poisson_ratio);
@@ -171,7 +174,7 @@ class DesignEvaluator {
     // Outside the try: a file that cannot be written is an error of the run (exit 2 with
     // one job; with several, that job's designs are recorded as failed), not a verdict
     // on the design.
-    const std::string base = dir_ + "/designs/design-" + std::to_string(design.index);
+    const std::string base = design_base(dir_, design.index);
     for (const auto& [key, svg] : heatmaps) write_file_atomically(base + "/" + key + ".svg", svg);
     write_file_atomically(base + ".json", json_text(result));
     return result;
@@ -326,7 +329,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
   std::vector<std::string> group_order;
   for (size_t d = 0; d < values.size(); ++d) {
     if (static_cast<int>(d % command.shards) != command.shard) continue;
-    const std::string file = dir + "/designs/design-" + std::to_string(d) + ".json";
+    const std::string file = design_base(dir, static_cast<int>(d)) + ".json";
     if (command.resume && std::filesystem::exists(file)) {
       nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
       if (!result.is_discarded() && result.value("index", -1) == static_cast<int>(d) && result.value("space_digest", "") == space.digest) {
@@ -350,7 +353,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
   for (const auto& [key, list] : groups) {
     pending += static_cast<int>(list.size());
     for (const Design& design : list) {
-      const std::string base = dir + "/designs/design-" + std::to_string(design.index);
+      const std::string base = design_base(dir, design.index);
       std::error_code ec;
       std::filesystem::remove(base + ".json", ec);
       std::filesystem::remove_all(base, ec);
@@ -394,7 +397,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
   // Every pending design has a result file now, unless its worker died.
   for (const auto& [key, list] : groups)
     for (const Design& design : list) {
-      const std::string file = dir + "/designs/design-" + std::to_string(design.index) + ".json";
+      const std::string file = design_base(dir, design.index) + ".json";
       nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
       if (!result.is_object() || result.value("index", -1) != design.index || result.value("space_digest", "") != space.digest) {
         result = {{"index", design.index}, {"origin", design.origin}, {"space_digest", space.digest}, {"parameters", nlohmann::json::object()},
@@ -478,7 +481,7 @@ nlohmann::json run_merge(const MergeCommand& command) {
     }
     const auto& [result, from] = it->second;
     if (std::filesystem::weakly_canonical(from) != std::filesystem::weakly_canonical(out_dir)) {
-      const std::string name = "/designs/design-" + std::to_string(d);
+      const std::string name = design_base("", d);
       write_file_atomically(out_dir + name + ".json", read_text(from + name + ".json"));
       if (std::filesystem::is_directory(from + name))
         for (const auto& map : std::filesystem::directory_iterator(from + name))

@@ -167,16 +167,21 @@ void check_indent_point(const Layout& layout, const Vec2& xy_mm, const std::stri
                      ") mm is off the touch surface of " + message_source(layout));
 }
 
+Vec2 clamped_to_sampling(const Layout& layout, Vec2 xy_mm) {
+  const Sampling& s = layout.sampling;
+  for (int k = 0; k < 2; ++k) xy_mm[k] = std::clamp(xy_mm[k], s.origin_mm[k], s.origin_mm[k] + s.size_mm[k]);
+  return xy_mm;
+}
+
 void check_sampled_point(const Layout& layout, const Vec2& xy_mm, const std::string& key) {
   check_indent_point(layout, xy_mm, key);
   const Sampling& s = layout.sampling;
+  const Vec2 inside = clamped_to_sampling(layout, xy_mm);
   constexpr double kSlack_mm = 1e-9;
-  for (int k = 0; k < 2; ++k)
-    if (xy_mm[k] < s.origin_mm[k] - kSlack_mm || xy_mm[k] > s.origin_mm[k] + s.size_mm[k] + kSlack_mm)
-      throw InputError(key + ": point (" + format_number(xy_mm[0]) + ", " + format_number(xy_mm[1]) + ") mm is outside the sampling region [" +
-                       format_number(s.origin_mm[0]) + ", " + format_number(s.origin_mm[0] + s.size_mm[0]) + "] x [" + format_number(s.origin_mm[1]) +
-                       ", " + format_number(s.origin_mm[1] + s.size_mm[1]) + "] mm of " + message_source(layout) +
-                       ", where the layout's response is computed");
+  if (std::abs(inside[0] - xy_mm[0]) > kSlack_mm || std::abs(inside[1] - xy_mm[1]) > kSlack_mm)
+    throw InputError(key + ": point (" + format_number(xy_mm[0]) + ", " + format_number(xy_mm[1]) + ") mm is outside the sampling region [" +
+                     format_number(s.origin_mm[0]) + ", " + format_number(s.origin_mm[0] + s.size_mm[0]) + "] x [" + format_number(s.origin_mm[1]) + ", " +
+                     format_number(s.origin_mm[1] + s.size_mm[1]) + "] mm of " + message_source(layout) + ", where the layout's response is computed");
 }
 
 }  // namespace cavsim

@@ -73,6 +73,9 @@ bool on_touch_surface(const Layout& layout, const Vec2& xy_mm);
 // the indentation point lies off the touch surface. `key` names the option, e.g. "--at".
 void check_indent_point(const Layout& layout, const Vec2& xy_mm, const std::string& key);
 
+// The point moved into layout.sampling (each coordinate clamped to the region).
+Vec2 clamped_to_sampling(const Layout& layout, Vec2 xy_mm);
+
 // check_indent_point, and the point inside layout.sampling (where sweeps and the response
 // table are defined: a table would read a point outside at the region's edge); InputError
 // naming `key` and the region otherwise.

@@ -14,6 +14,7 @@
 #include <cstdio>
 #include <cstring>
 #include <exception>
+#include <initializer_list>
 #include <new>
 #include <string>
 #include <thread>
@@ -24,13 +25,10 @@
 
 namespace cavsim {
 
-int available_cores() {
-  // The CPUs this process may run on (a batch job's allocation or taskset), not the
-  // machine's: forking one finite-element process per core of the node would oversubscribe.
-  cpu_set_t allowed;
-  int cores = ::sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? CPU_COUNT(&allowed) : static_cast<int>(std::thread::hardware_concurrency());
-  // A cgroup v2 CPU quota ("quota period", or "max" for none) of this process's cgroup or
-  // of any cgroup above it caps it further.
+namespace {
+// Cores allowed by the cgroup v2 CPU quotas ("quota period", or "max" for none) of this
+// process's cgroup and every cgroup above it; `cores` when none caps it.
+int cgroup_cpu_limit(int cores) {
   std::string group;
   if (std::FILE* file = std::fopen("/proc/self/cgroup", "r")) {
     char line[4096];
@@ -48,7 +46,23 @@ int available_cores() {
     if (group.empty() || group == "/") break;
     group = group.substr(0, group.find_last_of('/'));
   }
-  return std::max(1, cores);
+  return cores;
+}
+
+// Stops and reaps every worker, and closes the parent's ends of the pipe.
+void kill_and_reap(const std::vector<pid_t>& workers, std::initializer_list<int> descriptors) {
+  for (pid_t w : workers) ::kill(w, SIGKILL);
+  for (int fd : descriptors) ::close(fd);
+  for (pid_t w : workers) ::waitpid(w, nullptr, 0);
+}
+}  // namespace
+
+int available_cores() {
+  // The CPUs this process may run on (a batch job's allocation or taskset), not the
+  // machine's: forking one finite-element process per core of the node would oversubscribe.
+  cpu_set_t allowed;
+  const int cores = ::sched_getaffinity(0, sizeof allowed, &allowed) == 0 ? CPU_COUNT(&allowed) : static_cast<int>(std::thread::hardware_concurrency());
+  return std::max(1, cgroup_cpu_limit(cores));
 }
 
 std::string run_in_worker_processes(int count, int threads_per_worker,
@@ -64,9 +78,7 @@ std::string run_in_worker_processes(int count, int threads_per_worker,
   for (int job = 0; job < count; ++job) {
     const pid_t pid = ::fork();
     if (pid < 0) {
-      for (pid_t w : workers) ::kill(w, SIGKILL), ::waitpid(w, nullptr, 0);
-      ::close(channel[0]);
-      ::close(channel[1]);
+      kill_and_reap(workers, {channel[0], channel[1]});
       throw NumericalError("worker processes: cannot start worker " + std::to_string(job));
     }
     if (pid == 0) {
@@ -81,7 +93,7 @@ std::string run_in_worker_processes(int count, int threads_per_worker,
         const std::uint32_t length = static_cast<std::uint32_t>(message.size());
         std::string record(sizeof length, '\0');
         std::memcpy(record.data(), &length, sizeof length);
-        record.append(message, 0, length);
+        record += message;
         if (::write(channel[1], record.data(), record.size()) != static_cast<ssize_t>(record.size())) ::_exit(3);  // the parent went away
       };
       int status = 0;
@@ -114,10 +126,7 @@ std::string run_in_worker_processes(int count, int threads_per_worker,
       }
     }
   } catch (...) {
-    // receive threw: no worker may outlive the call, pressing on for minutes.
-    for (pid_t w : workers) ::kill(w, SIGKILL);
-    ::close(channel[0]);
-    for (pid_t w : workers) ::waitpid(w, nullptr, 0);
+    kill_and_reap(workers, {channel[0]});  // receive threw: no worker may press on for minutes
     throw;
   }
   if (stopped)
