@@ -125,6 +125,18 @@ struct SharedBody {
 // A design's files in an exploration folder: base + ".json", its maps in the folder base.
 std::string design_base(const std::string& dir, int index) { return dir + "/designs/design-" + std::to_string(index); }
 
+// Whether a design file read back is this run's result for design `index` of `space`; a
+// file of an older format or with mistyped fields is not (it is run again).
+bool is_result_of(const nlohmann::json& result, int index, const DesignSpace& space) {
+  if (!result.is_object()) return false;
+  const auto i = result.find("index"), d = result.find("space_digest"), values = result.find("parameters");
+  if (i == result.end() || !i->is_number_integer() || i->get<int>() != index || d == result.end() || *d != space.digest) return false;
+  if (values == result.end() || !values->is_object()) return false;
+  for (const DesignParameter& p : space.parameters)
+    if (!values->contains(p.key) || !(*values)[p.key].is_number()) return false;
+  return true;
+}
+
 std::string body_key(const Layout& layout) {
   char nu[40];
   std::snprintf(nu, sizeof nu, "%.17g", layout.material.poisson_ratio);
@@ -230,10 +242,10 @@ Refinement refine(const DesignSpace& space, DesignEvaluator& evaluator, const st
     Refinement refinement;
     int next_index;
     nlopt_opt optimizer = nullptr;
-  } context{space, evaluator, scales, sample, moving, {}, {}, first_index};
+    std::exception_ptr failure;  // an exception of the objective, rethrown after NLopt returns
+  } context{space, evaluator, scales, sample, moving, {}, {}, first_index, nullptr, nullptr};
   for (const DesignParameter& p : space.parameters) context.base.push_back((*start)["parameters"][p.key].get<double>());
-  const auto objective = [](unsigned n, const double* x, double*, void* data) -> double {
-    Context& c = *static_cast<Context*>(data);
+  static constexpr auto evaluate_step = [](unsigned n, const double* x, Context& c) -> double {
     Design design{c.next_index, c.base, "refine", ""};
     for (unsigned k = 0; k < n; ++k) {
       const DesignParameter& p = c.space.parameters[c.moving[k]];
@@ -260,6 +272,18 @@ Refinement refine(const DesignSpace& space, DesignEvaluator& evaluator, const st
     const double score = design_score(*known, c.space.objectives, c.scales);
     return std::isfinite(score) ? score : 1e3;  // an infeasible step is a wall, not an error
   };
+  // Exceptions must not unwind through NLopt's C frames: the objective stops the optimiser
+  // and the exception is rethrown once NLopt has returned and been destroyed.
+  const auto objective = [](unsigned n, const double* x, double*, void* data) -> double {
+    Context& c = *static_cast<Context*>(data);
+    try {
+      return evaluate_step(n, x, c);
+    } catch (...) {
+      c.failure = std::current_exception();
+      nlopt_force_stop(c.optimizer);
+      return 1e3;
+    }
+  };
   const unsigned n = static_cast<unsigned>(moving.size());
   context.optimizer = nlopt_create(NLOPT_LN_NELDERMEAD, n);
   std::vector<double> x(n), lower(n, 0.0), upper(n, 1.0), step(n, 0.15);
@@ -277,6 +301,7 @@ Refinement refine(const DesignSpace& space, DesignEvaluator& evaluator, const st
   // Every evaluated design is in the results whatever the stop reason.
   const nlopt_result code = nlopt_optimize(context.optimizer, x.data(), &value);
   nlopt_destroy(context.optimizer);
+  if (context.failure) std::rethrow_exception(context.failure);
   context.refinement.stop = code == NLOPT_FORCED_STOP      ? "evaluation budget used"
                             : code == NLOPT_XTOL_REACHED   ? "converged (parameter change below 1e-4 of the ranges)"
                             : code == NLOPT_MAXEVAL_REACHED ? "revisited known designs too often"
@@ -332,7 +357,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     const std::string file = design_base(dir, static_cast<int>(d)) + ".json";
     if (command.resume && std::filesystem::exists(file)) {
       nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
-      if (!result.is_discarded() && result.value("index", -1) == static_cast<int>(d) && result.value("space_digest", "") == space.digest) {
+      if (is_result_of(result, static_cast<int>(d), space)) {
         finished[static_cast<int>(d)] = result;
         continue;
       }
@@ -399,7 +424,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     for (const Design& design : list) {
       const std::string file = design_base(dir, design.index) + ".json";
       nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
-      if (!result.is_object() || result.value("index", -1) != design.index || result.value("space_digest", "") != space.digest) {
+      if (!is_result_of(result, design.index, space)) {
         result = {{"index", design.index}, {"origin", design.origin}, {"space_digest", space.digest}, {"parameters", nlohmann::json::object()},
                   {"status", "failed"}, {"reason", "the worker process evaluating this design died (see the messages above)"}};
         for (size_t j = 0; j < space.parameters.size(); ++j) result["parameters"][space.parameters[j].key] = design.values[j];
@@ -464,9 +489,12 @@ nlohmann::json run_merge(const MergeCommand& command) {
     for (const auto& entry : std::filesystem::directory_iterator(folder)) {
       if (entry.path().extension() != ".json") continue;
       const nlohmann::json result = nlohmann::json::parse(read_text(entry.path().string()), nullptr, false);
-      if (result.is_discarded() || !result.contains("index")) throw InputError(entry.path().string() + ": not a design result");
-      if (result.value("space_digest", "") != info->digest)
-        throw InputError(entry.path().string() + ": a design of another space (digest " + result.value("space_digest", "none") + ", expected " + info->digest + ")");
+      if (!result.is_object() || !result.contains("index") || !result["index"].is_number_integer() || !result.contains("space_digest") ||
+          !result["space_digest"].is_string())
+        throw InputError(entry.path().string() + ": not a design result (needs an integer \"index\" and a string \"space_digest\")");
+      if (result["space_digest"] != info->digest)
+        throw InputError(entry.path().string() + ": a design of another space (digest " + result["space_digest"].get<std::string>() + ", expected " +
+                         info->digest + ")");
       designs.emplace(result["index"].get<int>(), std::make_pair(result, dir));
     }
   }

@@ -737,6 +737,20 @@ TEST_CASE("cavsim explore scores a design space, records infeasible designs and 
   REQUIRE(again.status == 0);
   CHECK(design(1)["metrics"]["sensitivity_total_uL_per_N.mean"] == 1e6);
   CHECK(nlohmann::json::parse(again.out)["pareto"] == nlohmann::json::array({0, 1}));  // now each is best on one objective
+  // A result file with mistyped fields (an older format, a hand edit) is run again on
+  // resume, and merge refuses it naming the file.
+  nlohmann::json mistyped = design(0);
+  mistyped["index"] = "0";
+  std::ofstream(dir + "/designs/design-0.json") << mistyped.dump();
+  const Run merge_mistyped = run_cavsim("merge " + dir + " --out " + scratch_dir() + "/merged-mistyped --json");
+  CHECK(merge_mistyped.status == 2);
+  CHECK(merge_mistyped.err.find("design-0.json: not a design result") != std::string::npos);
+  const Run rerun = run_cavsim("explore " + space + " --out " + dir + " --resume --json");
+  INFO(rerun.err);
+  REQUIRE(rerun.status == 0);
+  CHECK(design(0)["index"] == 0);
+  CHECK(design(0)["metrics"]["min_wall_mm"].get<double>() == Approx(2.5).epsilon(1e-12));
+  CHECK(design(1)["metrics"]["sensitivity_total_uL_per_N.mean"] == 1e6);  // still kept
 }
 
 TEST_CASE("explore: three shards merged equal the unsharded run byte for byte, and a rerun too", "[cli]") {
