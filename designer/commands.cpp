@@ -157,10 +157,8 @@ Layout load_layout_with(const std::string& path, const MeshOverrides& overrides)
   if (overrides.size_mm) {
     const double size = *overrides.size_mm;
     if (!(size > 0) || !std::isfinite(size)) throw InputError("--size: must be a positive number of mm");
-    const double scale = size / layout.mesh.size_mm;
-    layout.mesh.size_mm = size;
-    layout.mesh.cavity_size_mm *= scale;
-    layout.mesh.surface_size_mm *= scale;
+    layout.mesh = scaled_element_sizes(layout.mesh, size / layout.mesh.size_mm);
+    layout.mesh.size_mm = size;  // exactly as given
   }
   if (overrides.order) {
     if (*overrides.order != 1 && *overrides.order != 2) throw InputError("--order: must be 1 or 2");
@@ -363,9 +361,10 @@ nlohmann::json run_invert(const InvertCommand& command) {
   const Model model = parse_model(command.model);
   const Model response_model = parse_model(command.response, "--response");
   check_deformed_path(command.deformed_path);
+  check_levels_size_scale(command.levels_size_scale, response_model, "--levels-size-scale", "--response");
   std::optional<ResponseLevels> levels;
   if (response_model != Model::linear) {
-    levels = ResponseLevels{response_model, {}};
+    levels = ResponseLevels{response_model, {}, command.levels_size_scale};
     if (command.progress) levels->settings.progress = [](const std::string& line) { std::fprintf(stderr, "invert: %s\n", line.c_str()); };
   }
   const CachedResponse response = response_for(layout, command.lattice, command.mesh.use_cache, levels);
@@ -427,6 +426,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
   out["consistent"] = result.degrees_of_freedom > 0 ? nlohmann::json(result.consistent) : nlohmann::json(nullptr);
   out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}};
   out["response"] = {{"model", model_name(response_model)}, {"from_cache", response.from_cache}, {"lattice", command.lattice}, {"seconds", response.seconds}};
+  if (levels) out["response"]["levels_mesh_size_scale"] = command.levels_size_scale;
   out["seconds"] = {{"invert", invert_s}, {"total", seconds_since(start)}};
   return out;
 }

@@ -91,6 +91,7 @@ struct InvertCommand {
   int lattice = 49;                 // response table points per axis
   std::string model = "linear";     // linear | corotational | neohookean (force iterated through it)
   std::string response = "linear";  // the response table: linear, or corotational | neohookean levels (load-dependent)
+  double levels_size_scale = 1;     // element sizes of the levels' finite-strain sweep relative to the table's (1..4)
   bool progress = true;             // progress lines on stderr while a load-dependent table is computed
   std::string deformed_path;        // .vtu or .msh: the deformed mesh of the press found
 };

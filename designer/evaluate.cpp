@@ -112,15 +112,14 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   if (!(command.truth_scale >= finest && command.truth_scale <= coarsest))
     throw InputError(std::string("--truth-scale: must lie in [0.3, 1") + (measured_model == Model::linear ? ")" : "]") +
                      ": the measured model is the finer one, and 0.3 already means ~40x the elements");
+  check_levels_size_scale(command.levels_size_scale, inverting_model, "--levels-size-scale", "--inverting-model");
   if (command.jobs < 0) throw InputError("--jobs: must be >= 0 (0: one per core)");
   if (command.epochs < 1) throw InputError("--epochs: must be >= 1");
   const auto say = [&](const std::string& line) {
     if (command.progress) std::fprintf(stderr, "evaluate: %s\n", line.c_str());
   };
   Layout fine = layout;
-  fine.mesh.size_mm *= command.truth_scale;
-  fine.mesh.cavity_size_mm *= command.truth_scale;
-  fine.mesh.surface_size_mm *= command.truth_scale;
+  fine.mesh = scaled_element_sizes(fine.mesh, command.truth_scale);
   const SweepProtocol protocol = paper_protocol();
   SweepProtocol training{"paper training set", {}};
   for (const SweepGrid& g : protocol.grids)
@@ -135,7 +134,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
       (inverting_model == Model::linear ? std::string() : " (" + model_name(inverting_model) + " levels)"));
   const ModelRun inverting = run_model(layout, training, command.mesh.use_cache, Model::linear, sweep_settings);
   std::optional<ResponseLevels> levels;
-  if (inverting_model != Model::linear) levels = ResponseLevels{inverting_model, sweep_settings};
+  if (inverting_model != Model::linear) levels = ResponseLevels{inverting_model, sweep_settings, command.levels_size_scale};
   const CachedResponse response = response_for(layout, 49, command.mesh.use_cache, levels);
   const ResponseTable& table = response.table;
   say("measured model: the protocol on " + std::string(command.truth_scale < 1 ? "the finer mesh, " : "meshes of the same sizes, ") + model_name(measured_model));
@@ -201,7 +200,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   if (table.load_dependent()) {
     const SweepGrid grid = response_levels_protocol().grids[0];
     inverting_json["response_levels"] = {{"model", model_name(inverting_model)}, {"grid", {grid.nx, grid.ny}}, {"levels_N", grid.levels_N},
-                                         {"top_force_N", table.forces_N.back()}};
+                                         {"top_force_N", table.forces_N.back()}, {"mesh_size_scale", command.levels_size_scale}};
   }
   out["models"] = {{"inverting", inverting_json},
                    {"measured", {{"model", model_name(measured_model)},

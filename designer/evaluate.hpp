@@ -20,6 +20,7 @@ struct EvaluateCommand {
   // The inverting model's response table: linear (default), or corotational | neohookean for
   // a load-dependent table corrected by that model's sweep of a 9 × 9 grid.
   std::string inverting_model = "linear";
+  double levels_size_scale = 1;  // element sizes of the inverting levels' finite-strain sweep relative to the inverting mesh (1..4)
   int jobs = 0;               // finite-strain sweeps: worker processes (0: one per core)
   unsigned seed = 1;          // sensor noise and network initialisation
   int epochs = 2000;          // network training

@@ -41,11 +41,39 @@ bool store_in_cache(const std::string& path, const std::string& bytes) {
 }
 }  // namespace
 
+void check_levels_size_scale(double scale, Model model, const std::string& option, const std::string& model_option) {
+  if (!(scale >= 1 && scale <= 4)) throw InputError(option + ": must lie in [1, 4] (1: the finite-strain sweep on the table's own mesh)");
+  if (model == Model::linear && scale != 1) throw InputError(option + ": only with " + model_option + " corotational or neohookean");
+}
+
 SweepProtocol response_levels_protocol() { return {"response table levels", {{"grid", 9, 9, {1, 4, 8, 12, 16}}}}; }
+
+namespace {
+// The linear table of `layout`'s plain mesh and, when `level_settings` is given, the linear
+// sweep of response_levels_protocol() on the same condensed surface (the depths a
+// finite-strain correction presses to).
+struct LinearPass {
+  ResponseTable table;
+  SweepData level_sweep;
+};
+LinearPass linear_pass(const Layout& layout, int lattice, bool use_cache, const SweepSettings* level_settings) {
+  const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, use_cache);
+  const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
+  // The region covers the punch at every lattice point and every point of the level grid.
+  const double reach = std::max(layout.sampling.size_mm[0], layout.sampling.size_mm[1]) / (lattice - 1);
+  const TouchCompliance surface(body, touch_nodes_in_region(meshed.mesh, layout.sampling.origin_mm, layout.sampling.size_mm, layout.indenter.diameter_mm / 2 + reach));
+  LinearPass out;
+  out.table = build_response_table(layout, surface, lattice, lattice);
+  if (level_settings) out.level_sweep = run_linear_sweep(layout, surface, response_levels_protocol(), *level_settings);
+  return out;
+}
+}  // namespace
 
 CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, const std::optional<ResponseLevels>& levels) {
   require_sharp_flat_indenter(layout);
   if (levels && levels->model == Model::linear) throw InputError("response levels: need a finite-strain model (corotational or neohookean)");
+  const double level_scale = levels ? levels->mesh_size_scale : 1.0;
+  if (levels) check_levels_size_scale(level_scale, levels->model, "response levels: mesh size scale", "model");
   const auto start = std::chrono::steady_clock::now();
   const MeshRequest request{layout, {}};
   std::ostringstream key;
@@ -59,6 +87,7 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
       key << " grid " << g.nx << 'x' << g.ny;
       for (double f : g.levels_N) key << ' ' << f;
     }
+    if (level_scale != 1) key << " levels_mesh_scale " << level_scale;
   }
   key << '\n';
   CachedResponse out;
@@ -71,21 +100,24 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
       return out;
     }
   }
-  const MeshResult meshed = mesh_layout(request, use_cache);
-  const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
   SweepSettings settings = levels ? levels->settings : SweepSettings{};
   settings.keep_going = true;
   // The level grid's sweep needs its points only. Its map lattice is still the table's: the
   // condensed region reaches one map spacing past the sampling region.
   settings.maps = false;
   settings.map_nx = settings.map_ny = lattice;
-  // The region covers the punch at every lattice point and every point of the level grid.
-  const double reach = std::max(layout.sampling.size_mm[0], layout.sampling.size_mm[1]) / (lattice - 1);
-  const TouchCompliance surface(body, touch_nodes_in_region(meshed.mesh, layout.sampling.origin_mm, layout.sampling.size_mm, layout.indenter.diameter_mm / 2 + reach));
-  out.table = build_response_table(layout, surface, lattice, lattice);
+  LinearPass pass = linear_pass(layout, lattice, use_cache, levels && level_scale == 1 ? &settings : nullptr);
+  out.table = std::move(pass.table);
   if (levels) {
-    const SweepData grid = run_linear_sweep(layout, surface, response_levels_protocol(), settings);
-    out.table = with_finite_strain_levels(out.table, finite_strain_sweep_for(layout, levels->model, grid, settings, use_cache).data);
+    Layout pressed = layout;
+    std::optional<LinearPass> coarse;
+    if (level_scale != 1) {
+      pressed.mesh = scaled_element_sizes(layout.mesh, level_scale);
+      coarse = linear_pass(pressed, lattice, use_cache, &settings);
+    }
+    const SweepData& grid = coarse ? coarse->level_sweep : pass.level_sweep;
+    const SweepData corrected = finite_strain_sweep_for(pressed, levels->model, grid, settings, use_cache).data;
+    out.table = with_finite_strain_levels(out.table, corrected, 24, coarse ? &coarse->table : nullptr);
   }
   store_in_cache(out.path, key.str() + serialize(out.table));
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -26,7 +26,15 @@ struct CachedResponse {
 struct ResponseLevels {
   Model model = Model::neohookean;  // corotational or neohookean
   SweepSettings settings;           // jobs, progress, Newton budget; failed presses are always left out
+  // Element sizes of the finite-strain sweep's meshes relative to the table's, in [1, 4]:
+  // above 1 the correction is measured on coarser meshes, against their own linear table,
+  // and applied to the table's (with_finite_strain_levels), for a fraction of the cost.
+  double mesh_size_scale = 1;
 };
+// InputError naming `option` unless scale lies in [1, 4], and unless it is 1 when the model
+// (given by `model_option`) is linear: there is no finite-strain sweep to coarsen then.
+void check_levels_size_scale(double scale, Model model, const std::string& option, const std::string& model_option);
+
 // The grid and levels of that sweep: 9 × 9 over the sampling region at mean forces 1, 4, 8,
 // 12 and 16 N (from small load to past the paper's top test level, 15 N).
 SweepProtocol response_levels_protocol();

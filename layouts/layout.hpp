@@ -65,6 +65,14 @@ struct MeshSettings {
   std::string volumetric = "mean";
 };
 
+// The same settings with all three element sizes multiplied by `scale` (> 0; < 1 is finer).
+inline MeshSettings scaled_element_sizes(MeshSettings mesh, double scale) {
+  mesh.size_mm *= scale;
+  mesh.cavity_size_mm *= scale;
+  mesh.surface_size_mm *= scale;
+  return mesh;
+}
+
 // The rectangle of the touch surface that sweeps cover (layout frame, mm). Normalised
 // coordinates (0..1, 0..1) refer to it.
 struct Sampling {

@@ -170,15 +170,24 @@ void response_at_lattice(const ResponseTable& table, int i, int j, double force,
   out.noalias() = (1 - level.t) * table.at(i, j, level.lo) + level.t * table.at(i, j, level.hi);
 }
 
-ResponseTable with_finite_strain_levels(const ResponseTable& linear, const SweepData& sweep, int force_levels) {
-  if (linear.load_dependent()) throw InputError("finite-strain levels: the table to correct must be a linear one");
+ResponseTable with_finite_strain_levels(const ResponseTable& linear, const SweepData& sweep, int force_levels, const ResponseTable* sweep_mesh_linear) {
+  const ResponseTable& pressed = sweep_mesh_linear ? *sweep_mesh_linear : linear;
+  if (linear.load_dependent() || pressed.load_dependent()) throw InputError("finite-strain levels: the table to correct must be a linear one");
+  if (pressed.cavities != linear.cavities || pressed.origin_mm != linear.origin_mm || pressed.size_mm != linear.size_mm)
+    throw InputError("finite-strain levels: the sweep's mesh has other cavities or another sampling region than the table's");
   if (sweep.protocol.grids.size() != 1 || sweep.protocol.grids[0].nx < 4 || sweep.protocol.grids[0].ny < 4)
     throw InputError("finite-strain levels: the sweep must be one grid of at least 4 x 4 points over the sampling region");
   if (force_levels < 1) throw InputError("finite-strain levels: at least one force level above 0 is needed");
   const int gx = sweep.protocol.grids[0].nx, gy = sweep.protocol.grids[0].ny, nc = linear.cavities, cells = linear.nx * linear.ny;
-  std::vector<double> reference(nc, 0.0);
-  for (int cell = 0; cell < cells; ++cell)
-    for (int c = 0; c < nc; ++c) reference[c] = std::max(reference[c], 0.1 * std::abs(linear.uL_per_N[cell * nc + c]));
+  const auto reference_of = [nc](const ResponseTable& t) {
+    std::vector<double> r(nc, 0.0);
+    for (int cell = 0; cell < t.nx * t.ny; ++cell)
+      for (int c = 0; c < nc; ++c) r[c] = std::max(r[c], 0.1 * std::abs(t.uL_per_N[cell * nc + c]));
+    return r;
+  };
+  // q is measured against the linear response of the mesh the sweep pressed on and applied
+  // to the table's: a bias of the coarser mesh common to both responses cancels in q.
+  const std::vector<double> reference = reference_of(linear), pressed_reference = reference_of(pressed);
   struct Sample {
     double force_N;
     Eigen::VectorXd q;
@@ -188,9 +197,9 @@ ResponseTable with_finite_strain_levels(const ResponseTable& linear, const Sweep
   for (const SweepPoint& p : sweep.points) {
     if (!(p.force_N > 0) || static_cast<int>(p.volume_change_uL.size()) != nc) continue;
     const int i = static_cast<int>(std::lround(p.normalised[0] * (gx - 1))), j = static_cast<int>(std::lround(p.normalised[1] * (gy - 1)));
-    const Eigen::VectorXd s = interpolate(linear, p.at_mm).value;
+    const Eigen::VectorXd s = interpolate(pressed, p.at_mm).value;
     Eigen::VectorXd q(nc);
-    for (int c = 0; c < nc; ++c) q[c] = (p.volume_change_uL[c] - p.force_N * s[c]) / (p.force_N * (std::abs(s[c]) + reference[c]));
+    for (int c = 0; c < nc; ++c) q[c] = (p.volume_change_uL[c] - p.force_N * s[c]) / (p.force_N * (std::abs(s[c]) + pressed_reference[c]));
     at_position[j * gx + i].push_back({p.force_N, q});
     top = std::max(top, p.force_N);
   }

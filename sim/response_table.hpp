@@ -53,9 +53,13 @@ ResponseTable response_table_from_map(const SensingMap& map, double youngs_modul
 // the largest force pressed (held below the first level, extrapolated one level spacing
 // past a position's last, then held), spread over the fine lattice by the bicubic
 // interpolant (positions without a press take their nearest neighbour's), and the table
-// holds s + (|s| + s_ref)·q. Throws InputError for an unusable sweep, NumericalError when
+// holds s + (|s| + s_ref)·q. sweep_mesh_linear (optional): the linear table of the mesh the
+// sweep pressed on, when that is another (e.g. coarser) one than `linear`'s; q is then
+// measured against it (its s and s_ref) and applied to `linear`. Throws InputError for an
+// unusable sweep or tables of different cavities or sampling regions, NumericalError when
 // no press of it succeeded.
-ResponseTable with_finite_strain_levels(const ResponseTable& linear, const SweepData& sweep, int force_levels = 24);
+ResponseTable with_finite_strain_levels(const ResponseTable& linear, const SweepData& sweep, int force_levels = 24,
+                                        const ResponseTable* sweep_mesh_linear = nullptr);
 
 // The same table for another Young's modulus. Linear: the response scales as 1/E. Load-
 // dependent (hyperelastic, stresses ∝ E): the press of force F under E is that of F·E₀/E

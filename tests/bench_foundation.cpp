@@ -52,9 +52,7 @@ void pad_series() {
   std::vector<Timed> runs;
   for (double s : scales) {
     Layout layout = base;
-    layout.mesh.size_mm *= s;
-    layout.mesh.cavity_size_mm *= s;
-    layout.mesh.surface_size_mm *= s;
+    layout.mesh = scaled_element_sizes(layout.mesh, s);
     runs.push_back(timed_indent(layout, {8, 26.5}));
   }
   const double reference = runs.back().result.volume_change_uL[0];
@@ -122,9 +120,7 @@ void indent_end_to_end() {
 // time. compare_reuse: each finite-strain press again with a factorisation per tangent.
 void nonlinear_levels(double size_scale, const std::string& only_model, double only_force_N, bool compare_reuse) {
   Layout layout = load_layout(std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml");
-  layout.mesh.size_mm *= size_scale;
-  layout.mesh.cavity_size_mm *= size_scale;
-  layout.mesh.surface_size_mm *= size_scale;
+  layout.mesh = scaled_element_sizes(layout.mesh, size_scale);
   const Vec2 at{8, 26.5};
   const double radius = layout.indenter.diameter_mm / 2;
   const MeshResult meshed = mesh_layout(MeshRequest{layout, {Footprint{at, radius, 0}}});
@@ -222,7 +218,7 @@ void conditioning_series() {
   const auto row = [&](double scale, double nu, Volumetric volumetric) {
     Layout layout = base;
     layout.material.poisson_ratio = nu;
-    layout.mesh.size_mm *= scale, layout.mesh.cavity_size_mm *= scale, layout.mesh.surface_size_mm *= scale;
+    layout.mesh = scaled_element_sizes(layout.mesh, scale);
     const MeshResult meshed = mesh_layout(MeshRequest{layout, {}});
     const LinearBody body = make_linear_body(meshed.mesh, layout.material, volumetric);
     const ConstrainedSystem system(body.stiffness, bottom_dofs(meshed.mesh));

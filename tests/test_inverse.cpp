@@ -48,7 +48,7 @@ struct PadFixture {
   std::unique_ptr<TouchCompliance> surface;
   ResponseTable table;
   PadFixture() {
-    layout.mesh.size_mm *= 1.6, layout.mesh.cavity_size_mm *= 1.6, layout.mesh.surface_size_mm *= 1.6;
+    layout.mesh = scaled_element_sizes(layout.mesh, 1.6);
     mesh = test::mesh_of(layout);
     body = make_linear_body(mesh, layout.material, Volumetric::mean);
     surface = std::make_unique<TouchCompliance>(body, touch_nodes_in_region(mesh, layout.sampling.origin_mm, layout.sampling.size_mm, layout.indenter.diameter_mm / 2));
@@ -203,6 +203,26 @@ TEST_CASE("load-dependent response: reproduces a finite-strain law, derivatives 
       CHECK(force_at(table, at, v, noise).force_N == Approx(force_N).epsilon(1e-9));
       CHECK(force_at(f.table, at, v, noise).force_N > force_N * (1 - 0.5 * kDrift_per_N * force_N));
     }
+}
+
+TEST_CASE("load-dependent response measured on a coarser mesh: a bias common to its linear table and its presses cancels") {
+  const PadFixture& f = pad();
+  // The coarser mesh's responses are 4 % larger everywhere; its finite-strain presses follow
+  // the same law over its own linear table.
+  ResponseTable coarse = f.table;
+  for (double& s : coarse.uL_per_N) s *= 1.04;
+  const SweepData coarse_sweep = law_sweep(f.layout, coarse);
+  const ResponseTable corrected = with_finite_strain_levels(f.table, coarse_sweep, 24, &coarse);
+  const ResponseTable same_mesh_reading = with_finite_strain_levels(f.table, coarse_sweep);  // q measured against the wrong linear table
+  for (const Vec2 at : {f.table.point_mm(14, 30), f.table.point_mm(24, 24)})
+    for (double force : {2.9, 11.6}) {
+      const Eigen::VectorXd expected = law_volumes(f.table, at, force);
+      CHECK((force * interpolate(corrected, at, force).value - expected).norm() < 1e-9 * expected.norm());
+      CHECK((force * interpolate(same_mesh_reading, at, force).value - expected).norm() > 0.03 * expected.norm());
+    }
+  ResponseTable other_cavities = coarse;
+  other_cavities.cavities = 3;
+  CHECK_THROWS_AS(with_finite_strain_levels(f.table, coarse_sweep, 24, &other_cavities), InputError);
 }
 
 TEST_CASE("modulus fit recovers the modulus that produced the volumes") {
