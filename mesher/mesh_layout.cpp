@@ -197,10 +197,23 @@ MeshResult mesh_layout(const MeshRequest& request, bool use_cache) {
   result.msh_path = base + ".msh";
   if (use_cache && std::filesystem::exists(result.msh_path) && read_cached_mesh(base + ".bin", text, result.mesh)) {
     result.from_cache = true;
-  } else {
-    if (const auto crash = mesh_in_worker(text, base, 1))
-      if (const auto again = mesh_in_worker(text, base, 2)) throw NumericalError("mesher: " + *crash + "; a second attempt: " + *again);
+  } else if (const auto crash = mesh_in_worker(text, base, 1); !crash) {
     if (!read_cached_mesh(base + ".bin", text, result.mesh)) throw NumericalError("mesher: cannot read the mesh worker's result " + base + ".bin");
+  } else if (const auto again = mesh_in_worker(text, base, 2); !again) {
+    if (!read_cached_mesh(base + ".bin", text, result.mesh)) throw NumericalError("mesher: cannot read the mesh worker's result " + base + ".bin");
+  } else {
+    // gmsh also fails deterministically on some size combinations (seen: the pad at
+    // --size 12, an exception out of the 3D mesher). Element sizes 0.1 % smaller move every
+    // decision of the size field; that mesh is kept under the request asked for, so the
+    // cache serves it next time, and the caller is told.
+    MeshRequest nudged = request;
+    nudged.layout.mesh = scaled_element_sizes(request.layout.mesh, 1 - 1e-3);
+    const std::string nudged_text = mesh_request_text(nudged);
+    if (const auto third = mesh_in_worker(nudged_text, base, 1))
+      throw NumericalError("mesher: " + *crash + "; a second attempt: " + *again + "; at 0.999 x the element sizes: " + *third);
+    if (!read_cached_mesh(base + ".bin", nudged_text, result.mesh) || !write_cached_mesh(base + ".bin", text, result.mesh))
+      throw NumericalError("mesher: cannot read or store the mesh worker's result " + base + ".bin");
+    std::fprintf(stderr, "cavsim: warning: gmsh failed twice on this mesh; meshed at 0.999 x the element sizes instead\n");
   }
   result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return result;

@@ -1,6 +1,10 @@
 // The mesher: geometry of the meshed cavities and surfaces against closed forms, the
 // tet10 node convention, and the cache.
+#include <unistd.h>
+
 #include <catch2/catch.hpp>
+#include <filesystem>
+#include <fstream>
 #include <set>
 
 #include "sim/cavity_volume.hpp"
@@ -90,6 +94,57 @@ TEST_CASE("mesh cache: a repeated request loads the identical mesh without remes
   MeshRequest finer = request;
   finer.layout.mesh.cavity_size_mm *= 0.9;
   CHECK(mesh_cache_key(finer) != fresh.cache_key);
+}
+
+TEST_CASE("mesher: after two gmsh crashes a request is meshed at 0.999 x its sizes and cached under its own key", "[mesher]") {
+  // A stand-in worker that crashes (SIGABRT, as gmsh's uncaught exceptions do) on its first
+  // two runs and hands later ones to the real worker.
+  const std::filesystem::path real_worker = std::filesystem::read_symlink("/proc/self/exe").parent_path() / "cavsim-mesh-worker";
+  const std::string dir = std::filesystem::temp_directory_path().string() + "/cavsim-mesher-test-" + std::to_string(::getpid());
+  std::filesystem::create_directories(dir);
+  const std::string counter = dir + "/runs", fake = dir + "/crashing-worker";
+  std::ofstream(fake) << "#!/bin/sh\nn=$(/bin/cat " << counter << " 2>/dev/null || echo 0)\necho $((n + 1)) > " << counter
+                      << "\n[ \"$n\" -lt 2 ] && kill -ABRT $$\nexec " << real_worker.string() << " \"$@\"\n";
+  std::filesystem::permissions(fake, std::filesystem::perms::owner_all);
+  const auto runs = [&] {
+    int n = 0;
+    std::ifstream(counter) >> n;
+    return n;
+  };
+  Layout layout = test::block_with_sphere(8, 1, 1.0, 0.45);
+  layout.mesh.size_mm = 2.7;  // a request no other test makes
+  const MeshRequest request{layout, {}};
+  struct RealWorkerAfterwards {
+    std::string path;
+    ~RealWorkerAfterwards() { use_mesh_worker(path); }
+  } restore{real_worker.string()};
+  use_mesh_worker(fake);
+  const MeshResult rescued = mesh_layout(request, false);
+  CHECK(runs() == 3);
+  // The same stand-in, now passing through, meshes the nudged request directly (a worker
+  // started through a shell sees another environment than a direct one, and gmsh's mesh
+  // follows it: compare like with like).
+  MeshRequest nudged = request;
+  nudged.layout.mesh = scaled_element_sizes(layout.mesh, 1 - 1e-3);
+  const MeshResult expected = mesh_layout(nudged, false);
+  CHECK(runs() == 4);
+  CHECK(rescued.mesh.nodes_mm == expected.mesh.nodes_mm);
+  CHECK(rescued.mesh.tets == expected.mesh.tets);
+  const MeshResult again = mesh_layout(request);
+  CHECK(again.from_cache);
+  CHECK(runs() == 4);
+  CHECK(again.mesh.nodes_mm == expected.mesh.nodes_mm);
+  // Crashing every time: one error naming all three attempts.
+  std::ofstream(counter) << -100;
+  layout.mesh.size_mm = 2.8;
+  try {
+    mesh_layout(MeshRequest{layout, {}}, false);
+    FAIL("no error");
+  } catch (const NumericalError& e) {
+    CHECK(std::string(e.what()).find("a second attempt") != std::string::npos);
+    CHECK(std::string(e.what()).find("at 0.999 x the element sizes") != std::string::npos);
+  }
+  std::filesystem::remove_all(dir);
 }
 
 TEST_CASE("size field: fine at cavity walls, touch surface and punch rim, graded in between", "[mesher]") {
