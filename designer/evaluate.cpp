@@ -209,7 +209,9 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
                                  {"contact", measured_model == Model::linear ? "weak flat punch"
                                                                              : "unilateral frictionless contact set, mesh conforming to the punch rim at each position"},
                                  {"level_depths", measured_model == Model::linear ? "mean force nominal" : "those of the linear model on the same mesh"}}}};
-  const std::string table_kind = table.load_dependent() ? "the load-dependent response table (linear, corrected by " + model_name(inverting_model) + " presses)" : "the linear response table";
+  const std::string presses_on = command.levels_size_scale == 1 ? "" : " on meshes " + fixed(command.levels_size_scale) + " x coarser";
+  const std::string table_kind =
+      table.load_dependent() ? "the load-dependent response table (linear, corrected by " + model_name(inverting_model) + " presses" + presses_on + ")" : "the linear response table";
   out["data"] = {{"R-ANN", "trained on the measured training set (noisy), predicts position and force"},
                  {"Opti", "position from R-ANN, force by the inverting model at that position (" + table_kind + ")"},
                  {"Transfer", "network trained on the inverting model's training set (noisy) for the position, force by the inverting model (" + table_kind + ")"},

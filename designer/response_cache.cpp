@@ -106,6 +106,7 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
   // condensed region reaches one map spacing past the sampling region.
   settings.maps = false;
   settings.map_nx = settings.map_ny = lattice;
+  settings.linear_reference = true;  // q against the linear press of the same mesh and punch constraint
   LinearPass pass = linear_pass(layout, lattice, use_cache, levels && level_scale == 1 ? &settings : nullptr);
   out.table = std::move(pass.table);
   if (levels) {
@@ -174,7 +175,8 @@ CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const Swe
   key.precision(17);
   key << "cavsim-finite-strain-sweep-v1 mesh " << mesh_cache_key(MeshRequest{layout, {}}) << " E " << layout.material.youngs_modulus_MPa << " nu "
       << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric << " diameter " << layout.indenter.diameter_mm << " model "
-      << model_name(model) << " budget " << settings.newton_budget_per_position << " keep_going " << settings.keep_going << " levels";
+      << model_name(model) << " budget " << settings.newton_budget_per_position << " keep_going " << settings.keep_going
+      << (settings.linear_reference ? " linear_reference" : "") << " levels";
   // Depths to 10 digits: round-off of the linear solve (summation order) must not miss the cache.
   key.precision(10);
   for (const SweepLevel& l : linear.levels) key << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;

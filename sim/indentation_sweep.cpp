@@ -104,7 +104,7 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
       SweepLevel level{static_cast<int>(g), static_cast<int>(l), grid.levels_N[l], grid.levels_N[l] / mean_stiffness, 0, 1e300, 0, static_cast<int>(responses.size())};
       for (const PunchResponse& r : responses) {
         const IndentResult result = surface.indent(r, {IndentControl::Kind::depth, level.depth_mm}, false);
-        SweepPoint point{level.grid, level.level, r.center_mm, {0, 0}, result.depth_mm, result.force_N, result.contact_area_mm2, result.volume_change_uL};
+        SweepPoint point{level.grid, level.level, r.center_mm, {0, 0}, result.depth_mm, result.force_N, result.contact_area_mm2, result.volume_change_uL, {}};
         for (int k = 0; k < 2; ++k) point.normalised[k] = region.size_mm[k] > 0 ? (r.center_mm[k] - region.origin_mm[k]) / region.size_mm[k] : 0.5;
         level.mean_force_N += result.force_N / responses.size();
         level.min_force_N = std::min(level.min_force_N, result.force_N);
@@ -207,22 +207,37 @@ std::string take_string(const std::string& in, size_t& at) {
   return in.substr(at - size, size);
 }
 
+void put_doubles(std::string& out, const std::vector<double>& values) {
+  put(out, static_cast<int>(values.size()));
+  for (double v : values) put(out, v);
+}
+std::vector<double> take_doubles(const std::string& in, size_t& at) {
+  const int n = take<int>(in, at);
+  if (n < 0 || static_cast<size_t>(n) > (in.size() - at) / sizeof(double)) throw NumericalError("sweep: a record is truncated");
+  std::vector<double> values(n);
+  for (double& v : values) v = take<double>(in, at);
+  return values;
+}
+
 void put_points(std::string& out, const std::vector<SweepPoint>& points) {
   put(out, static_cast<int>(points.size()));
   for (const SweepPoint& p : points) {
     put(out, p.grid), put(out, p.level), put(out, p.at_mm[0]), put(out, p.at_mm[1]), put(out, p.normalised[0]), put(out, p.normalised[1]);
-    put(out, p.depth_mm), put(out, p.force_N), put(out, p.contact_area_mm2), put(out, static_cast<int>(p.volume_change_uL.size()));
-    for (double v : p.volume_change_uL) put(out, v);
+    put(out, p.depth_mm), put(out, p.force_N), put(out, p.contact_area_mm2);
+    put_doubles(out, p.volume_change_uL);
+    put_doubles(out, p.linear_uL_per_N);
   }
 }
 std::vector<SweepPoint> take_points(const std::string& in, size_t& at) {
-  std::vector<SweepPoint> points(take<int>(in, at));
+  const int n = take<int>(in, at);
+  if (n < 0 || static_cast<size_t>(n) > in.size() - at) throw NumericalError("sweep: a record is truncated");
+  std::vector<SweepPoint> points(n);
   for (SweepPoint& p : points) {
     p.grid = take<int>(in, at), p.level = take<int>(in, at);
     p.at_mm[0] = take<double>(in, at), p.at_mm[1] = take<double>(in, at), p.normalised[0] = take<double>(in, at), p.normalised[1] = take<double>(in, at);
     p.depth_mm = take<double>(in, at), p.force_N = take<double>(in, at), p.contact_area_mm2 = take<double>(in, at);
-    p.volume_change_uL.resize(take<int>(in, at));
-    for (double& v : p.volume_change_uL) v = take<double>(in, at);
+    p.volume_change_uL = take_doubles(in, at);
+    p.linear_uL_per_N = take_doubles(in, at);
   }
   return points;
 }
@@ -243,7 +258,7 @@ PositionResult decode(const std::string& in) {
   return r;
 }
 
-constexpr char kPointsMagic[] = "cavsim-fs-points-v1";
+constexpr char kPointsMagic[] = "cavsim-fs-points-v2";
 
 // A journal: a header line naming the sweep (its level depths and positions, to 10 digits
 // like the sweep cache key: round-off of the linear solve must not orphan a journal), then
@@ -325,6 +340,17 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
       return result;
     }
     result.nodes = meshed.mesh.node_count();
+    std::vector<double> linear_per_N;
+    if (settings.linear_reference) {
+      try {
+        const LinearBody linear_body = make_linear_body(meshed.mesh, layout.material, volumetric);
+        const IndentResult unit = indent_flat_punch(linear_body, position.at_mm, radius, {IndentControl::Kind::depth, 1.0});
+        for (double v : unit.volume_change_uL) linear_per_N.push_back(v / unit.force_N);
+      } catch (const NumericalError& e) {
+        result.failure = "sweep: the linear press at (" + std::to_string(position.at_mm[0]) + ", " + std::to_string(position.at_mm[1]) + ") mm: " + e.what();
+        return result;
+      }
+    }
     const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
     NewtonSettings newton;
     newton.max_total_iterations = settings.newton_budget_per_position;
@@ -342,7 +368,7 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
         return result;
       }
       result.newton_iterations = r.newton_iterations;  // a total along the path
-      result.points.push_back({level.grid, level.level, position.at_mm, position.normalised, r.depth_mm, r.force_N, r.contact_area_mm2, r.volume_change_uL});
+      result.points.push_back({level.grid, level.level, position.at_mm, position.normalised, r.depth_mm, r.force_N, r.contact_area_mm2, r.volume_change_uL, linear_per_N});
     }
     return result;
   };
@@ -355,7 +381,7 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
   if (!journal.empty()) {
     std::ostringstream header;
     header.precision(10);
-    header << "cavsim-fs-journal-v1 " << model_name(model) << " levels";
+    header << "cavsim-fs-journal-v2 " << model_name(model) << (settings.linear_reference ? " linear_reference" : "") << " levels";
     for (const SweepLevel& l : data.levels) header << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;
     header << " positions";
     for (const Position& p : positions) header << ' ' << p.grid << ':' << p.at_mm[0] << ',' << p.at_mm[1];
@@ -400,7 +426,8 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     size_t most_levels = 0;
     for (const std::vector<int>& order : levels_of_grid) most_levels = std::max(most_levels, order.size());
     PositionResult largest;
-    largest.points.assign(most_levels, SweepPoint{0, 0, {0, 0}, {0, 0}, 0, 0, 0, std::vector<double>(layout.cavities.size(), 0.0)});
+    const std::vector<double> per_cavity(layout.cavities.size(), 0.0);
+    largest.points.assign(most_levels, SweepPoint{0, 0, {0, 0}, {0, 0}, 0, 0, 0, per_cavity, settings.linear_reference ? per_cavity : std::vector<double>{}});
     const size_t points_bytes = encode(largest).size();
     if (points_bytes > kMaxWorkerMessageBytes)
       throw InputError("sweep: " + std::to_string(most_levels) + " levels per position with " + std::to_string(layout.cavities.size()) +

@@ -53,6 +53,10 @@ struct SweepSettings {
   // False: no sensing maps (SweepData::map left empty), for callers that use the points
   // alone (a response table's level grid, evaluate's data sets).
   bool maps = true;
+  // Finite-strain sweeps: also press each position's mesh with the linear model (one more
+  // factorisation per position) and record its response per newton in every point
+  // (SweepPoint::linear_uL_per_N), the reference a load-dependent table measures against.
+  bool linear_reference = false;
 };
 
 // One level of one grid.
@@ -69,6 +73,9 @@ struct SweepPoint {
   Vec2 normalised{0, 0};                 // in the sampling region: (0, 0) origin, (1, 1) far corner
   double depth_mm = 0, force_N = 0, contact_area_mm2 = 0;
   std::vector<double> volume_change_uL;  // per cavity, negative when a cavity shrinks
+  // Finite-strain sweeps with linear_reference: the linear model's volume change per newton
+  // (µL/N, per cavity) on the same mesh with the same punch constraint; else empty.
+  std::vector<double> linear_uL_per_N;
 };
 // Maps on an nx × ny lattice over the sampling region (row-major, y outer). Values at
 // points off the touch surface, and error bounds where (x, y, F) is not identifiable, are

@@ -185,8 +185,9 @@ ResponseTable with_finite_strain_levels(const ResponseTable& linear, const Sweep
       for (int c = 0; c < nc; ++c) r[c] = std::max(r[c], 0.1 * std::abs(t.uL_per_N[cell * nc + c]));
     return r;
   };
-  // q is measured against the linear response of the mesh the sweep pressed on and applied
-  // to the table's: a bias of the coarser mesh common to both responses cancels in q.
+  // q is measured against the linear response of the mesh the sweep pressed on (the press's
+  // own linear_uL_per_N where the sweep recorded it) and applied to the table's: a bias of
+  // the coarser mesh or of its punch constraint common to both responses cancels in q.
   const std::vector<double> reference = reference_of(linear), pressed_reference = reference_of(pressed);
   struct Sample {
     double force_N;
@@ -197,7 +198,8 @@ ResponseTable with_finite_strain_levels(const ResponseTable& linear, const Sweep
   for (const SweepPoint& p : sweep.points) {
     if (!(p.force_N > 0) || static_cast<int>(p.volume_change_uL.size()) != nc) continue;
     const int i = static_cast<int>(std::lround(p.normalised[0] * (gx - 1))), j = static_cast<int>(std::lround(p.normalised[1] * (gy - 1)));
-    const Eigen::VectorXd s = interpolate(pressed, p.at_mm).value;
+    const Eigen::VectorXd s = static_cast<int>(p.linear_uL_per_N.size()) == nc ? Eigen::Map<const Eigen::VectorXd>(p.linear_uL_per_N.data(), nc).eval()
+                                                                              : interpolate(pressed, p.at_mm).value;
     Eigen::VectorXd q(nc);
     for (int c = 0; c < nc; ++c) q[c] = (p.volume_change_uL[c] - p.force_N * s[c]) / (p.force_N * (std::abs(s[c]) + pressed_reference[c]));
     at_position[j * gx + i].push_back({p.force_N, q});

@@ -47,7 +47,9 @@ ResponseTable response_table_from_map(const SensingMap& map, double youngs_modul
 // A load-dependent table: `linear` (a linear table) corrected by a finite-strain sweep of one
 // grid spanning the sampling region (nx, ny >= 4; pressed by depth at several levels, failed
 // presses left out). At each grid position the finite-strain volumes give, per cavity,
-// q = (ΔV − F·s)/(F·(|s| + s_ref)) with s the linear response there and s_ref a tenth of the
+// q = (ΔV − F·s)/(F·(|s| + s_ref)) with s the linear response there (the point's
+// linear_uL_per_N when the sweep recorded it: the same mesh and punch constraint as the
+// finite-strain press; else the linear table's, interpolated) and s_ref a tenth of the
 // cavity's largest |s| (relative to s where the cavity responds, an additive correction
 // where it barely does). q is resampled in F onto `force_levels` + 1 levels from 0 to 1.5 ×
 // the largest force pressed (held below the first level, extrapolated one level spacing
@@ -55,7 +57,8 @@ ResponseTable response_table_from_map(const SensingMap& map, double youngs_modul
 // interpolant (positions without a press take their nearest neighbour's), and the table
 // holds s + (|s| + s_ref)·q. sweep_mesh_linear (optional): the linear table of the mesh the
 // sweep pressed on, when that is another (e.g. coarser) one than `linear`'s; q is then
-// measured against it (its s and s_ref) and applied to `linear`. Throws InputError for an
+// measured against it (its s_ref, and its s where the points carry none) and applied to
+// `linear`. Throws InputError for an
 // unusable sweep or tables of different cavities or sampling regions, NumericalError when
 // no press of it succeeded.
 ResponseTable with_finite_strain_levels(const ResponseTable& linear, const SweepData& sweep, int force_levels = 24,

@@ -220,6 +220,22 @@ TEST_CASE("load-dependent response measured on a coarser mesh: a bias common to 
       CHECK((force * interpolate(corrected, at, force).value - expected).norm() < 1e-9 * expected.norm());
       CHECK((force * interpolate(same_mesh_reading, at, force).value - expected).norm() > 0.03 * expected.norm());
     }
+  // Presses that carry their own linear reference (the same mesh and punch constraint, here
+  // 2 % off the coarse table's weak punch): q is measured against it, not the table.
+  SweepData referenced = coarse_sweep;
+  for (SweepPoint& p : referenced.points) {
+    const Eigen::VectorXd s = 1.02 * interpolate(coarse, p.at_mm).value;
+    const std::vector<double> reference = reference_responses(coarse);
+    p.linear_uL_per_N.assign(s.data(), s.data() + s.size());
+    for (int c = 0; c < s.size(); ++c)
+      p.volume_change_uL[c] = p.force_N * s[c] + p.force_N * (std::abs(s[c]) + reference[c]) * kDrift_per_N * p.force_N;
+  }
+  const ResponseTable from_references = with_finite_strain_levels(f.table, referenced, 24, &coarse);
+  for (const Vec2 at : {f.table.point_mm(14, 30), f.table.point_mm(24, 24)})
+    for (double force : {2.9, 11.6}) {
+      const Eigen::VectorXd expected = law_volumes(f.table, at, force);
+      CHECK((force * interpolate(from_references, at, force).value - expected).norm() < 1e-9 * expected.norm());
+    }
   ResponseTable other_cavities = coarse;
   other_cavities.cavities = 3;
   CHECK_THROWS_AS(with_finite_strain_levels(f.table, coarse_sweep, 24, &other_cavities), InputError);

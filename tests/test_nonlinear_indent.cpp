@@ -360,6 +360,34 @@ TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and k
   CHECK_FALSE(deserialize_finite_strain_points(truncated, restored));
 }
 
+TEST_CASE("a finite-strain sweep's linear reference is the small-load limit of its own presses", "[sim][nonlinear]") {
+  const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
+  SweepSettings settings;
+  settings.map_nx = settings.map_ny = 3;
+  settings.jobs = 1;
+  const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {0.002, 1.0}}}}, settings);
+  REQUIRE(linear.points.size() == 2);
+  settings.linear_reference = true;
+  const SweepData pressed = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
+  REQUIRE(pressed.points.size() == 2);
+  const SweepPoint& small = pressed.points[0];
+  REQUIRE(small.linear_uL_per_N.size() == layout.cavities.size());
+  CHECK(pressed.points[1].linear_uL_per_N == small.linear_uL_per_N);  // one linear press per position
+  // Neo-Hookean deviates from linear in proportion to the load: at 0.002 N (depth ~1e-4 of
+  // the cavity's depth) the two agree to 1e-4, at 1 N they do not (the test can tell).
+  const double small_ratio = small.volume_change_uL[0] / small.force_N, large_ratio = pressed.points[1].volume_change_uL[0] / pressed.points[1].force_N;
+  CHECK(small_ratio == Approx(small.linear_uL_per_N[0]).epsilon(1e-4));
+  CHECK(std::abs(large_ratio / small.linear_uL_per_N[0] - 1) > 1e-3);
+  // The linear press differs from the weak punch of the linear sweep (another contact model
+  // and mesh), which the reference is there to keep out of the correction.
+  CHECK(linear.points[0].volume_change_uL[0] / linear.points[0].force_N != Approx(small.linear_uL_per_N[0]).epsilon(1e-4));
+  SweepData restored = linear;
+  REQUIRE(deserialize_finite_strain_points(serialize_finite_strain_points(pressed), restored));
+  CHECK(restored.points[0].linear_uL_per_N == small.linear_uL_per_N);
+  settings.linear_reference = false;
+  CHECK(run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true).points[0].linear_uL_per_N.empty());
+}
+
 TEST_CASE("a finite-strain sweep resumes from its journal: finished positions are read, a record cut short is pressed again", "[sim][nonlinear]") {
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
   SweepSettings settings;
