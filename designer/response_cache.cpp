@@ -87,6 +87,9 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
       key << " grid " << g.nx << 'x' << g.ny;
       for (double f : g.levels_N) key << ' ' << f;
     }
+    // Since the presses carry their own linear reference (v3 tables measured q against the
+    // table's weak punch).
+    key << " reference linear_press";
     if (level_scale != 1) key << " levels_mesh_scale " << level_scale;
   }
   key << '\n';
