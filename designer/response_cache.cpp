@@ -87,8 +87,8 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
       key << " grid " << g.nx << 'x' << g.ny;
       for (double f : g.levels_N) key << ' ' << f;
     }
-    // Since the presses carry their own linear reference (v3 tables measured q against the
-    // table's weak punch).
+    // q against each press's own linear reference (tables without this key term measured
+    // it against the table's weak punch and are not served).
     key << " reference linear_press";
     if (level_scale != 1) key << " levels_mesh_scale " << level_scale;
   }

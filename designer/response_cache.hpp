@@ -27,8 +27,9 @@ struct ResponseLevels {
   Model model = Model::neohookean;  // corotational or neohookean
   SweepSettings settings;           // jobs, progress, Newton budget; failed presses are always left out
   // Element sizes of the finite-strain sweep's meshes relative to the table's, in [1, 4]:
-  // above 1 the correction is measured on coarser meshes, against their own linear table,
-  // and applied to the table's (with_finite_strain_levels), for a fraction of the cost.
+  // above 1 the correction is measured on coarser meshes (against each press's linear
+  // reference; s_ref from their linear table) and applied to the table's
+  // (with_finite_strain_levels), for a fraction of the cost.
   double mesh_size_scale = 1;
 };
 // InputError naming `option` unless scale lies in [1, 4], and unless it is 1 when the model
@@ -41,8 +42,9 @@ SweepProtocol response_levels_protocol();
 
 // lattice: points per axis over the sampling region (>= 4). With `levels`, the
 // load-dependent table (a finite-strain sweep of response_levels_protocol(), minutes; its
-// key adds the model and the Newton budget). Young's modulus stays out of both keys: the
-// linear response scales with 1/E, the finite-strain one as scaled_to_modulus says.
+// key adds the model, the Newton budget, the linear reference and the mesh size scale).
+// Young's modulus stays out of both keys: the linear response scales with 1/E, the
+// finite-strain one as scaled_to_modulus says.
 CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, const std::optional<ResponseLevels>& levels = std::nullopt);
 
 struct CachedNetwork {

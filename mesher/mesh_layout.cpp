@@ -147,6 +147,10 @@ std::optional<std::string> mesh_in_worker(const std::string& request_text, const
     std::snprintf(limit, sizeof limit, "%g", worker.timeout_s);
     throw NumericalError("mesher: gmsh did not finish within " + std::string(limit) + " s and was stopped (time limit: CAVSIM_MESH_TIMEOUT_S)");
   }
+  // Killed from outside (the out-of-memory killer, a user): not gmsh's doing, so no retry
+  // (and no fallback mesh cached under this request).
+  if (WIFSIGNALED(status) && WTERMSIG(status) == SIGKILL)
+    throw NumericalError("mesher: the mesh worker was killed (signal 9; out of memory?)");
   if (WIFSIGNALED(status)) {
     // gmsh's last words (an assertion, an OCC exception) say more than the signal.
     const size_t line = stderr_text.find_last_of('\n');
@@ -202,8 +206,8 @@ MeshResult mesh_layout(const MeshRequest& request, bool use_cache) {
   } else if (const auto again = mesh_in_worker(text, base, 2); !again) {
     if (!read_cached_mesh(base + ".bin", text, result.mesh)) throw NumericalError("mesher: cannot read the mesh worker's result " + base + ".bin");
   } else {
-    // gmsh also fails deterministically on some size combinations (seen: the pad at
-    // --size 12, an exception out of the 3D mesher). Element sizes 0.1 % smaller move every
+    // gmsh also crashes deterministically on some size combinations (seen: the pad at
+    // --size 12, an uncaught exception in the 3D mesher). Element sizes 0.1 % smaller move every
     // decision of the size field; that mesh is kept under the request asked for, so the
     // cache serves it next time, and the caller is told.
     MeshRequest nudged = request;

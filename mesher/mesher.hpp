@@ -35,9 +35,10 @@ struct MeshResult {
 
 // Meshes body minus cavities: graded sizes (fine on cavity walls, the touch surface and
 // footprint rims), order 1 or 2 (with high-order optimisation), tagged cavity walls, a
-// Jacobian check. Uses the cache in cache_dir() unless use_cache is false. When gmsh fails
-// twice on a request, meshes it at 0.999 × its element sizes (a warning on stderr). Throws
-// NumericalError when gmsh fails then too or an element is inverted.
+// Jacobian check. Uses the cache in cache_dir() unless use_cache is false. When gmsh
+// crashes twice on a request (a signal other than SIGKILL), meshes it at 0.999 × its
+// element sizes (a warning on stderr). Throws NumericalError when gmsh fails otherwise or
+// then too, or an element is inverted.
 MeshResult mesh_layout(const MeshRequest& request, bool use_cache = true);
 
 // Sets the worker program that meshes: cavsim-mesh-worker (mesher/gmsh_mesher.hpp), the

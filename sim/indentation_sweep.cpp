@@ -346,7 +346,9 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
         const LinearBody linear_body = make_linear_body(meshed.mesh, layout.material, volumetric);
         const IndentResult unit = indent_flat_punch(linear_body, position.at_mm, radius, {IndentControl::Kind::depth, 1.0});
         for (double v : unit.volume_change_uL) linear_per_N.push_back(v / unit.force_N);
-      } catch (const NumericalError& e) {
+        for (double v : linear_per_N)
+          if (!std::isfinite(v)) throw NumericalError("a volume change per newton is not finite");
+      } catch (const std::runtime_error& e) {  // NumericalError or InputError (no node under the punch): this position fails
         result.failure = "sweep: the linear press at (" + std::to_string(position.at_mm[0]) + ", " + std::to_string(position.at_mm[1]) + ") mm: " + e.what();
         return result;
       }
