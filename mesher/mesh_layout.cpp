@@ -201,9 +201,7 @@ MeshResult mesh_layout(const MeshRequest& request, bool use_cache) {
   result.msh_path = base + ".msh";
   if (use_cache && std::filesystem::exists(result.msh_path) && read_cached_mesh(base + ".bin", text, result.mesh)) {
     result.from_cache = true;
-  } else if (const auto crash = mesh_in_worker(text, base, 1); !crash) {
-    if (!read_cached_mesh(base + ".bin", text, result.mesh)) throw NumericalError("mesher: cannot read the mesh worker's result " + base + ".bin");
-  } else if (const auto again = mesh_in_worker(text, base, 2); !again) {
+  } else if (const auto crash = mesh_in_worker(text, base, 1), again = crash ? mesh_in_worker(text, base, 2) : std::nullopt; !crash || !again) {
     if (!read_cached_mesh(base + ".bin", text, result.mesh)) throw NumericalError("mesher: cannot read the mesh worker's result " + base + ".bin");
   } else {
     // gmsh also crashes deterministically on some size combinations (seen: the pad at
