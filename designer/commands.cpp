@@ -278,6 +278,9 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   settings.map_force_N = command.map_force_N;
   if (command.jobs < 0) throw InputError("--jobs: must be >= 0 (0: one per core)");
   settings.jobs = command.jobs;
+  if (command.level_depths != "linear" && command.level_depths != "calibrated")
+    throw InputError("--level-depths: unknown value \"" + command.level_depths + "\" (expected linear or calibrated)");
+  settings.calibrate_level_depths = command.level_depths == "calibrated";
   validate_sweep(protocol, settings);
   if (command.progress) settings.progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
 
@@ -287,8 +290,8 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
   const double assemble_s = seconds_since(assemble_start);
   const SweepData linear = run_linear_sweep(layout, condense_for_sweep(layout, body, settings), protocol, settings);
-  // A finite-strain sweep presses at the linear sweep's level depths and keeps its maps;
-  // it is cached, and a stopped one resumes from its journal.
+  // A finite-strain sweep presses at the linear sweep's level depths (or calibrated ones)
+  // and keeps its maps; it is cached, and a stopped one resumes from its journal.
   const CachedSweep finite = model == Model::linear ? CachedSweep{} : finite_strain_sweep_for(layout, model, linear, settings, command.mesh.use_cache);
   const SweepData& data = model == Model::linear ? linear : finite.data;
 
@@ -302,7 +305,8 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   out["condensed_dofs"] = data.condensed_dofs;
   if (model != Model::linear) {
     out["maps_model"] = "linear";
-    out["level_depths_from"] = "the linear sweep (mean force nominal there)";
+    out["level_depths_from"] = settings.calibrate_level_depths ? "calibrated: the " + model_name(model) + " press of one position per grid at its linear force"
+                                                               : "the linear sweep (mean force nominal there)";
     out["newton_iterations"] = data.newton_iterations;
     out["jobs"] = data.jobs;
     out["finite_strain_from_cache"] = finite.from_cache;

@@ -75,6 +75,7 @@ struct SweepCommand {
   std::string map_grid = "25x25";
   double map_force_N = 3;
   int jobs = 0;                     // finite-strain models: positions pressed at once (0: one per core)
+  std::string level_depths = "linear";  // finite-strain models: "linear" or "calibrated" (SweepSettings::calibrate_level_depths)
   bool progress = true;             // progress lines on stderr
 };
 // Runs the sweep and writes its report files into out_dir (each atomically, after every

@@ -39,7 +39,7 @@ struct ModelRun {
 };
 
 // The protocol pressed with the linear fast path, then (model not linear) by the
-// finite-strain sweep at the linear level depths (cached), failed presses skipped.
+// finite-strain sweep (cached), failed presses skipped.
 ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, bool use_cache, Model model, const SweepSettings& settings) {
   const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, use_cache);
   const LinearBody body = make_linear_body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric));
@@ -144,7 +144,11 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
     for (const SweepGrid& g : protocol.grids)
       if (g.set == "test") measured_protocol.grids.push_back(g);
   }
-  const ModelRun measured = run_model(fine, measured_protocol, command.mesh.use_cache, measured_model, sweep_settings);
+  // Measured data as the bench takes it: each level's depth gives the nominal mean force
+  // on the measured model itself, not on the linear one.
+  SweepSettings measured_settings = sweep_settings;
+  measured_settings.calibrate_level_depths = true;
+  const ModelRun measured = run_model(fine, measured_protocol, command.mesh.use_cache, measured_model, measured_settings);
   const bool with_r_ann = !command.measured_test_only;
 
   const VolumeNoise noise;
@@ -208,7 +212,8 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
                                  {"mesh_size_scale", command.truth_scale},
                                  {"contact", measured_model == Model::linear ? "weak flat punch"
                                                                              : "unilateral frictionless contact set, mesh conforming to the punch rim at each position"},
-                                 {"level_depths", measured_model == Model::linear ? "mean force nominal" : "those of the linear model on the same mesh"}}}};
+                                 {"level_depths", measured_model == Model::linear ? "mean force nominal"
+                                                                                : "calibrated: the measured model carries the linear force at one position per grid"}}}};
   const std::string presses_on = command.levels_size_scale == 1 ? "" : " on meshes " + fixed(command.levels_size_scale) + " x coarser";
   const std::string table_kind =
       table.load_dependent() ? "the load-dependent response table (linear, corrected by " + model_name(inverting_model) + " presses" + presses_on + ")" : "the linear response table";

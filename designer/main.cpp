@@ -93,6 +93,8 @@ int main(int argc, char** argv) {
   sweep_cmd->add_option("--out", sweep.out_dir, "output directory")->required();
   sweep_cmd->add_option("--map-grid", sweep.map_grid, "NxM resolution of the sensing maps (default 25x25)");
   sweep_cmd->add_option("--map-force", sweep.map_force_N, "force (N) at which the error bounds are evaluated (default 3)");
+  sweep_cmd->add_option("--level-depths", sweep.level_depths,
+                        "finite-strain models: linear (default; the linear sweep's level depths) or calibrated (depths at which the finite-strain mean force is near the nominal one)");
   sweep_cmd->add_option("--jobs", sweep.jobs, "finite-strain models: worker processes pressing positions at once (default: one per core)");
   add_mesh_options(sweep_cmd, sweep.mesh);
 

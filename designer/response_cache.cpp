@@ -179,7 +179,7 @@ CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const Swe
   key << "cavsim-finite-strain-sweep-v1 mesh " << mesh_cache_key(MeshRequest{layout, {}}) << " E " << layout.material.youngs_modulus_MPa << " nu "
       << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric << " diameter " << layout.indenter.diameter_mm << " model "
       << model_name(model) << " budget " << settings.newton_budget_per_position << " keep_going " << settings.keep_going
-      << (settings.linear_reference ? " linear_reference" : "") << " levels";
+      << (settings.linear_reference ? " linear_reference" : "") << (settings.calibrate_level_depths ? " calibrated_levels" : "") << " levels";
   // Depths to 10 digits: round-off of the linear solve (summation order) must not miss the cache.
   key.precision(10);
   for (const SweepLevel& l : linear.levels) key << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;

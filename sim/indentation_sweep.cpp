@@ -302,6 +302,46 @@ void append_to_journal(const std::string& path, const std::string& message) {
   if (!out.flush()) throw NumericalError("sweep: cannot append to the journal " + path);
 }
 
+// settings.calibrate_level_depths (see run_nonlinear_sweep): sets levels[l].depth_mm of
+// every grid from one force-controlled finite-strain press path. levels_of_grid: level
+// indices per grid, by ascending depth.
+void calibrate_level_depths(const Layout& layout, Model model, const SweepData& linear, const std::vector<std::vector<int>>& levels_of_grid,
+                            const SweepSettings& settings, bool use_mesh_cache, std::vector<SweepLevel>& levels) {
+  const double radius = layout.indenter.diameter_mm / 2;
+  for (size_t g = 0; g < levels_of_grid.size(); ++g) {
+    const std::vector<int>& order = levels_of_grid[g];
+    if (order.empty()) continue;
+    const SweepLevel& first = linear.levels[order[0]];
+    const SweepPoint* chosen = nullptr;
+    for (const SweepPoint& p : linear.points)
+      if (p.grid == static_cast<int>(g) && p.level == first.level &&
+          (!chosen || std::abs(p.force_N - first.mean_force_N) < std::abs(chosen->force_N - first.mean_force_N)))
+        chosen = &p;
+    if (!chosen) continue;
+    char where[120];
+    std::snprintf(where, sizeof where, "sweep: calibrating the level depths of grid %zu by the %s press at (%.3f, %.3f) mm: ", g + 1, model_name(model).c_str(),
+                  chosen->at_mm[0], chosen->at_mm[1]);
+    std::ostringstream summary;
+    summary.precision(4);
+    try {
+      const MeshResult meshed = mesh_layout(MeshRequest{layout, {Footprint{chosen->at_mm, radius, 0}}}, use_mesh_cache);
+      const NonlinearBody body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric), model);
+      NewtonSettings newton;
+      newton.max_total_iterations = settings.newton_budget_per_position;
+      PressPath path(body, chosen->at_mm, RigidIndenter::flat(radius), newton);
+      for (int l : order) {
+        // The linear model is proportional: this position's force at level l's linear depth.
+        const double linear_force_N = chosen->force_N * linear.levels[l].depth_mm / first.depth_mm;
+        levels[l].depth_mm = path.press_to({IndentControl::Kind::force, linear_force_N}).depth_mm;
+        summary << ' ' << levels[l].nominal_N << " N: " << linear.levels[l].depth_mm << " -> " << levels[l].depth_mm << " mm;";
+      }
+    } catch (const NumericalError& e) {
+      throw NumericalError(where + std::string(e.what()));
+    }
+    report(settings, std::string(where) + "depths (linear -> " + model_name(model) + ")" + summary.str());
+  }
+}
+
 }  // namespace
 
 SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_mesh_cache) {
@@ -326,6 +366,7 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     std::sort(order.begin(), order.end(), [&](int a, int b) { return data.levels[a].depth_mm < data.levels[b].depth_mm; });
   for (const SweepPoint& p : linear.points)
     if (p.level == 0) positions.push_back({p.grid, p.at_mm, p.normalised});
+  if (settings.calibrate_level_depths) calibrate_level_depths(layout, model, linear, levels_of_grid, settings, use_mesh_cache, data.levels);
 
   // One position: its own rim-conforming mesh and one press path through its levels.
   const auto press_position = [&](int k) {
@@ -383,7 +424,8 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
   if (!journal.empty()) {
     std::ostringstream header;
     header.precision(10);
-    header << "cavsim-fs-journal-v2 " << model_name(model) << (settings.linear_reference ? " linear_reference" : "") << " levels";
+    header << "cavsim-fs-journal-v2 " << model_name(model) << (settings.linear_reference ? " linear_reference" : "")
+           << (settings.calibrate_level_depths ? " calibrated_levels" : "") << " levels";
     for (const SweepLevel& l : data.levels) header << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;
     header << " positions";
     for (const Position& p : positions) header << ' ' << p.grid << ':' << p.at_mm[0] << ',' << p.at_mm[1];

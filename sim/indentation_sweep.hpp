@@ -57,6 +57,10 @@ struct SweepSettings {
   // factorisation per position) and record its response per newton in every point
   // (SweepPoint::linear_uL_per_N), the reference a load-dependent table measures against.
   bool linear_reference = false;
+  // Finite-strain sweeps: the depth of each level from the finite-strain model instead of
+  // the linear one, so that its mean force stays near the nominal force (see
+  // run_nonlinear_sweep). False: the linear level depths.
+  bool calibrate_level_depths = false;
 };
 
 // One level of one grid.
@@ -130,7 +134,12 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
 // depth through its grid's levels in ascending order, each level warm-started from the last.
 // The level depths are those of `linear`, the linear sweep of the same protocol (whose
 // mean force is the nominal one): the points are comparable with it depth for depth, and
-// the finite-strain forces at those depths are what each level reports. The maps are
+// the finite-strain forces at those depths are what each level reports. With
+// settings.calibrate_level_depths they are found first, per grid, on one position: the one
+// whose linear force is nearest the grid's mean, pressed by force along one path to the
+// force the linear model gave it at each level; the depths reached are the levels'. A
+// stiffening the grid shares then leaves the mean force near the nominal one (reported as
+// each level's mean); a failed calibration press throws NumericalError. The maps are
 // `linear`'s. Positions are spread over settings.jobs worker processes (sim/worker_processes),
 // the cores shared out between them. Throws NumericalError naming the position and level
 // when a press fails (a limit point, a collapsing cavity): the first failure stops the sweep,

@@ -388,6 +388,30 @@ TEST_CASE("a finite-strain sweep's linear reference is the small-load limit of i
   CHECK(run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true).points[0].linear_uL_per_N.empty());
 }
 
+TEST_CASE("calibrated level depths make the finite-strain press carry the linear force at the calibrating position", "[sim][nonlinear]") {
+  const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
+  SweepSettings settings;
+  settings.map_nx = settings.map_ny = 3;
+  settings.jobs = 1;
+  const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {0.3, 1.0}}}}, settings);
+  REQUIRE(linear.points.size() == 2);
+  const SweepData at_linear_depths = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
+  settings.calibrate_level_depths = true;
+  const SweepData calibrated = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
+  REQUIRE(calibrated.points.size() == 2);
+  for (int l = 0; l < 2; ++l) {
+    INFO("level " << l + 1 << ": linear " << linear.levels[l].depth_mm << " mm, " << linear.points[l].force_N << " N; at that depth "
+                  << at_linear_depths.points[l].force_N << " N; calibrated " << calibrated.levels[l].depth_mm << " mm");
+    CHECK(at_linear_depths.levels[l].depth_mm == linear.levels[l].depth_mm);
+    // One position: the force-controlled calibration and the depth-controlled press of
+    // the sweep meet at the linear force, and the depth moves against the force mismatch.
+    CHECK(calibrated.points[l].depth_mm == calibrated.levels[l].depth_mm);
+    CHECK(calibrated.points[l].force_N == Approx(linear.points[l].force_N).epsilon(1e-6));
+    CHECK(std::abs(at_linear_depths.points[l].force_N / linear.points[l].force_N - 1) > 1e-3);
+    CHECK((calibrated.levels[l].depth_mm - linear.levels[l].depth_mm) * (linear.points[l].force_N - at_linear_depths.points[l].force_N) > 0);
+  }
+}
+
 TEST_CASE("a finite-strain sweep resumes from its journal: finished positions are read, a record cut short is pressed again", "[sim][nonlinear]") {
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
   SweepSettings settings;
