@@ -103,7 +103,7 @@ void write_deformed(const std::string& deformed_path, const TetMesh& mesh, const
 
 // One press of `model`, and its deformed mesh when deformed_path is not empty.
 IndentResult press_and_write(const TetMesh& mesh, const Layout& layout, const Vec2& at, const RigidIndenter& indenter, const IndentControl& control,
-                             Model model, const std::string& deformed_path) {
+                             Model model, const std::string& deformed_path, const NewtonSettings& newton) {
   const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
   if (model == Model::linear && indenter.sharp() && indenter.frictionless()) {
     // The sharp flat punch on the linear model: its contact set is the footprint, one solve.
@@ -112,7 +112,7 @@ IndentResult press_and_write(const TetMesh& mesh, const Layout& layout, const Ve
     return result;
   }
   const NonlinearBody body(mesh, layout.material, volumetric, model);
-  IndentResult result = indent_rigid_nonlinear(body, at, indenter, control);
+  IndentResult result = indent_rigid_nonlinear(body, at, indenter, control, newton);
   if (!deformed_path.empty()) write_deformed(deformed_path, mesh, result.displacement_mm, body.element_stress(result.displacement_mm));
   return result;
 }
@@ -239,7 +239,9 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const IndentControl control{command.depth_mm ? IndentControl::Kind::depth : IndentControl::Kind::force, value};
   const MeshResult meshed = mesh_for_press(layout, command.at_mm, indenter, control, command.mesh.use_cache);
   const auto solve_start = Clock::now();
-  const IndentResult result = press_and_write(meshed.mesh, layout, command.at_mm, indenter, control, model, command.deformed_path);
+  NewtonSettings newton;
+  if (command.newton_log) newton.log = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
+  const IndentResult result = press_and_write(meshed.mesh, layout, command.at_mm, indenter, control, model, command.deformed_path, newton);
   nlohmann::json out = mesh_summary(meshed);
   out["layout"] = layout.name;
   out["model"] = model_name(model);
@@ -400,7 +402,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
     const MeshResult meshed = mesh_for_press(layout, result.at_mm, indenter, linear_force, command.mesh.use_cache);
     IndentResult press;
     if (model == Model::linear) {
-      press = press_and_write(meshed.mesh, layout, result.at_mm, indenter, linear_force, model, command.deformed_path);
+      press = press_and_write(meshed.mesh, layout, result.at_mm, indenter, linear_force, model, command.deformed_path, {});
     } else {
       const NonlinearBody body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric), model);
       PressPath path(body, result.at_mm, indenter);

@@ -59,6 +59,7 @@ struct IndentCommand {
   std::optional<double> depth_mm, force_N;  // exactly one
   std::string model = "linear";             // linear | corotational | neohookean
   std::string deformed_path;                // .vtu or .msh: write the deformed mesh and fields
+  bool newton_log = false;                  // finite-strain models: each load step and Newton iteration on stderr
 };
 // JSON: model, x_mm, y_mm, depth_mm, force_N, volume_change_uL {name: value},
 // contact_area_mm2, newton_iterations, depth_steps, residual (N), ...

@@ -79,6 +79,7 @@ int main(int argc, char** argv) {
   auto* force = indent_cmd->add_option("--force", indent.force_N, "indentation force (N), force-controlled");
   depth->excludes(force);
   indent_cmd->add_option("--model", indent.model, "linear (default), corotational or neohookean");
+  indent_cmd->add_flag("--newton-log", indent.newton_log, "finite-strain models: print each load step and Newton iteration on stderr");
   indent_cmd->add_option("--deformed", indent.deformed_path, "write the deformed mesh with displacement and stress (.vtu or .msh)");
   add_mesh_options(indent_cmd, indent.mesh);
 

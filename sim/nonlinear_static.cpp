@@ -277,7 +277,16 @@ class PunchSolver {
       }
       if (!force_controlled) trial.depth_mm = target;
       int used = 0;
-      if (equilibrate_with_contact(trial, used, force_controlled ? &target : nullptr, state)) {
+      const int factorizations_before = factorizations();
+      const bool converged = equilibrate_with_contact(trial, used, force_controlled ? &target : nullptr, state);
+      if (settings_.log) {
+        char line[200];
+        std::snprintf(line, sizeof line, "load step %d: %s %.6g -> %.6g %s, %d Newton iterations, %d factorisations, %s", attempts_,
+                      force_controlled ? "force" : "depth", reached, target, force_controlled ? "N" : "mm", used, factorizations() - factorizations_before,
+                      converged ? "converged" : "failed: the step is halved");
+        settings_.log(line);
+      }
+      if (converged) {
         previous = state;
         previous_reached = reached;
         state = trial;
@@ -417,7 +426,10 @@ class PunchSolver {
     const int updates = settings_.max_contact_updates + (indenter_.friction > 0 ? 30 : 0);
     for (int update = 0; update <= updates; ++update) {
       if (!newton(state, used, force_N)) return false;
-      if (update_contact(state) || update_friction_normals(state)) continue;
+      if (update_contact(state) || update_friction_normals(state)) {
+        if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": " + std::to_string(state.contact.size()) + " contact nodes");
+        continue;
+      }
       if (indenter_.friction > 0 && friction_slip_mm_ > 0.02 * increment) {
         friction_slip_mm_ *= 0.25;
         continue;
@@ -551,7 +563,9 @@ class PunchSolver {
       rhs.col(0) = -force_;
       if (force_controlled) prescribed.col(1) = depth_direction;
       Eigen::MatrixXd solution;
+      const int factorizations_before = factorizations();
       if (!solve_tangent(state, rhs, prescribed, constrained, solution)) return false;
+      const bool factorized = factorizations() != factorizations_before;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
       if (force_controlled) {
@@ -602,9 +616,16 @@ class PunchSolver {
         }
         alpha *= 0.5;
       }
+      const double trial_residual = free_norm(force_, constrained);
+      if (settings_.log) {
+        char line[240];
+        std::snprintf(line, sizeof line, "  iteration %d: residual %.3e -> %.3e N, step %.3g x |du| %.3e mm, %s, contact nodes %zu%s", it + 1, before, std::hypot(trial_residual, force_mismatch()), alpha,
+                      du.cwiseAbs().maxCoeff(), factorized ? "factorised" : "preconditioned CG", state.contact.size(), accepted ? "" : ", line search failed");
+        settings_.log(line);
+      }
       if (!accepted) return false;
       state.u = trial;
-      residual = free_norm(force_, constrained);
+      residual = trial_residual;
       const double scale = reaction_scale(constrained);
       const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;

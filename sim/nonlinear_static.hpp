@@ -2,7 +2,9 @@
 // Quasi-static finite-strain indentation by a rigid frictionless flat punch: Newton with
 // backtracking line search, adaptive depth stepping and a unilateral contact active set.
 #include <Eigen/Core>
+#include <functional>
 #include <memory>
+#include <string>
 
 #include "sim/linear_static.hpp"
 #include "sim/nonlinear_elasticity.hpp"
@@ -26,6 +28,10 @@ struct NewtonSettings {
   // the right-hand side, before factorising: inexact Newton steps, the same converged
   // state within the tolerances above, fewer factorisations. false: factorise every tangent.
   bool reuse_factorization = true;
+  // Optional: one line per load step attempt and per Newton iteration (the target load, the
+  // residual, the line-search step, whether the tangent was factorised), for diagnosing a
+  // press that does not converge.
+  std::function<void(const std::string&)> log;
 };
 
 // A rigid axisymmetric indenter: its lower surface lies height_mm(r) above its lowest point

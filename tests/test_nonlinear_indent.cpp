@@ -69,6 +69,24 @@ TEST_CASE("force control finds the depth whose reaction is the requested force",
   check_force_control_round_trip(NonlinearBody(mesh, layout.material, Volumetric::mean, Model::neohookean), 0.4);
 }
 
+TEST_CASE("the Newton log has one line per iteration and per load step attempt of the press", "[sim][nonlinear]") {
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
+  int iterations = 0, steps = 0, converged_steps = 0;
+  NewtonSettings settings;
+  settings.log = [&](const std::string& line) {
+    iterations += line.rfind("  iteration ", 0) == 0;
+    steps += line.rfind("load step ", 0) == 0;
+    converged_steps += line.find(", converged") != std::string::npos;
+  };
+  const IndentResult press = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.9}, settings);
+  CHECK(iterations == press.newton_iterations);
+  CHECK(converged_steps == press.depth_steps);
+  CHECK(steps >= press.depth_steps);
+  CHECK(press.newton_iterations > press.depth_steps);  // the counts are not trivially one per step
+}
+
 TEST_CASE("force control recovers the depth of a press at 11 % of the thickness, both models", "[sim][nonlinear]") {
   // The depth is an unknown of the Newton solve (no secant on it), so the force-depth
   // curve may bend either way (both soften here, the corotational more). The depth
