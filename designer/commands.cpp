@@ -312,6 +312,7 @@ nlohmann::json run_sweep(const SweepCommand& command) {
     out["newton_iterations"] = data.newton_iterations;
     out["jobs"] = data.jobs;
     out["finite_strain_from_cache"] = finite.from_cache;
+    if (settings.calibrate_level_depths) out["calibration_notes"] = data.calibration_notes;
     out["resumed_positions"] = data.resumed_positions;
   }
   out["indentations"] = data.points.size();

@@ -231,6 +231,11 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}, {"seed", command.seed}};
   out["test_points"] = measured_test.size();
   out["measured_failed_presses"] = measured.sweep.failures;
+  nlohmann::json measured_levels = nlohmann::json::array();
+  for (const SweepLevel& l : measured.sweep.levels)
+    measured_levels.push_back({{"nominal_force_N", l.nominal_N}, {"depth_mm", l.depth_mm}, {"mean_force_N", l.mean_force_N}, {"points", l.points}});
+  out["models"]["measured"]["levels"] = measured_levels;
+  out["models"]["measured"]["calibration_notes"] = measured.sweep.calibration_notes;
   out["model_inconsistent_points"] = inconsistent;
   out["scenarios"] = scenarios;
   out["paper"] = paper_table(layout.name);

@@ -205,6 +205,7 @@ CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const Swe
   if (store_in_cache(out.path, key.str() + serialize_finite_strain_points(out.data)) && use_cache) {
     std::error_code ignored;
     std::filesystem::remove(journaled.journal_path, ignored);
+    std::filesystem::remove(journaled.journal_path + ".levels", ignored);
   }
   return out;
 }

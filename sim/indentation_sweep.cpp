@@ -258,7 +258,7 @@ PositionResult decode(const std::string& in) {
   return r;
 }
 
-constexpr char kPointsMagic[] = "cavsim-fs-points-v2";
+constexpr char kPointsMagic[] = "cavsim-fs-points-v3";
 
 // A journal: a header line naming the sweep (its level depths and positions, to 10 digits
 // like the sweep cache key: round-off of the linear solve must not orphan a journal), then
@@ -304,10 +304,11 @@ void append_to_journal(const std::string& path, const std::string& message) {
 
 // settings.calibrate_level_depths (see run_nonlinear_sweep): sets levels[l].depth_mm of
 // every grid from one force-controlled finite-strain press path. levels_of_grid: level
-// indices per grid, by ascending depth.
-void calibrate_level_depths(const Layout& layout, Model model, const SweepData& linear, const std::vector<std::vector<int>>& levels_of_grid,
-                            const SweepSettings& settings, bool use_mesh_cache, std::vector<SweepLevel>& levels) {
+// indices per grid, by ascending depth. Returns the notes of failed calibrations.
+std::vector<std::string> calibrate_level_depths(const Layout& layout, Model model, const SweepData& linear, const std::vector<std::vector<int>>& levels_of_grid,
+                                                const SweepSettings& settings, bool use_mesh_cache, std::vector<SweepLevel>& levels) {
   const double radius = layout.indenter.diameter_mm / 2;
+  std::vector<std::string> notes;
   for (size_t g = 0; g < levels_of_grid.size(); ++g) {
     const std::vector<int>& order = levels_of_grid[g];
     if (order.empty()) continue;
@@ -323,22 +324,78 @@ void calibrate_level_depths(const Layout& layout, Model model, const SweepData& 
                   chosen->at_mm[0], chosen->at_mm[1]);
     std::ostringstream summary;
     summary.precision(4);
+    double ratio = 1;  // finite-strain over linear depth at the last calibrated level
+    size_t calibrated = 0;
     try {
       const MeshResult meshed = mesh_layout(MeshRequest{layout, {Footprint{chosen->at_mm, radius, 0}}}, use_mesh_cache);
       const NonlinearBody body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric), model);
       NewtonSettings newton;
       newton.max_total_iterations = settings.newton_budget_per_position;
       PressPath path(body, chosen->at_mm, RigidIndenter::flat(radius), newton);
-      for (int l : order) {
+      for (; calibrated < order.size(); ++calibrated) {
+        const int l = order[calibrated];
         // The linear model is proportional: this position's force at level l's linear depth.
         const double linear_force_N = chosen->force_N * linear.levels[l].depth_mm / first.depth_mm;
         levels[l].depth_mm = path.press_to({IndentControl::Kind::force, linear_force_N}).depth_mm;
+        ratio = levels[l].depth_mm / linear.levels[l].depth_mm;
         summary << ' ' << levels[l].nominal_N << " N: " << linear.levels[l].depth_mm << " -> " << levels[l].depth_mm << " mm;";
       }
     } catch (const NumericalError& e) {
-      throw NumericalError(where + std::string(e.what()));
+      std::ostringstream note;
+      note.precision(4);
+      note << where << e.what() << "; levels from " << levels[order[calibrated]].nominal_N << " N up keep the depth ratio " << ratio
+           << (calibrated == 0 ? " (the linear depths):" : " of the level below:");
+      for (size_t k = calibrated; k < order.size(); ++k) {
+        levels[order[k]].depth_mm = ratio * linear.levels[order[k]].depth_mm;
+        note << ' ' << levels[order[k]].nominal_N << " N: " << levels[order[k]].depth_mm << " mm;";
+      }
+      notes.push_back(note.str());
+      report(settings, note.str());
     }
-    report(settings, std::string(where) + "depths (linear -> " + model_name(model) + ")" + summary.str());
+    if (calibrated > 0) report(settings, std::string(where) + "depths (linear -> " + model_name(model) + ")" + summary.str());
+  }
+  return notes;
+}
+
+// The calibration file: the sweep's header line (its linear level depths), one line per
+// level with its calibrated depth, then one line per note. False (levels untouched) when
+// the file is absent, of another sweep or incomplete.
+bool read_calibration(const std::string& path, const std::string& sweep_header, std::vector<SweepLevel>& levels, std::vector<std::string>& notes) {
+  std::ifstream in(path);
+  std::string line;
+  if (!std::getline(in, line) || line + '\n' != sweep_header) return false;
+  std::vector<double> depths_mm;
+  for (size_t l = 0; l < levels.size(); ++l) {
+    if (!std::getline(in, line)) return false;
+    try {
+      depths_mm.push_back(std::stod(line));
+    } catch (const std::exception&) {
+      return false;
+    }
+    if (!(depths_mm.back() > 0) || !std::isfinite(depths_mm.back())) return false;
+  }
+  std::vector<std::string> read_notes;
+  while (std::getline(in, line)) read_notes.push_back(line);
+  for (size_t l = 0; l < levels.size(); ++l) levels[l].depth_mm = depths_mm[l];
+  notes = std::move(read_notes);
+  return true;
+}
+
+void write_calibration(const std::string& path, const std::string& sweep_header, const std::vector<SweepLevel>& levels, const std::vector<std::string>& notes) {
+  std::ostringstream out;
+  out.precision(17);
+  out << sweep_header;
+  for (const SweepLevel& l : levels) out << l.depth_mm << '\n';
+  for (const std::string& note : notes) out << note << '\n';
+  const std::string partial = path + ".partial";
+  std::ofstream file(partial, std::ios::binary | std::ios::trunc);
+  file << out.str();
+  file.close();
+  std::error_code failed;
+  if (file) std::filesystem::rename(partial, path, failed);
+  if (!file || failed) {
+    std::filesystem::remove(partial, failed);
+    throw NumericalError("sweep: cannot write the level calibration " + path);
   }
 }
 
@@ -366,7 +423,28 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     std::sort(order.begin(), order.end(), [&](int a, int b) { return data.levels[a].depth_mm < data.levels[b].depth_mm; });
   for (const SweepPoint& p : linear.points)
     if (p.level == 0) positions.push_back({p.grid, p.at_mm, p.normalised});
-  if (settings.calibrate_level_depths) calibrate_level_depths(layout, model, linear, levels_of_grid, settings, use_mesh_cache, data.levels);
+  const std::string& journal = settings.journal_path;
+  // The first line of a journal: the sweep it belongs to.
+  const auto header_of = [&](const std::vector<SweepLevel>& levels) {
+    std::ostringstream header;
+    header.precision(10);
+    header << "cavsim-fs-journal-v2 " << model_name(model) << (settings.linear_reference ? " linear_reference" : "")
+           << (settings.calibrate_level_depths ? " calibrated_levels" : "") << " levels";
+    for (const SweepLevel& l : levels) header << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;
+    header << " positions";
+    for (const Position& p : positions) header << ' ' << p.grid << ':' << p.at_mm[0] << ',' << p.at_mm[1];
+    header << '\n';
+    return header.str();
+  };
+  if (settings.calibrate_level_depths) {
+    // A journaled sweep keeps its calibration beside the journal: a resumed run reads it
+    // instead of pressing it again (it may cost as much as a position).
+    const std::string kept = journal.empty() ? "" : journal + ".levels", sweep = header_of(linear.levels);
+    if (kept.empty() || !read_calibration(kept, sweep, data.levels, data.calibration_notes)) {
+      data.calibration_notes = calibrate_level_depths(layout, model, linear, levels_of_grid, settings, use_mesh_cache, data.levels);
+      if (!kept.empty()) write_calibration(kept, sweep, data.levels, data.calibration_notes);
+    }
+  }
 
   // One position: its own rim-conforming mesh and one press path through its levels.
   const auto press_position = [&](int k) {
@@ -420,17 +498,8 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
   std::vector<PositionResult> results(positions.size());
   std::vector<bool> finished(positions.size(), false);
   int done = 0;
-  const std::string& journal = settings.journal_path;
   if (!journal.empty()) {
-    std::ostringstream header;
-    header.precision(10);
-    header << "cavsim-fs-journal-v2 " << model_name(model) << (settings.linear_reference ? " linear_reference" : "")
-           << (settings.calibrate_level_depths ? " calibrated_levels" : "") << " levels";
-    for (const SweepLevel& l : data.levels) header << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;
-    header << " positions";
-    for (const Position& p : positions) header << ' ' << p.grid << ':' << p.at_mm[0] << ',' << p.at_mm[1];
-    header << '\n';
-    for (PositionResult& r : read_journal(journal, header.str(), positions.size())) {
+    for (PositionResult& r : read_journal(journal, header_of(data.levels), positions.size())) {
       // Without keep_going a failure stops the sweep: press that position again, and fail there.
       if (finished[r.position] || (!r.failure.empty() && !settings.keep_going)) continue;
       if (!r.failure.empty()) data.failures.push_back(r.failure);
@@ -516,10 +585,12 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
 std::string serialize_finite_strain_points(const SweepData& data) {
   std::string out(kPointsMagic, sizeof kPointsMagic);
   put(out, static_cast<int>(data.levels.size()));
-  for (const SweepLevel& l : data.levels) put(out, l.mean_force_N), put(out, l.min_force_N), put(out, l.max_force_N), put(out, l.points);
+  for (const SweepLevel& l : data.levels) put(out, l.depth_mm), put(out, l.mean_force_N), put(out, l.min_force_N), put(out, l.max_force_N), put(out, l.points);
   put_points(out, data.points);
-  put(out, static_cast<int>(data.failures.size()));
-  for (const std::string& f : data.failures) put_string(out, f);
+  for (const std::vector<std::string>* texts : {&data.failures, &data.calibration_notes}) {
+    put(out, static_cast<int>(texts->size()));
+    for (const std::string& text : *texts) put_string(out, text);
+  }
   put(out, data.newton_iterations), put(out, data.jobs), put(out, data.seconds.points_s);
   return out;
 }
@@ -531,10 +602,13 @@ bool deserialize_finite_strain_points(const std::string& in, SweepData& data) {
     if (take<int>(in, at) != static_cast<int>(data.levels.size())) return false;
     SweepData read = data;
     for (SweepLevel& l : read.levels)
-      l.mean_force_N = take<double>(in, at), l.min_force_N = take<double>(in, at), l.max_force_N = take<double>(in, at), l.points = take<int>(in, at);
+      l.depth_mm = take<double>(in, at), l.mean_force_N = take<double>(in, at), l.min_force_N = take<double>(in, at), l.max_force_N = take<double>(in, at),
+      l.points = take<int>(in, at);
     read.points = take_points(in, at);
-    read.failures.resize(take<int>(in, at));
-    for (std::string& f : read.failures) f = take_string(in, at);
+    for (std::vector<std::string>* texts : {&read.failures, &read.calibration_notes}) {
+      texts->resize(take<int>(in, at));
+      for (std::string& text : *texts) text = take_string(in, at);
+    }
     read.newton_iterations = take<int>(in, at), read.jobs = take<int>(in, at), read.seconds.points_s = take<double>(in, at);
     if (at != in.size()) return false;
     data = std::move(read);

@@ -48,7 +48,8 @@ struct SweepSettings {
   // for none). A sweep reads the positions a stopped run of the same protocol finished
   // there, presses only the others and appends each one as it finishes, so that a run cut
   // off after hours resumes where it stopped. The caller names one file per sweep (e.g. by
-  // its cache key) and removes it once the sweep's result is stored.
+  // its cache key) and removes it once the sweep's result is stored, with the level
+  // calibration (calibrate_level_depths) kept beside it as journal_path + ".levels".
   std::string journal_path;
   // False: no sensing maps (SweepData::map left empty), for callers that use the points
   // alone (a response table's level grid, evaluate's data sets).
@@ -108,6 +109,9 @@ struct SweepData {
   int jobs = 1;               // finite-strain sweeps: worker processes used
   std::vector<std::string> failures;  // finite-strain sweeps with keep_going: one message per failed press
   int resumed_positions = 0;          // finite-strain sweeps: positions read from the journal, not pressed again
+  // Finite-strain sweeps with calibrate_level_depths: one message per grid whose calibration
+  // press failed at a level, naming the depths that level and the ones above it got instead.
+  std::vector<std::string> calibration_notes;
 };
 
 // Throws InputError naming the option when a protocol or the map settings are unusable.
@@ -139,7 +143,9 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
 // whose linear force is nearest the grid's mean, pressed by force along one path to the
 // force the linear model gave it at each level; the depths reached are the levels'. A
 // stiffening the grid shares then leaves the mean force near the nominal one (reported as
-// each level's mean); a failed calibration press throws NumericalError. The maps are
+// each level's mean). Where the calibration press fails (a limit point below that force),
+// that level and the ones above keep the depth ratio (finite-strain over linear) of the
+// last calibrated level, or the linear depths, noted in SweepData::calibration_notes. The maps are
 // `linear`'s. Positions are spread over settings.jobs worker processes (sim/worker_processes),
 // the cores shared out between them. Throws NumericalError naming the position and level
 // when a press fails (a limit point, a collapsing cavity): the first failure stops the sweep,

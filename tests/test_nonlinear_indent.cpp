@@ -3,6 +3,8 @@
 #include <catch2/catch.hpp>
 #include <unistd.h>
 #include <filesystem>
+#include <fstream>
+#include <iomanip>
 
 #include "sim/friction.hpp"
 #include "sim/indentation_sweep.hpp"
@@ -428,6 +430,66 @@ TEST_CASE("calibrated level depths make the finite-strain press carry the linear
     CHECK(std::abs(at_linear_depths.points[l].force_N / linear.points[l].force_N - 1) > 1e-3);
     CHECK((calibrated.levels[l].depth_mm - linear.levels[l].depth_mm) * (linear.points[l].force_N - at_linear_depths.points[l].force_N) > 0);
   }
+}
+
+TEST_CASE("a calibration press that fails gives the levels above the depth ratio of the level below, noted and cached", "[sim][nonlinear]") {
+  // The collapsing press of the test above: corotational at 1 N and 10 N over a sphere
+  // 2 mm under the surface; the force-controlled calibration cannot reach 10 N either.
+  const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
+  SweepSettings settings;
+  settings.map_nx = settings.map_ny = 3;
+  settings.jobs = 1;
+  settings.keep_going = true;
+  settings.calibrate_level_depths = true;
+  const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {1.0, 10.0}}}}, settings);
+  const SweepData pressed = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
+  REQUIRE(pressed.calibration_notes.size() == 1);
+  CHECK_THAT(pressed.calibration_notes[0], Catch::Contains("calibrating the level depths of grid 1") && Catch::Contains("keep the depth ratio"));
+  const double ratio = pressed.levels[0].depth_mm / linear.levels[0].depth_mm;
+  CHECK(ratio != Approx(1).epsilon(1e-3));  // level 1 was calibrated
+  CHECK(pressed.levels[1].depth_mm == Approx(ratio * linear.levels[1].depth_mm).epsilon(1e-12));
+  REQUIRE(!pressed.points.empty());
+  CHECK(pressed.points[0].force_N == Approx(linear.points[0].force_N).epsilon(1e-6));
+  SweepData restored = linear;
+  REQUIRE(deserialize_finite_strain_points(serialize_finite_strain_points(pressed), restored));
+  CHECK(restored.calibration_notes == pressed.calibration_notes);
+  CHECK(restored.levels[1].depth_mm == pressed.levels[1].depth_mm);
+}
+
+TEST_CASE("a journaled sweep keeps its level calibration beside the journal and a resumed run reads it", "[sim][nonlinear]") {
+  const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
+  SweepSettings settings;
+  settings.map_nx = settings.map_ny = 3;
+  settings.jobs = 1;
+  settings.calibrate_level_depths = true;
+  const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {0.3}}}}, settings);
+  const std::string journal = std::filesystem::temp_directory_path().string() + "/cavsim-calibration-test-" + std::to_string(::getpid()) + ".journal";
+  const std::string kept = journal + ".levels";
+  std::filesystem::remove(journal);
+  std::filesystem::remove(kept);
+  settings.journal_path = journal;
+  const SweepData first = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
+  REQUIRE(std::filesystem::exists(kept));
+  // A calibration file edited to another depth: the next run takes that depth, so it read
+  // the file instead of calibrating again (the journal, of the other depth, is not read).
+  std::ifstream in(kept);
+  std::string header, depth;
+  std::getline(in, header);
+  std::getline(in, depth);
+  in.close();
+  CHECK(std::stod(depth) == Approx(first.levels[0].depth_mm).epsilon(1e-15));
+  const double edited_mm = 0.9 * first.levels[0].depth_mm;
+  std::ofstream(kept, std::ios::trunc) << header << '\n' << std::setprecision(17) << edited_mm << '\n';
+  const SweepData second = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
+  CHECK(second.resumed_positions == 0);
+  REQUIRE(second.points.size() == 1);
+  CHECK(second.points[0].depth_mm == Approx(edited_mm).epsilon(1e-15));
+  // A file of another sweep is not read: the calibration is pressed again.
+  std::ofstream(kept, std::ios::trunc) << "another sweep\n" << edited_mm << '\n';
+  const SweepData third = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
+  CHECK(third.levels[0].depth_mm == Approx(first.levels[0].depth_mm).epsilon(1e-12));
+  std::filesystem::remove(journal);
+  std::filesystem::remove(kept);
 }
 
 TEST_CASE("a finite-strain sweep resumes from its journal: finished positions are read, a record cut short is pressed again", "[sim][nonlinear]") {
