@@ -283,6 +283,8 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   if (command.level_depths != "linear" && command.level_depths != "calibrated")
     throw InputError("--level-depths: unknown value \"" + command.level_depths + "\" (expected linear or calibrated)");
   settings.calibrate_level_depths = command.level_depths == "calibrated";
+  if (settings.calibrate_level_depths && parse_model(command.model) == Model::linear)
+    throw InputError("--level-depths calibrated: only with --model corotational or neohookean (the linear sweep's depths are its own)");
   validate_sweep(protocol, settings);
   if (command.progress) settings.progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
 

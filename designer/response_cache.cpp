@@ -110,6 +110,7 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
   settings.maps = false;
   settings.map_nx = settings.map_ny = lattice;
   settings.linear_reference = true;  // q against the linear press of the same mesh and punch constraint
+  settings.calibrate_level_depths = false;  // the table's levels are the linear depths (its key has no calibration)
   LinearPass pass = linear_pass(layout, lattice, use_cache, levels && level_scale == 1 ? &settings : nullptr);
   out.table = std::move(pass.table);
   if (levels) {

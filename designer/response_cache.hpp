@@ -69,9 +69,11 @@ struct CachedSweep {
 
 // run_nonlinear_sweep(layout, model, linear, settings, use_cache) kept in the cache, keyed by
 // the layout's geometry, mesh settings and material, the indenter, the model, the linear
-// sweep's positions and level depths, the Newton budget and settings.keep_going; a sweep
-// that threw is not kept. With use_cache, every finished position also goes into a journal
-// beside the cache file, so that a stopped sweep (a failure, a kill) resumes where it stopped.
+// sweep's positions and level depths, the Newton budget, settings.keep_going,
+// linear_reference and calibrate_level_depths; a sweep that threw is not kept. With
+// use_cache, every finished position also goes into a journal beside the cache file (and a
+// level calibration beside that, journal + ".levels"), so that a stopped sweep (a failure,
+// a kill) resumes where it stopped; both go once the result is stored.
 CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_cache);
 
 }  // namespace cavsim

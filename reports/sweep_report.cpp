@@ -193,8 +193,10 @@ std::string sweep_index_html(const Layout& layout, const nlohmann::json& summary
   html << "<h1>" << title << "</h1>\n<p>Model: " << xml_escape(summary.value("model", "")) << ", protocol: " << xml_escape(summary.value("protocol", ""))
        << ", source: " << xml_escape(layout.source) << "</p>\n";
   if (summary.contains("maps_model"))
-    html << "<p>The points were pressed with the " << xml_escape(summary.value("model", "")) << " model at the level depths of the linear sweep; the maps below are the "
-         << xml_escape(summary.value("maps_model", "")) << " model's.</p>\n";
+    html << "<p>The points were pressed with the " << xml_escape(summary.value("model", "")) << " model at level depths from "
+         << xml_escape(summary.value("level_depths_from", "")) << "; the maps below are the " << xml_escape(summary.value("maps_model", "")) << " model's.</p>\n";
+  if (summary.contains("calibration_notes"))
+    for (const auto& note : summary["calibration_notes"]) html << "<p>" << xml_escape(note.get<std::string>()) << "</p>\n";
   html << "<h2>Layout</h2>\n<table><tr><th>parameter</th><th>value</th></tr>\n";
   const auto row = [&](const std::string& k, const std::string& v) { html << "<tr><td style=\"text-align:left\">" << xml_escape(k) << "</td><td>" << xml_escape(v) << "</td></tr>\n"; };
   if (layout.body.shape == Body::Shape::box)

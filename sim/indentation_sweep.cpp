@@ -10,6 +10,8 @@
 #include <fstream>
 #include <sstream>
 
+#include <unistd.h>
+
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
@@ -336,14 +338,19 @@ std::vector<std::string> calibrate_level_depths(const Layout& layout, Model mode
         const int l = order[calibrated];
         // The linear model is proportional: this position's force at level l's linear depth.
         const double linear_force_N = chosen->force_N * linear.levels[l].depth_mm / first.depth_mm;
-        levels[l].depth_mm = path.press_to({IndentControl::Kind::force, linear_force_N}).depth_mm;
+        const double depth_mm = path.press_to({IndentControl::Kind::force, linear_force_N}).depth_mm;
+        const double below_mm = calibrated == 0 ? 0.0 : levels[order[calibrated - 1]].depth_mm;
+        if (!std::isfinite(depth_mm) || !(depth_mm > below_mm)) throw NumericalError("the press reached no depth beyond the level below");
+        levels[l].depth_mm = depth_mm;
         ratio = levels[l].depth_mm / linear.levels[l].depth_mm;
         summary << ' ' << levels[l].nominal_N << " N: " << linear.levels[l].depth_mm << " -> " << levels[l].depth_mm << " mm;";
       }
-    } catch (const NumericalError& e) {
+    } catch (const std::runtime_error& e) {  // NumericalError, or InputError (no node under the punch)
+      std::string why = e.what();
+      std::replace(why.begin(), why.end(), '\n', ' ');  // one line per note (the calibration file)
       std::ostringstream note;
       note.precision(4);
-      note << where << e.what() << "; levels from " << levels[order[calibrated]].nominal_N << " N up keep the depth ratio " << ratio
+      note << where << why << "; levels from " << levels[order[calibrated]].nominal_N << " N up keep the depth ratio " << ratio
            << (calibrated == 0 ? " (the linear depths):" : " of the level below:");
       for (size_t k = calibrated; k < order.size(); ++k) {
         levels[order[k]].depth_mm = ratio * linear.levels[order[k]].depth_mm;
@@ -387,7 +394,7 @@ void write_calibration(const std::string& path, const std::string& sweep_header,
   out << sweep_header;
   for (const SweepLevel& l : levels) out << l.depth_mm << '\n';
   for (const std::string& note : notes) out << note << '\n';
-  const std::string partial = path + ".partial";
+  const std::string partial = path + ".partial-" + std::to_string(::getpid());
   std::ofstream file(partial, std::ios::binary | std::ios::trunc);
   file << out.str();
   file.close();
@@ -443,6 +450,9 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     if (kept.empty() || !read_calibration(kept, sweep, data.levels, data.calibration_notes)) {
       data.calibration_notes = calibrate_level_depths(layout, model, linear, levels_of_grid, settings, use_mesh_cache, data.levels);
       if (!kept.empty()) write_calibration(kept, sweep, data.levels, data.calibration_notes);
+    } else {
+      report(settings, "sweep: level depths read from the calibration " + kept);
+      for (const std::string& note : data.calibration_notes) report(settings, note);
     }
   }
 
@@ -606,7 +616,9 @@ bool deserialize_finite_strain_points(const std::string& in, SweepData& data) {
       l.points = take<int>(in, at);
     read.points = take_points(in, at);
     for (std::vector<std::string>* texts : {&read.failures, &read.calibration_notes}) {
-      texts->resize(take<int>(in, at));
+      const int count = take<int>(in, at);
+      if (count < 0 || static_cast<size_t>(count) > (in.size() - at) / sizeof(size_t)) return false;  // each text has at least its length
+      texts->resize(count);
       for (std::string& text : *texts) text = take_string(in, at);
     }
     read.newton_iterations = take<int>(in, at), read.jobs = take<int>(in, at), read.seconds.points_s = take<double>(in, at);

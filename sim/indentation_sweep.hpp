@@ -156,7 +156,8 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
 SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_mesh_cache);
 
 // Binary form of what a finite-strain sweep adds to the linear sweep it follows: the levels'
-// force statistics, the points, the failures and the Newton count (for the sweep cache;
+// depths and force statistics, the points, the failures, the calibration notes and the
+// Newton count (for the sweep cache;
 // the protocol, maps and timings stay those of the linear sweep).
 std::string serialize_finite_strain_points(const SweepData& data);
 // Replaces those parts of `data` (a copy of the linear sweep); false when `bytes` is not

@@ -619,7 +619,7 @@ class PunchSolver {
       const double trial_residual = free_norm(force_, constrained);
       if (settings_.log) {
         char line[240];
-        std::snprintf(line, sizeof line, "  iteration %d: residual %.3e -> %.3e N, step %.3g x |du| %.3e mm, %s, contact nodes %zu%s", it + 1, before, std::hypot(trial_residual, force_mismatch()), alpha,
+        std::snprintf(line, sizeof line, "  iteration %d: residual %.3e -> %.3e N, step %.3g x |du| %.3e mm, %s, contact nodes %zu%s", it + 1, before, std::hypot(trial_residual, force_mismatch()), accepted ? alpha : 2 * alpha,
                       du.cwiseAbs().maxCoeff(), factorized ? "factorised" : "preconditioned CG", state.contact.size(), accepted ? "" : ", line search failed");
         settings_.log(line);
       }

@@ -28,9 +28,10 @@ struct NewtonSettings {
   // the right-hand side, before factorising: inexact Newton steps, the same converged
   // state within the tolerances above, fewer factorisations. false: factorise every tangent.
   bool reuse_factorization = true;
-  // Optional: one line per load step attempt and per Newton iteration (the target load, the
-  // residual, the line-search step, whether the tangent was factorised), for diagnosing a
-  // press that does not converge.
+  // Optional: one line per load step attempt and per Newton iteration that reaches its line
+  // search (the target load, the residual, the line-search step, whether the tangent was
+  // factorised), for diagnosing a press that does not converge. An iteration whose tangent
+  // does not factorise ends its load step without a line of its own.
   std::function<void(const std::string&)> log;
 };
 

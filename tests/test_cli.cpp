@@ -215,6 +215,8 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"sweep " + good + " --grid 3x3 --levels 1,-2 --out " + scratch_dir() + "/no-sweep", "--levels"},
       {"sweep " + good + " --map-grid 1x9 --out " + scratch_dir() + "/no-sweep", "--map-grid"},
       {"sweep " + good + " --protocol spiral --out " + scratch_dir() + "/no-sweep", "--protocol"},
+      {"sweep " + good + " --grid 2x2 --model corotational --level-depths nominal --out " + scratch_dir() + "/no-sweep", "--level-depths: unknown value \"nominal\""},
+      {"sweep " + good + " --grid 2x2 --level-depths calibrated --out " + scratch_dir() + "/no-sweep", "--level-depths calibrated: only with --model corotational or neohookean"},
       {"sweep " + good, "--out"},
       {"invert " + good + " --volumes b=-1", "no cavity named \"b\""},
       {"invert " + good + " --volumes a=-1,a=-2", "given twice"},

@@ -433,7 +433,7 @@ TEST_CASE("calibrated level depths make the finite-strain press carry the linear
 }
 
 TEST_CASE("a calibration press that fails gives the levels above the depth ratio of the level below, noted and cached", "[sim][nonlinear]") {
-  // The collapsing press of the test above: corotational at 1 N and 10 N over a sphere
+  // The collapsing press of the keep-going test: corotational at 1 N and 10 N over a sphere
   // 2 mm under the surface; the force-controlled calibration cannot reach 10 N either.
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
   SweepSettings settings;
@@ -449,7 +449,7 @@ TEST_CASE("a calibration press that fails gives the levels above the depth ratio
   CHECK(ratio != Approx(1).epsilon(1e-3));  // level 1 was calibrated
   CHECK(pressed.levels[1].depth_mm == Approx(ratio * linear.levels[1].depth_mm).epsilon(1e-12));
   REQUIRE(!pressed.points.empty());
-  CHECK(pressed.points[0].force_N == Approx(linear.points[0].force_N).epsilon(1e-6));
+  CHECK(pressed.points[0].force_N == Approx(linear.points[0].force_N).epsilon(1e-6));  // level 1 carries its linear force
   SweepData restored = linear;
   REQUIRE(deserialize_finite_strain_points(serialize_finite_strain_points(pressed), restored));
   CHECK(restored.calibration_notes == pressed.calibration_notes);
@@ -470,6 +470,10 @@ TEST_CASE("a journaled sweep keeps its level calibration beside the journal and 
   settings.journal_path = journal;
   const SweepData first = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
   REQUIRE(std::filesystem::exists(kept));
+  // A plain resume: the depths read back name the same sweep, so its journal is read.
+  const SweepData resumed = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
+  CHECK(resumed.resumed_positions == 1);
+  CHECK(resumed.levels[0].depth_mm == first.levels[0].depth_mm);
   // A calibration file edited to another depth: the next run takes that depth, so it read
   // the file instead of calibrating again (the journal, of the other depth, is not read).
   std::ifstream in(kept);
