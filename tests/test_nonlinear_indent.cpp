@@ -39,6 +39,14 @@ void check_force_control_round_trip(const NonlinearBody& body, double depth_mm) 
   CHECK(by_force.depth_mm == Approx(depth_mm).epsilon(1e-6));
   CHECK(by_force.volume_change_uL[0] == Approx(by_depth.volume_change_uL[0]).epsilon(1e-5));
 }
+// Settings of the small sweeps below: a 3 × 3 map lattice, one process, calibrated or not.
+SweepSettings small_sweep_settings(bool calibrate_level_depths) {
+  SweepSettings settings;
+  settings.map_nx = settings.map_ny = 3;
+  settings.jobs = 1;
+  settings.calibrate_level_depths = calibrate_level_depths;
+  return settings;
+}
 }  // namespace
 
 TEST_CASE("finite-strain indentation tends to the linear answer as the depth goes to zero", "[sim][nonlinear]") {
@@ -410,9 +418,7 @@ TEST_CASE("a finite-strain sweep's linear reference is the small-load limit of i
 
 TEST_CASE("calibrated level depths make the finite-strain press carry the linear force at the calibrating position", "[sim][nonlinear]") {
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
-  SweepSettings settings;
-  settings.map_nx = settings.map_ny = 3;
-  settings.jobs = 1;
+  SweepSettings settings = small_sweep_settings(false);
   const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {0.3, 1.0}}}}, settings);
   REQUIRE(linear.points.size() == 2);
   const SweepData at_linear_depths = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
@@ -436,11 +442,8 @@ TEST_CASE("a calibration press that fails gives the levels above the depth ratio
   // The collapsing press of the keep-going test: corotational at 1 N and 10 N over a sphere
   // 2 mm under the surface; the force-controlled calibration cannot reach 10 N either.
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
-  SweepSettings settings;
-  settings.map_nx = settings.map_ny = 3;
-  settings.jobs = 1;
+  SweepSettings settings = small_sweep_settings(true);
   settings.keep_going = true;
-  settings.calibrate_level_depths = true;
   const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {1.0, 10.0}}}}, settings);
   const SweepData pressed = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
   REQUIRE(pressed.calibration_notes.size() == 1);
@@ -458,10 +461,7 @@ TEST_CASE("a calibration press that fails gives the levels above the depth ratio
 
 TEST_CASE("a journaled sweep keeps its level calibration beside the journal and a resumed run reads it", "[sim][nonlinear]") {
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
-  SweepSettings settings;
-  settings.map_nx = settings.map_ny = 3;
-  settings.jobs = 1;
-  settings.calibrate_level_depths = true;
+  SweepSettings settings = small_sweep_settings(true);
   const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {0.3}}}}, settings);
   const std::string journal = std::filesystem::temp_directory_path().string() + "/cavsim-calibration-test-" + std::to_string(::getpid()) + ".journal";
   const std::string kept = journal + ".levels";
