@@ -101,6 +101,9 @@ void write_deformed(const std::string& deformed_path, const TetMesh& mesh, const
   write_deformed_mesh(deformed_path, mesh, u_mm, stress);
 }
 
+// Progress and log lines of the commands go to stderr, one per call.
+void print_line_to_stderr(const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); }
+
 // One press of `model`, and its deformed mesh when deformed_path is not empty.
 IndentResult press_and_write(const TetMesh& mesh, const Layout& layout, const Vec2& at, const RigidIndenter& indenter, const IndentControl& control,
                              Model model, const std::string& deformed_path, const NewtonSettings& newton) {
@@ -240,7 +243,7 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const MeshResult meshed = mesh_for_press(layout, command.at_mm, indenter, control, command.mesh.use_cache);
   const auto solve_start = Clock::now();
   NewtonSettings newton;
-  if (command.newton_log) newton.log = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
+  if (command.newton_log) newton.log = print_line_to_stderr;
   const IndentResult result = press_and_write(meshed.mesh, layout, command.at_mm, indenter, control, model, command.deformed_path, newton);
   nlohmann::json out = mesh_summary(meshed);
   out["layout"] = layout.name;
@@ -283,10 +286,10 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   if (command.level_depths != "linear" && command.level_depths != "calibrated")
     throw InputError("--level-depths: unknown value \"" + command.level_depths + "\" (expected linear or calibrated)");
   settings.calibrate_level_depths = command.level_depths == "calibrated";
-  if (settings.calibrate_level_depths && parse_model(command.model) == Model::linear)
+  if (settings.calibrate_level_depths && model == Model::linear)
     throw InputError("--level-depths calibrated: only with --model corotational or neohookean (the linear sweep's depths are its own)");
   validate_sweep(protocol, settings);
-  if (command.progress) settings.progress = [](const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); };
+  if (command.progress) settings.progress = print_line_to_stderr;
 
   // No footprint: the sweep's mesh serves every punch position.
   const MeshResult meshed = mesh_layout(MeshRequest{layout, {}}, command.mesh.use_cache);

@@ -10,28 +10,6 @@
 
 namespace cavsim {
 
-void write_file_atomically(const std::string& path, const std::string& text) {
-  namespace fs = std::filesystem;
-  const fs::path target(path);
-  std::error_code ec;
-  if (target.has_parent_path()) fs::create_directories(target.parent_path(), ec);
-  const std::string tmp = path + ".tmp" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    out.close();  // a write error may show only when the buffer is flushed
-    if (!out) {
-      fs::remove(tmp, ec);
-      throw InputError(path + ": cannot write file");
-    }
-  }
-  fs::rename(tmp, target, ec);
-  if (ec) {
-    fs::remove(tmp, ec);
-    throw InputError(path + ": cannot write file");
-  }
-}
-
 void check_writable_file_path(const std::string& path, const std::string& key) {
   namespace fs = std::filesystem;
   std::error_code ec;

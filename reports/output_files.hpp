@@ -3,12 +3,9 @@
 #include <nlohmann/json.hpp>
 #include <string>
 
-namespace cavsim {
+#include "layouts/files.hpp"  // write_file_atomically
 
-// Writes text to path via a temporary file in the same directory and a rename, so a
-// reader never sees a half-written file. Creates missing parent directories. Throws
-// InputError naming the path when it cannot be written.
-void write_file_atomically(const std::string& path, const std::string& text);
+namespace cavsim {
 
 // Checks, before any work, that write_file_atomically(path, ...) can succeed: path is not a
 // directory and its nearest existing ancestor is a writable directory. Writes nothing;

@@ -10,9 +10,8 @@
 #include <fstream>
 #include <sstream>
 
-#include <unistd.h>
-
 #include "layouts/errors.hpp"
+#include "layouts/files.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
 #include "sim/nonlinear_static.hpp"
@@ -394,14 +393,9 @@ void write_calibration(const std::string& path, const std::string& sweep_header,
   out << sweep_header;
   for (const SweepLevel& l : levels) out << l.depth_mm << '\n';
   for (const std::string& note : notes) out << note << '\n';
-  const std::string partial = path + ".partial-" + std::to_string(::getpid());
-  std::ofstream file(partial, std::ios::binary | std::ios::trunc);
-  file << out.str();
-  file.close();
-  std::error_code failed;
-  if (file) std::filesystem::rename(partial, path, failed);
-  if (!file || failed) {
-    std::filesystem::remove(partial, failed);
+  try {
+    write_file_atomically(path, out.str());
+  } catch (const InputError&) {  // a cache file, not the user's: a failure of the run, not of its input
     throw NumericalError("sweep: cannot write the level calibration " + path);
   }
 }
