@@ -254,6 +254,8 @@ class PunchSolver {
       ring.erase(std::unique(ring.begin(), ring.end()), ring.end());
     }
     body_.evaluate(Eigen::VectorXd::Zero(n), force_, &tangent_);
+    wall_stiffness_.assign(mesh_.node_count(), 0.0);
+    for (int v : touch_) wall_stiffness_[v] = 1e2 * std::max(tangent_.coeff(3 * v, 3 * v), tangent_.coeff(3 * v + 1, 3 * v + 1));
     solver_ = std::make_unique<FixedPatternSolver>(tangent_);
   }
 
@@ -397,7 +399,7 @@ class PunchSolver {
     body_.evaluate(state.u, force_, &tangent_);
     step_start_ = &state.u;  // no slip yet: friction holds the contact nodes (stiff stick)
     friction_slip_mm_ = 0.016 * std::max(1e-3 * state.depth_mm, 1e-6 * size_mm_);
-    add_friction(state, state.u, nullptr, force_, &tangent_);
+    add_contact_potentials(state, state.u, nullptr, force_, &tangent_);
     // A derivative, not a Newton step: solved exactly (conjugate gradients stop at 1e-4).
     solver_->retire_preconditioner();
     Eigen::MatrixXd solution;
@@ -475,6 +477,54 @@ class PunchSolver {
     return false;
   }
 
+  // The potentials besides the strain energy: friction on the contact nodes and the
+  // punch's side wall on the others. Adds value, gradient and (tangent not null) Hessian.
+  void add_contact_potentials(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
+    add_friction(state, u, energy, force, tangent);
+    add_side_wall(state, u, energy, force, tangent);
+  }
+
+  // The side wall of a flat punch (the cylinder r = a above its rim): at large depth the
+  // free surface beside the punch wraps around the rim, and without the wall it would
+  // flow into the punch and fold there (seen on a 20 x 20 x 8 mm block under a 6 mm punch:
+  // nodes up to 0.46 mm above the face inside the punch at 1.27 mm depth). Every
+  // touch-surface node off the face's contact set that lies inside the punch pays a stiff
+  // frictionless penalty k/2 d², d its distance to the nearest face of the punch: the
+  // side wall (radial force, which leaves the punch force unchanged) or, on a sharp punch,
+  // the face (the contact update then makes the node a contact node). k is 1e3 × the
+  // node's own stiffness, so a node enters by 1e-3 of what the same force would move it
+  // when free. The radial penalty's tangent keeps k n nᵀ (n the radial direction) and
+  // drops the exact Hessian's other part, −k (a − r)/r (I − n nᵀ): negative and, for a
+  // node caught deep inside the wall, large enough to make the tangent indefinite; at
+  // equilibrium it is the wall force over r, far below the node's own stiffness.
+  void add_side_wall(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
+    if (indenter_.shape != RigidIndenter::Shape::flat) return;
+    const double rim_z = top_z_ - state.depth_mm + indenter_.height_mm(radius_);
+    std::vector<bool> on_face(mesh_.node_count(), false);
+    for (int v : state.contact) on_face[v] = true;
+    for (int v : touch_) {
+      if (on_face[v] || is_bottom_[3 * v + 2]) continue;
+      const Eigen::Vector3d x = mesh_.nodes_mm.col(v) + u.segment<3>(3 * v);
+      const Eigen::Vector2d radial(x[0] - center_[0], x[1] - center_[1]);
+      const double r = radial.norm(), radial_depth = radius_ - r, depth_above_rim = x[2] - rim_z;
+      if (depth_above_rim <= 0 || radial_depth <= 0 || r <= 0) continue;
+      const double k = wall_stiffness_[v];
+      if (indenter_.sharp() && depth_above_rim < radial_depth) {
+        if (energy) *energy += k / 2 * depth_above_rim * depth_above_rim;
+        force[3 * v + 2] += k * depth_above_rim;
+        if (tangent) tangent->coeffRef(3 * v + 2, 3 * v + 2) += k;
+        continue;
+      }
+      const Eigen::Vector2d n = radial / r;
+      if (energy) *energy += k / 2 * radial_depth * radial_depth;
+      force.segment<2>(3 * v) -= k * radial_depth * n;
+      if (!tangent) continue;
+      const Eigen::Matrix2d hessian = k * n * n.transpose();
+      for (int a = 0; a < 2; ++a)
+        for (int b = 0; b < 2; ++b) tangent->coeffRef(3 * v + a, 3 * v + b) += hessian(a, b);
+    }
+  }
+
   // Coulomb friction (sim/friction.hpp) with each contact node's normal force lagged from
   // the last solve: with N fixed the potential is convex with a symmetric positive
   // semi-definite Hessian, so Newton stays as it is; the normal forces are then updated
@@ -521,7 +571,8 @@ class PunchSolver {
   //  - Tension is judged on a node's patch (itself and its touch-surface neighbours): a
   //    quadratic triangle gives corner nodes reactions of either sign even under a uniform
   //    compressive pressure, so a single node's reaction cannot decide.
-  //  - Only nodes of the undeformed footprint touch the face (see below).
+  //  - Nodes from outside the undeformed footprint touch the face only from below (see
+  //    below).
   //  - A contact node may slide up to a quarter of its node spacing beyond the rim before
   //    it is released: without this band the node on a sharp rim alternates forever.
   bool update_contact(PunchState& state) {
@@ -543,10 +594,11 @@ class PunchSolver {
         const double reach = indenter_.sharp() ? radius_ + 0.25 * spacing_[v] : radius_;
         keep = r <= reach && patch_compression >= 0;
       } else if (indenter_.sharp()) {
-        // A footprint node back above the punch face penetrates it. Nodes from outside the
-        // footprint that wrap around the rim at large depth meet the punch's side wall,
-        // which is not a contact surface here: pressing them onto the face would be wrong.
-        keep = in_footprint_[v] && r <= radius_ && x[2] > plane + tolerance;
+        // A footprint node back above the punch face penetrates it. A node from outside the
+        // footprint inside the punch touches the face only when the face is nearer than
+        // the side wall (add_side_wall): the nodes that wrap around the rim at large depth
+        // meet the wall.
+        keep = r <= radius_ && x[2] > plane + tolerance && (in_footprint_[v] || x[2] - plane < radius_ - r);
       } else {
         keep = r < radius_ && x[2] > plane + indenter_.height_mm(r) + tolerance;
       }
@@ -580,7 +632,7 @@ class PunchSolver {
     } catch (const NumericalError&) {
       return false;
     }
-    add_friction(state, state.u, &energy, force_, &tangent_);
+    add_contact_potentials(state, state.u, &energy, force_, &tangent_);
     solver_->retire_preconditioner();
     for (int it = 0; it < settings_.max_iterations; ++it) {
       if (settings_.max_total_iterations > 0 && iterations >= settings_.max_total_iterations) {
@@ -635,7 +687,7 @@ class PunchSolver {
         // The tangent too: most trials are accepted, and the next iteration needs it.
         try {
           body_.evaluate(trial, force_, &tangent_, &energy);
-          add_friction(state, trial, &energy, force_, &tangent_);
+          add_contact_potentials(state, trial, &energy, force_, &tangent_);
         } catch (const NumericalError&) {
           evaluated = false;
         }
@@ -676,7 +728,7 @@ class PunchSolver {
     const auto project = [&](SparseMatrix& k) {
       Eigen::VectorXd unused;
       body_.evaluate(state.u, unused, &k, nullptr, true);
-      add_friction(state, state.u, nullptr, unused, &k);
+      add_contact_potentials(state, state.u, nullptr, unused, &k);
     };
     return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_);
   }
@@ -709,6 +761,7 @@ class PunchSolver {
   std::vector<bool> in_footprint_;       // per node: under the punch in the reference configuration
   std::vector<std::vector<int>> ring_;  // per touch node: itself and its touch-surface neighbours
   std::vector<double> spacing_;  // per node: distance to its nearest touch-surface neighbour (mm)
+  std::vector<double> wall_stiffness_;  // per touch node: the side wall's penalty stiffness (N/mm)
   double top_z_ = 0, size_mm_ = 1;
   int attempts_ = 0;
   double committed_depth_mm_ = 0, committed_force_N_ = 0;  // the last accepted load step

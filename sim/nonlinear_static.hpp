@@ -60,7 +60,9 @@ struct RigidIndenter {
 // finds the depth whose reaction is force_N. The contact set is found: it starts as the
 // nodes the undeformed surface overlaps (a sharp flat punch: its footprint) and is
 // updated until no contact node pulls on the indenter and no free node penetrates it;
-// a contact node follows the indenter surface at its current radial position. Coulomb
+// a contact node follows the indenter surface at its current radial position. A flat
+// punch's side wall (the cylinder r = a above its rim) holds out the free surface that
+// wraps around the rim at large depth, by a stiff frictionless penalty. Coulomb
 // friction (friction > 0) is nodal and smoothed: a contact node's slip s in a load step
 // costs μ N f0(|s|) with N its normal reaction lagged from the last solve and f0 = |s|
 // beyond a small slip ε (a cubic below it: sticking is a very stiff elastic hold), so each
