@@ -145,13 +145,24 @@ TEST_CASE("a press that needs more Newton iterations than its budget fails, nami
   CHECK(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.9}, budget).force_N == Approx(r.force_N).epsilon(1e-12));
 }
 
-TEST_CASE("a press beyond the limit point of the corotational path fails, naming where the path ends", "[sim][nonlinear][slow]") {
-  // Under the sharp rim the elements fold near 17 % of the thickness on this mesh.
+TEST_CASE("a press beyond where the default element can follow fails, naming where the path ends", "[sim][nonlinear][slow]") {
+  // Under the sharp rim the mean-dilatation element loses definiteness near 16 % of the
+  // thickness on this mesh (README: Why the fine neo-Hookean presses fail near 12 N).
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
+  CHECK_THROWS_WITH(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 2.4}),
+                    Catch::Contains("no equilibrium beyond depth") && Catch::Contains("asked: 2.4 mm"));
+}
+
+TEST_CASE("with the side wall the corotational press passes the rim and stops where the cavity walls meet", "[sim][nonlinear][slow]") {
+  // Without the wall this press met a limit point at 1.398 mm (5.30 N): the surface beside
+  // the rim folded into the punch. With it the press goes on until the cavity collapses.
   const Layout layout = punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
   const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::corotational);
   CHECK_THROWS_WITH(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 2.4}),
-                    Catch::Contains("no equilibrium beyond depth") && Catch::Contains("asked: 2.4 mm"));
+                    Catch::Contains("the walls of cavity sphere meet") && Catch::Contains("self-contact is not modelled"));
 }
 
 TEST_CASE("the volume rate per force of a press path matches central differences along it", "[sim][nonlinear][derivative]") {
