@@ -145,23 +145,20 @@ TEST_CASE("a press that needs more Newton iterations than its budget fails, nami
   CHECK(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.9}, budget).force_N == Approx(r.force_N).epsilon(1e-12));
 }
 
-TEST_CASE("a press beyond where the default element can follow fails, naming where the path ends", "[sim][nonlinear][slow]") {
-  // Under the sharp rim the mean-dilatation element loses definiteness near 16 % of the
-  // thickness on this mesh (README: Why the fine neo-Hookean presses fail near 12 N).
+TEST_CASE("presses to 30 % of the thickness fail naming where the path ends: a limit point, or the cavity's collapse", "[sim][nonlinear][slow]") {
   const Layout layout = punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
-  CHECK_THROWS_WITH(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 2.4}),
+  // Under the sharp rim the mean-dilatation neo-Hookean element loses definiteness near
+  // 16 % of the thickness on this mesh (README: Why the fine neo-Hookean presses fail near
+  // 12 N).
+  CHECK_THROWS_WITH(indent_flat_punch_nonlinear(NonlinearBody(mesh, layout.material, Volumetric::mean, Model::neohookean), {10, 10}, 3,
+                                                {IndentControl::Kind::depth, 2.4}),
                     Catch::Contains("no equilibrium beyond depth") && Catch::Contains("asked: 2.4 mm"));
-}
-
-TEST_CASE("with the side wall the corotational press passes the rim and stops where the cavity walls meet", "[sim][nonlinear][slow]") {
-  // Without the wall this press met a limit point at 1.398 mm (5.30 N): the surface beside
-  // the rim folded into the punch. With it the press goes on until the cavity collapses.
-  const Layout layout = punch_block();
-  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::corotational);
-  CHECK_THROWS_WITH(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 2.4}),
+  // Without the side wall the corotational press met a limit point at 1.398 mm (5.30 N):
+  // the surface beside the rim folded into the punch. With it the press goes on until the
+  // cavity collapses.
+  CHECK_THROWS_WITH(indent_flat_punch_nonlinear(NonlinearBody(mesh, layout.material, Volumetric::mean, Model::corotational), {10, 10}, 3,
+                                                {IndentControl::Kind::depth, 2.4}),
                     Catch::Contains("the walls of cavity sphere meet") && Catch::Contains("self-contact is not modelled"));
 }
 
