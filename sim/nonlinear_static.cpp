@@ -486,14 +486,14 @@ class PunchSolver {
 
   // The side wall of a flat punch (the cylinder r = a above its rim): at large depth the
   // free surface beside the punch wraps around the rim, and without the wall it would
-  // flow into the punch and fold there (seen on a 20 x 20 x 8 mm block under a 6 mm punch:
-  // nodes up to 0.46 mm above the face inside the punch at 1.27 mm depth). Every
+  // flow into the punch and fold there (the test block of tests/test_nonlinear_indent.cpp
+  // at 1.25 mm depth: nodes 0.146 mm inside the punch above its face). Every
   // touch-surface node off the face's contact set that lies inside the punch pays a stiff
   // frictionless penalty k/2 d², d its distance to the nearest face of the punch: the
   // side wall (radial force, which leaves the punch force unchanged) or, on a sharp punch,
-  // the face (the contact update then makes the node a contact node). k is 1e3 × the
-  // node's own stiffness, so a node enters by 1e-3 of what the same force would move it
-  // when free. The radial penalty's tangent keeps k n nᵀ (n the radial direction) and
+  // the face (the contact update then makes the node a contact node). k is 100 × the
+  // node's own stiffness, so a node enters by 1 % of what the same force would move it
+  // when free (1e3 × changed the answer by 1e-7 mm on the pad, and slowed Newton). The radial penalty's tangent keeps k n nᵀ (n the radial direction) and
   // drops the exact Hessian's other part, −k (a − r)/r (I − n nᵀ): negative and, for a
   // node caught deep inside the wall, large enough to make the tangent indefinite; at
   // equilibrium it is the wall force over r, far below the node's own stiffness.
