@@ -88,8 +88,9 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
       for (double f : g.levels_N) key << ' ' << f;
     }
     // q against each press's own linear reference (tables without this key term measured
-    // it against the table's weak punch and are not served).
-    key << " reference linear_press";
+    // it against the table's weak punch and are not served), pressed with the punch's side
+    // wall.
+    key << " reference linear_press side_wall";
     if (level_scale != 1) key << " levels_mesh_scale " << level_scale;
   }
   key << '\n';
@@ -177,7 +178,8 @@ CachedNetwork network_for(const Layout& layout, const CachedResponse& response, 
 CachedSweep finite_strain_sweep_for(const Layout& layout, Model model, const SweepData& linear, const SweepSettings& settings, bool use_cache) {
   std::ostringstream key;
   key.precision(17);
-  key << "cavsim-finite-strain-sweep-v1 mesh " << mesh_cache_key(MeshRequest{layout, {}}) << " E " << layout.material.youngs_modulus_MPa << " nu "
+  // v2: pressed with the punch's side wall.
+  key << "cavsim-finite-strain-sweep-v2 mesh " << mesh_cache_key(MeshRequest{layout, {}}) << " E " << layout.material.youngs_modulus_MPa << " nu "
       << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric << " diameter " << layout.indenter.diameter_mm << " model "
       << model_name(model) << " budget " << settings.newton_budget_per_position << " keep_going " << settings.keep_going
       << (settings.linear_reference ? " linear_reference" : "") << (settings.calibrate_level_depths ? " calibrated_levels" : "") << " levels";

@@ -433,11 +433,12 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
   for (const SweepPoint& p : linear.points)
     if (p.level == 0) positions.push_back({p.grid, p.at_mm, p.normalised});
   const std::string& journal = settings.journal_path;
-  // The first line of a journal: the sweep it belongs to.
+  // The first line of a journal: the sweep it belongs to (v3: pressed with the punch's
+  // side wall; journals of earlier builds are set aside).
   const auto header_of = [&](const std::vector<SweepLevel>& levels) {
     std::ostringstream header;
     header.precision(10);
-    header << "cavsim-fs-journal-v2 " << model_name(model) << (settings.linear_reference ? " linear_reference" : "")
+    header << "cavsim-fs-journal-v3 " << model_name(model) << (settings.linear_reference ? " linear_reference" : "")
            << (settings.calibrate_level_depths ? " calibrated_levels" : "") << " levels";
     for (const SweepLevel& l : levels) header << ' ' << l.grid << ':' << l.level << ':' << l.depth_mm;
     header << " positions";
