@@ -10,6 +10,7 @@
 #include "layouts/errors.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/friction.hpp"
+#include "sim/punch_wall.hpp"
 #include "sim/self_contact.hpp"
 
 namespace cavsim {
@@ -487,41 +488,30 @@ class PunchSolver {
   // The side wall of a flat punch (the cylinder r = a above its rim): at large depth the
   // free surface beside the punch wraps around the rim, and without the wall it would
   // flow into the punch and fold there (the test block of tests/test_nonlinear_indent.cpp
-  // at 1.25 mm depth: nodes 0.146 mm inside the punch above its face). Every
-  // touch-surface node off the face's contact set that lies inside the punch pays a stiff
-  // frictionless penalty k/2 d², d its distance to the nearest face of the punch: the
-  // side wall (radial force, which leaves the punch force unchanged) or, on a sharp punch,
-  // the face (the contact update then makes the node a contact node). k is 100 × the
-  // node's own stiffness, so a node enters by 1 % of what the same force would move it
-  // when free (1e3 × changed the answer by 1e-7 mm on the pad, and slowed Newton). The radial penalty's tangent keeps k n nᵀ (n the radial direction) and
-  // drops the exact Hessian's other part, −k (a − r)/r (I − n nᵀ): negative and, for a
-  // node caught deep inside the wall, large enough to make the tangent indefinite; at
-  // equilibrium it is the wall force over r, far below the node's own stiffness.
+  // at 1.25 mm depth: nodes 0.146 mm inside the punch above its face). Every touch-surface
+  // node off the face's contact set pays the penalty of sim/punch_wall.hpp: the wall's
+  // force is radial and leaves the punch force unchanged; a node nearer to a sharp
+  // punch's face is pushed down, and the contact update then makes it a contact node.
+  // k is 100 × the node's own stiffness, so a node enters by 1 % of what the same force
+  // would move it when free (1e3 × changed the answer by 1e-7 mm on the pad, and slowed
+  // Newton).
   void add_side_wall(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
     if (indenter_.shape != RigidIndenter::Shape::flat) return;
     const double rim_z = top_z_ - state.depth_mm + indenter_.height_mm(radius_);
+    const Eigen::Vector2d axis(center_[0], center_[1]);
     std::vector<bool> on_face(mesh_.node_count(), false);
     for (int v : state.contact) on_face[v] = true;
     for (int v : touch_) {
       if (on_face[v] || is_bottom_[3 * v + 2]) continue;
       const Eigen::Vector3d x = mesh_.nodes_mm.col(v) + u.segment<3>(3 * v);
-      const Eigen::Vector2d radial(x[0] - center_[0], x[1] - center_[1]);
-      const double r = radial.norm(), radial_depth = radius_ - r, depth_above_rim = x[2] - rim_z;
-      if (depth_above_rim <= 0 || radial_depth <= 0 || r <= 0) continue;
-      const double k = wall_stiffness_[v];
-      if (indenter_.sharp() && depth_above_rim < radial_depth) {
-        if (energy) *energy += k / 2 * depth_above_rim * depth_above_rim;
-        force[3 * v + 2] += k * depth_above_rim;
-        if (tangent) tangent->coeffRef(3 * v + 2, 3 * v + 2) += k;
-        continue;
-      }
-      const Eigen::Vector2d n = radial / r;
-      if (energy) *energy += k / 2 * radial_depth * radial_depth;
-      force.segment<2>(3 * v) -= k * radial_depth * n;
+      const PunchWallPenalty p = punch_wall_penalty(x, axis, radius_, rim_z, wall_stiffness_[v], indenter_.sharp());
+      if (p.value == 0) continue;
+      if (energy) *energy += p.value;
+      force.segment<3>(3 * v) += p.gradient;
       if (!tangent) continue;
-      const Eigen::Matrix2d hessian = k * n * n.transpose();
-      for (int a = 0; a < 2; ++a)
-        for (int b = 0; b < 2; ++b) tangent->coeffRef(3 * v + a, 3 * v + b) += hessian(a, b);
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b)
+          if (p.hessian(a, b) != 0) tangent->coeffRef(3 * v + a, 3 * v + b) += p.hessian(a, b);
     }
   }
 

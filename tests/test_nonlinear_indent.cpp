@@ -10,6 +10,7 @@
 #include "sim/indentation_sweep.hpp"
 #include "sim/inverse.hpp"
 #include "sim/nonlinear_static.hpp"
+#include "sim/punch_wall.hpp"
 #include "test_support.hpp"
 
 using namespace cavsim;
@@ -286,6 +287,38 @@ TEST_CASE("a bonded flat punch is stiffer than a frictionless one by Mossakovski
   // finite block can only stiffen it (measured +8 % at a/h = 0.1).
   CHECK(slipping > 2 * 1.5 * 1.0 * 0.01);
   CHECK(slipping < 1.15 * 2 * 1.5 * 1.0 * 0.01);
+}
+
+TEST_CASE("the punch wall penalty: gradient matches central differences, its Hessian the exact one but for the dropped wall curvature", "[sim][derivative]") {
+  const Eigen::Vector2d axis(10, 10);
+  const double a = 3, rim_z = 6.75, k = 40, h = 1e-7;
+  // Outside the punch, below its rim, and outside the cylinder: no penalty at all.
+  for (const Eigen::Vector3d& x : {Eigen::Vector3d(13.2, 10, 7.2), Eigen::Vector3d(11, 10, 6.7), Eigen::Vector3d(10, 13.01, 8)})
+    CHECK(punch_wall_penalty(x, axis, a, rim_z, k, true).value == 0);
+  // Inside: nearer the wall (face counted or not), nearer the face of a sharp punch.
+  for (const auto& [x, face_counts] : {std::pair{Eigen::Vector3d(12.5, 11.4, 7.3), true}, std::pair{Eigen::Vector3d(11.0, 12.3, 6.8), false},
+                                       std::pair{Eigen::Vector3d(11.0, 10.5, 6.8), true}}) {
+    const PunchWallPenalty p = punch_wall_penalty(x, axis, a, rim_z, k, face_counts);
+    REQUIRE(p.value > 0);
+    Eigen::Matrix3d exact;  // central differences of the gradient
+    for (int i = 0; i < 3; ++i) {
+      const Eigen::Vector3d step = h * Eigen::Vector3d::Unit(i);
+      const PunchWallPenalty plus = punch_wall_penalty(x + step, axis, a, rim_z, k, face_counts), minus = punch_wall_penalty(x - step, axis, a, rim_z, k, face_counts);
+      CHECK((plus.value - minus.value) / (2 * h) == Approx(p.gradient[i]).margin(1e-6 * k));
+      exact.col(i) = (plus.gradient - minus.gradient) / (2 * h);
+    }
+    const Eigen::Vector2d radial = x.head<2>() - axis;
+    const double r = radial.norm();
+    const bool on_wall = !face_counts || x[2] - rim_z >= a - r;
+    Eigen::Matrix3d dropped = Eigen::Matrix3d::Zero();
+    if (on_wall) {
+      const Eigen::Vector2d n = radial / r;
+      dropped.topLeftCorner<2, 2>() = -k * (a - r) / r * (Eigen::Matrix2d::Identity() - n * n.transpose());
+    }
+    INFO("on the wall: " << on_wall);
+    CHECK((exact - (p.hessian + dropped)).norm() <= 1e-5 * k);
+    CHECK(p.hessian.selfadjointView<Eigen::Lower>().eigenvalues().minCoeff() >= -1e-12 * k);
+  }
 }
 
 TEST_CASE("the smoothed friction potential: gradient and Hessian match central differences, Coulomb's force beyond the stick", "[sim][friction][derivative]") {
