@@ -263,6 +263,16 @@ nlohmann::json run_indent(const IndentCommand& command) {
   return out;
 }
 
+int checked_newton_budget(int budget) {
+  if (budget < 0) throw InputError("--newton-budget: must be >= 0 (0: no limit)");
+  return budget;
+}
+
+std::string newton_budget_help(const std::string& over_it) {
+  return "finite-strain models: Newton iterations a position may spend on all its levels; a position over it " + over_it + " (default " +
+         std::to_string(SweepSettings{}.newton_budget_per_position) + ", 0: no limit)";
+}
+
 nlohmann::json run_sweep(const SweepCommand& command) {
   const auto start = Clock::now();
   const Layout layout = load_layout_with(command.layout_path, command.mesh);
@@ -283,8 +293,7 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   settings.map_force_N = command.map_force_N;
   if (command.jobs < 0) throw InputError("--jobs: must be >= 0 (0: one per core)");
   settings.jobs = command.jobs;
-  if (command.newton_budget < 0) throw InputError("--newton-budget: must be >= 0 (0: no limit)");
-  settings.newton_budget_per_position = command.newton_budget;
+  settings.newton_budget_per_position = checked_newton_budget(command.newton_budget);
   if (command.level_depths != "linear" && command.level_depths != "calibrated")
     throw InputError("--level-depths: unknown value \"" + command.level_depths + "\" (expected linear or calibrated)");
   settings.calibrate_level_depths = command.level_depths == "calibrated";

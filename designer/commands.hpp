@@ -66,6 +66,11 @@ struct IndentCommand {
 // contact_area_mm2, newton_iterations, depth_steps, residual (N), ...
 nlohmann::json run_indent(const IndentCommand& command);
 
+// The --newton-budget of sweep and evaluate: returns it, or throws InputError when negative.
+int checked_newton_budget(int budget);
+// Its help text on the command line; `over_it` says what becomes of a position over it.
+std::string newton_budget_help(const std::string& over_it);
+
 struct SweepCommand {
   std::string layout_path;
   MeshOverrides mesh;

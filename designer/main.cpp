@@ -97,8 +97,7 @@ int main(int argc, char** argv) {
   sweep_cmd->add_option("--level-depths", sweep.level_depths,
                         "finite-strain models: linear (default; the linear sweep's level depths) or calibrated (depths at which the finite-strain mean force is near the nominal one)");
   sweep_cmd->add_option("--jobs", sweep.jobs, "finite-strain models: worker processes pressing positions at once (default: one per core)");
-  sweep_cmd->add_option("--newton-budget", sweep.newton_budget,
-                        "finite-strain models: Newton iterations a position may spend on all its levels; a position over it fails (default 400, 0: no limit)");
+  sweep_cmd->add_option("--newton-budget", sweep.newton_budget, cavsim::newton_budget_help("fails"));
   add_mesh_options(sweep_cmd, sweep.mesh);
 
   cavsim::InvertCommand invert;
@@ -128,8 +127,7 @@ int main(int argc, char** argv) {
   evaluate_cmd->add_option("--levels-size-scale", evaluate.levels_size_scale,
                            "with --inverting-model corotational|neohookean: element sizes of its finite-strain sweep relative to the inverting mesh, 1 to 4 (default 1)");
   evaluate_cmd->add_option("--jobs", evaluate.jobs, "finite-strain sweeps: worker processes pressing positions at once (default: one per core)");
-  evaluate_cmd->add_option("--newton-budget", evaluate.newton_budget,
-                           "finite-strain sweeps: Newton iterations a position may spend on all its levels; a position over it is left out (default 400, 0: no limit)");
+  evaluate_cmd->add_option("--newton-budget", evaluate.newton_budget, cavsim::newton_budget_help("is left out"));
   evaluate_cmd->add_option("--seed", evaluate.seed, "seed of the sensor noise and the networks (default 1)");
   evaluate_cmd->add_option("--epochs", evaluate.epochs, "network training epochs (default 2000)");
   evaluate_cmd->add_flag("--measured-test-only", evaluate.measured_test_only,
