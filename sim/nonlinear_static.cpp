@@ -192,6 +192,54 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
   return false;
 }
 
+// Per contact node of a curved indenter, the orthonormal frame [t1 t2 n] of the indenter
+// surface at the node (n the normal, into the indenter): the node's third DOF in that
+// frame is the one its contact fixes, the other two slide freely.
+using NodeFrames = std::vector<std::pair<int, Eigen::Matrix3d>>;
+
+// The node blocks of M's rows in the frames (to_frames: Tᵀ M) or back (T M).
+void rotate_node_rows(Eigen::Ref<Eigen::MatrixXd> m, const NodeFrames& frames, bool to_frames) {
+  for (const auto& [v, t] : frames) {
+    const Eigen::MatrixXd block = m.middleRows(3 * v, 3);
+    m.middleRows(3 * v, 3) = to_frames ? Eigen::MatrixXd(t.transpose() * block) : Eigen::MatrixXd(t * block);
+  }
+}
+
+Eigen::VectorXd in_frames(const Eigen::VectorXd& v, const NodeFrames& frames) {
+  Eigen::VectorXd out = v;
+  rotate_node_rows(out, frames, true);
+  return out;
+}
+
+// K ← Tᵀ K T on a matrix of full 3 × 3 node blocks (sim/assembly's pattern, sorted rows):
+// the three columns of a node share one row list, and a node's three rows are adjacent in
+// every column.
+void rotate_node_blocks(SparseMatrix& k, const NodeFrames& frames) {
+  if (frames.empty()) return;
+  int* outer = k.outerIndexPtr();
+  const int* inner = k.innerIndexPtr();
+  double* values = k.valuePtr();
+  std::vector<const Eigen::Matrix3d*> frame_of_node(k.rows() / 3, nullptr);
+  for (const auto& [v, t] : frames) {
+    frame_of_node[v] = &t;
+    const int length = outer[3 * v + 1] - outer[3 * v];
+    double* c[3] = {values + outer[3 * v], values + outer[3 * v + 1], values + outer[3 * v + 2]};
+    for (int p = 0; p < length; ++p) {
+      const Eigen::RowVector3d row = Eigen::RowVector3d(c[0][p], c[1][p], c[2][p]) * t;
+      for (int j = 0; j < 3; ++j) c[j][p] = row[j];
+    }
+  }
+  for (int col = 0; col < k.outerSize(); ++col)
+    for (int p = outer[col]; p < outer[col + 1]; ++p) {
+      const int row = inner[p];
+      if (row % 3 != 0 || !frame_of_node[row / 3]) continue;
+      if (p + 2 >= outer[col + 1] || inner[p + 2] != row + 2) throw NumericalError("solver: the tangent's pattern has no full node blocks");
+      const Eigen::Vector3d rotated = frame_of_node[row / 3]->transpose() * Eigen::Vector3d(values[p], values[p + 1], values[p + 2]);
+      for (int j = 0; j < 3; ++j) values[p + j] = rotated[j];
+      p += 2;
+    }
+}
+
 struct PunchState {
   double depth_mm = 0;
   double force_N = 0;  // the punch reaction at equilibrium
@@ -372,17 +420,30 @@ class PunchSolver {
     Eigen::VectorXd target;           // prescribed values at zero depth (mm)
     Eigen::VectorXd depth_direction;  // −1 on contact z DOFs: they move by −depth
     std::vector<int> contact_z;
+    NodeFrames frames;  // curved indenter: the contact nodes' DOFs 3v..3v+2 are in these frames
   };
   Constraints constraints_of(const PunchState& state) const {
     const int n = 3 * mesh_.node_count();
-    Constraints c{is_bottom_, Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n), {}};
+    Constraints c{is_bottom_, Eigen::VectorXd::Zero(n), Eigen::VectorXd::Zero(n), {}, {}};
     for (int v : state.contact) {
       if (is_bottom_[3 * v + 2]) continue;
       c.constrained[3 * v + 2] = true;
       c.contact_z.push_back(3 * v + 2);
       c.depth_direction[3 * v + 2] = -1;
-      // A curved indenter: the node follows the surface at the radius it had when this
-      // Newton solve began; the contact update repeats until that is consistent.
+      if (!indenter_.sharp() && !indenter_.bonded) {
+        // Frictionless on a curved surface: the node keeps to the indenter's tangent plane
+        // at its nearest surface point, where this Newton solve began, and slides freely in
+        // it, so that the reaction is normal to the surface; equilibrate_with_contact
+        // repeats the solve until the nodes lie on the surface itself.
+        const SurfaceContact near = nearest_surface_point(v, state);
+        const Eigen::Vector3d normal = near.frame.col(2);
+        c.frames.emplace_back(v, near.frame);
+        c.target[3 * v + 2] = normal.dot(near.point_mm - mesh_.nodes_mm.col(v)) + state.depth_mm * normal[2];
+        c.depth_direction[3 * v + 2] = -normal[2];
+        continue;
+      }
+      // A bonded curved indenter: the node stays at the height of the surface where it was
+      // when this Newton solve began (it does not slide).
       c.target[3 * v + 2] = top_z_ + surface_height_mm(v, state.u) - mesh_.nodes_mm(2, v);
       if (!indenter_.bonded) continue;
       for (int k = 0; k < 2; ++k) {
@@ -405,7 +466,7 @@ class PunchSolver {
     solver_->retire_preconditioner();
     Eigen::MatrixXd solution;
     const Eigen::MatrixXd prescribed = c.depth_direction;
-    if (!solve_tangent(state, Eigen::MatrixXd::Zero(prescribed.rows(), 1), prescribed, c.constrained, solution))
+    if (!solve_tangent(state, c.frames, Eigen::MatrixXd::Zero(prescribed.rows(), 1), prescribed, c.constrained, solution))
       throw NumericalError("nonlinear indent: the tangent at the converged press does not factorise");
     const Eigen::VectorXd k_du = tangent_ * solution.col(0);
     double stiffness = 0;
@@ -415,6 +476,46 @@ class PunchSolver {
 
  private:
   double radial_mm(const Eigen::Vector3d& x) const { return std::hypot(x[0] - center_[0], x[1] - center_[1]); }
+
+  // The indenter surface point nearest to node v in `state` (mm, at the state's depth), and
+  // the frame [t1 t2 n] there: n the normal into the indenter, t1 along the meridian, t2
+  // along the circle about the axis.
+  struct SurfaceContact {
+    Eigen::Vector3d point_mm;
+    Eigen::Matrix3d frame;
+  };
+  SurfaceContact nearest_surface_point(int v, const PunchState& state) const {
+    const Eigen::Vector3d x = mesh_.nodes_mm.col(v) + state.u.segment<3>(3 * v);
+    const double lowest_z = top_z_ - state.depth_mm;
+    Eigen::Vector2d radial(x[0] - center_[0], x[1] - center_[1]);
+    const double rho = radial.norm();
+    radial = rho > 0 ? Eigen::Vector2d(radial / rho) : Eigen::Vector2d(1, 0);
+    const RigidIndenter::ProfilePoint p = indenter_.closest_point(rho, x[2] - lowest_z);
+    SurfaceContact out;
+    out.point_mm << center_[0] + p.rho_mm * radial[0], center_[1] + p.rho_mm * radial[1], lowest_z + p.zeta_mm;
+    out.frame.col(0) << p.normal_zeta * radial[0], p.normal_zeta * radial[1], -p.normal_rho;
+    out.frame.col(1) << -radial[1], radial[0], 0;
+    out.frame.col(2) << p.normal_rho * radial[0], p.normal_rho * radial[1], p.normal_zeta;
+    return out;
+  }
+
+  // Whether the contact nodes of the last evaluated state (force_ at state.u) are off the
+  // curved indenter's surface, or their reactions not normal to it, by more than Newton's
+  // tolerances: a solve keeps each node on the tangent plane where it began.
+  bool off_curved_surface(const PunchState& state) const {
+    double tangential = 0, normal = 0, gap = 0;
+    for (int v : state.contact) {
+      if (is_bottom_[3 * v + 2]) continue;
+      const SurfaceContact near = nearest_surface_point(v, state);
+      const Eigen::Vector3d x = mesh_.nodes_mm.col(v) + state.u.segment<3>(3 * v);
+      const Eigen::Vector3d f = near.frame.transpose() * force_.segment<3>(3 * v);
+      tangential += f.head<2>().squaredNorm();
+      normal += f[2] * f[2];
+      gap = std::max(gap, (x - near.point_mm).norm());
+    }
+    return gap > settings_.increment_tolerance * size_mm_ ||
+           std::sqrt(tangential) > settings_.residual_tolerance * std::max(std::sqrt(normal), 1e-12 * body_scale_force());
+  }
 
   // Height of the indenter surface over its lowest point where contact node v now is.
   double surface_height_mm(int v, const Eigen::VectorXd& u) const {
@@ -470,6 +571,12 @@ class PunchSolver {
       }
       if (indenter_.friction > 0 && friction_slip_mm_ > 0.02 * increment) {
         friction_slip_mm_ *= 0.25;
+        continue;
+      }
+      // The nodes slid along tangent planes of a curved indenter: solve again about where
+      // they are now, until they lie on its surface (the gap falls quadratically).
+      if (!indenter_.sharp() && !indenter_.bonded && off_curved_surface(state)) {
+        if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": the contact nodes' tangent planes follow them");
         continue;
       }
       state.force_N = punch_reaction(state.contact);
@@ -609,6 +716,8 @@ class PunchSolver {
     const int n = 3 * mesh_.node_count();
     const Constraints c = constraints_of(state);
     const std::vector<bool>& constrained = c.constrained;
+    // Residual and constraints are judged in the contact frames (global axes elsewhere).
+    const auto free_residual = [&] { return free_norm(in_frames(force_, c.frames), constrained); };
     const Eigen::VectorXd &target = c.target, &depth_direction = c.depth_direction;
     const std::vector<int>& contact_z = c.contact_z;
     const bool force_controlled = force_N != nullptr;
@@ -634,13 +743,14 @@ class PunchSolver {
       ++iterations;
       ++used;
       Eigen::MatrixXd prescribed = Eigen::MatrixXd::Zero(n, force_controlled ? 2 : 1), rhs = Eigen::MatrixXd::Zero(n, prescribed.cols());
+      const Eigen::VectorXd u_in_frames = in_frames(state.u, c.frames);
       for (int dof = 0; dof < n; ++dof)
-        if (constrained[dof]) prescribed(dof, 0) = target[dof] + state.depth_mm * depth_direction[dof] - state.u[dof];
+        if (constrained[dof]) prescribed(dof, 0) = target[dof] + state.depth_mm * depth_direction[dof] - u_in_frames[dof];
       const bool on_constraints = prescribed.col(0).cwiseAbs().maxCoeff() <= 1e-12 * size_mm_;
       rhs.col(0) = -force_;
       if (force_controlled) prescribed.col(1) = depth_direction;
       Eigen::MatrixXd solution;
-      if (!solve_tangent(state, rhs, prescribed, constrained, solution)) return false;
+      if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution)) return false;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
       if (force_controlled) {
@@ -657,7 +767,7 @@ class PunchSolver {
         depth_step = -(force_mismatch() + from_residual) / per_depth;
         du += depth_step * solution.col(1);
       }
-      const double before = std::hypot(free_norm(force_, constrained), force_mismatch());
+      const double before = std::hypot(free_residual(), force_mismatch());
       const double potential_before = potential(energy, state.depth_mm);
       const double slope = force_.dot(du) - (force_controlled ? *force_N * depth_step : 0.0);
       // Backtracking line search; elements that invert reject a trial. Once the
@@ -682,16 +792,16 @@ class PunchSolver {
           evaluated = false;
         }
         if (evaluated) {
-          const double after = std::hypot(free_norm(force_, constrained), force_mismatch());
+          const double after = std::hypot(free_residual(), force_mismatch());
           const bool descent = on_constraints && slope < 0 && potential(energy, state.depth_mm) <= potential_before + 1e-4 * alpha * slope;
-          if (!on_constraints || descent || after < before || after <= settings_.residual_tolerance * reaction_scale(constrained)) {
+          if (!on_constraints || descent || after < before || after <= settings_.residual_tolerance * reaction_scale(c.frames, constrained)) {
             accepted = true;
             break;
           }
         }
         alpha *= 0.5;
       }
-      const double trial_residual = free_norm(force_, constrained);
+      const double trial_residual = free_residual();
       if (settings_.log) {
         char line[320];
         std::snprintf(line, sizeof line, "  iteration %d: residual %.3e -> %.3e N, step %.3g x |du| %.3e mm, %s, contact nodes %zu%s", it + 1, before, std::hypot(trial_residual, force_mismatch()), accepted ? alpha : 2 * alpha,
@@ -701,7 +811,7 @@ class PunchSolver {
       if (!accepted) return false;
       state.u = trial;
       residual = trial_residual;
-      const double scale = reaction_scale(constrained);
+      const double scale = reaction_scale(c.frames, constrained);
       const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
       if (converged) return true;
@@ -713,14 +823,25 @@ class PunchSolver {
     return false;
   }
 
-  bool solve_tangent(const PunchState& state, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained,
-                     Eigen::MatrixXd& solution) {
+  // Solves the tangent system. The rows of rhs and prescribed and the constraints of the
+  // nodes in `frames` are in those frames; the solution is returned in global axes.
+  bool solve_tangent(const PunchState& state, const NodeFrames& frames, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed,
+                     const std::vector<bool>& constrained, Eigen::MatrixXd& solution) {
     const auto project = [&](SparseMatrix& k) {
       Eigen::VectorXd unused;
       body_.evaluate(state.u, unused, &k, nullptr, true);
       add_contact_potentials(state, state.u, nullptr, unused, &k);
+      rotate_node_blocks(k, frames);
     };
-    return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_);
+    if (frames.empty()) return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_);
+    rotated_tangent_ = tangent_;
+    rotate_node_blocks(rotated_tangent_, frames);
+    Eigen::MatrixXd rhs_in_frames = rhs;
+    rotate_node_rows(rhs_in_frames, frames, true);
+    if (!solve_regularised(*solver_, rotated_tangent_, project, rhs_in_frames, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_))
+      return false;
+    rotate_node_rows(solution, frames, false);
+    return true;
   }
 
   double free_norm(const Eigen::VectorXd& r, const std::vector<bool>& constrained) const {
@@ -731,10 +852,11 @@ class PunchSolver {
   }
 
   // The force scale of the residual test: the reaction on the constrained DOFs (N).
-  double reaction_scale(const std::vector<bool>& constrained) const {
+  double reaction_scale(const NodeFrames& frames, const std::vector<bool>& constrained) const {
+    const Eigen::VectorXd reactions = in_frames(force_, frames);
     double reaction = 0;
-    for (int dof = 0; dof < force_.size(); ++dof)
-      if (constrained[dof]) reaction += force_[dof] * force_[dof];
+    for (int dof = 0; dof < reactions.size(); ++dof)
+      if (constrained[dof]) reaction += reactions[dof] * reactions[dof];
     return std::max(std::sqrt(reaction), 1e-12 * body_scale_force());
   }
 
@@ -760,10 +882,25 @@ class PunchSolver {
   double friction_slip_mm_ = 0;                  // ε of the friction mollifier in this load step
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log
   SparseMatrix tangent_;
+  SparseMatrix rotated_tangent_;                 // tangent_ in the contact frames (the factor refers to it)
   std::unique_ptr<FixedPatternSolver> solver_;
 };
 
 }  // namespace
+
+RigidIndenter::ProfilePoint RigidIndenter::closest_point(double rho, double zeta) const {
+  // Both curved profiles are circular arcs in the meridian plane: the sphere about (0, R),
+  // a rounded rim about (a − ρ, ρ); the flat face and the side wall are straight.
+  const bool on_arc = shape == Shape::sphere || rho > radius_mm - edge_radius_mm;
+  if (!on_arc) return {rho, 0.0, 0.0, 1.0};
+  const double arc_radius = shape == Shape::sphere ? radius_mm : edge_radius_mm;
+  const double center_rho = shape == Shape::sphere ? 0.0 : radius_mm - edge_radius_mm;
+  const double d_rho = rho - center_rho, d_zeta = zeta - arc_radius;
+  if (shape == Shape::flat && d_zeta >= 0) return {radius_mm, zeta, -1.0, 0.0};
+  const double length = std::hypot(d_rho, d_zeta);
+  if (!(length > 0)) return {center_rho, 0.0, 0.0, 1.0};
+  return {center_rho + arc_radius * d_rho / length, arc_radius + arc_radius * d_zeta / length, -d_rho / length, -d_zeta / length};
+}
 
 double RigidIndenter::height_mm(double r) const {
   if (shape == Shape::sphere) return radius_mm - std::sqrt(std::max(0.0, radius_mm * radius_mm - r * r));

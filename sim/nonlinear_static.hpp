@@ -52,6 +52,15 @@ struct RigidIndenter {
   bool frictionless() const { return !bonded && friction == 0; }
   // Height (mm) of the surface at r <= radius_mm; 0 on a flat face.
   double height_mm(double r_mm) const;
+  // A point of the lower surface in the meridian plane: radial distance and height above
+  // the lowest point (mm), and the unit normal there pointing into the indenter.
+  struct ProfilePoint {
+    double rho_mm = 0, zeta_mm = 0;
+    double normal_rho = 0, normal_zeta = 1;
+  };
+  // The surface point nearest to the point at (rho_mm, zeta_mm) of the meridian plane
+  // (a flat punch's side wall, the cylinder r = radius_mm, counts above a rounded rim).
+  ProfilePoint closest_point(double rho_mm, double zeta_mm) const;
 };
 
 // Solves the contact problem of a rigid indenter (frictionless, Coulomb or bonded) pressed along −z with any

@@ -246,6 +246,49 @@ TEST_CASE("a rigid sphere on a thick block follows Hertz: force, exponent and co
   CHECK(std::log(force[1] / force[0]) / std::log(2.0) == Approx(1.5).epsilon(0.03));
 }
 
+TEST_CASE("frictionless contact on a sphere: the touching nodes lie on it and their reactions are normal to it", "[sim][nonlinear]") {
+  // The contact conditions themselves, at a depth where the surface slopes by up to 0.5
+  // under the sphere: no gap and no penetration, a compressive normal reaction (in sum: the
+  // corner nodes of quadratic triangles carry tensile shares of a compressive pressure),
+  // and no tangential one. (Until 2026-12-18 a contact node kept a height and slid horizontally,
+  // which left a horizontal reaction of up to half the normal one here.)
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
+  const double radius = 6, depth = 1.2;
+  const IndentResult r = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius), {IndentControl::Kind::depth, depth});
+  Eigen::VectorXd internal;
+  body.evaluate(r.displacement_mm, internal, nullptr);
+  const Eigen::Vector3d center(10, 10, 8 - depth + radius);
+  std::vector<int> touch(mesh.touch_surface.triangles.data(), mesh.touch_surface.triangles.data() + mesh.touch_surface.triangles.size());
+  std::sort(touch.begin(), touch.end());
+  touch.erase(std::unique(touch.begin(), touch.end()), touch.end());
+  int touching = 0;
+  double largest_tangential = 0, largest_gap = 0, deepest = 0, vertical_sum = 0, normal_sum = 0;
+  for (int v : touch) {
+    const Eigen::Vector3d x = mesh.nodes_mm.col(v) + r.displacement_mm.segment<3>(3 * v);
+    const Eigen::Vector3d out_of_sphere = (x - center).normalized(), f = internal.segment<3>(3 * v);
+    const double distance = (x - center).norm() - radius;
+    deepest = std::min(deepest, distance);
+    if (f.norm() < 1e-9 * r.force_N) continue;  // a free node: in equilibrium
+    ++touching;
+    largest_gap = std::max(largest_gap, std::abs(distance));
+    largest_tangential = std::max(largest_tangential, (f - f.dot(out_of_sphere) * out_of_sphere).norm() / f.norm());
+    normal_sum += f.dot(out_of_sphere);
+    vertical_sum -= f[2];
+  }
+  INFO(touching << " touching nodes, force " << r.force_N << " N, gap " << largest_gap << " mm, deepest " << deepest << " mm, tangential/normal " << largest_tangential);
+  CHECK(touching == r.contact_nodes);
+  CHECK(largest_gap < 1e-6);
+  CHECK(deepest > -1e-6);
+  CHECK(largest_tangential < 1e-7);
+  CHECK(vertical_sum == Approx(r.force_N).epsilon(1e-9));
+  CHECK(normal_sum > r.force_N);  // the normal reactions are compressive and lean outward
+  // The slope at the contact edge is what makes the test: the contact radius exceeds a half
+  // of the sphere radius's square-root law (a² ≈ R δ) by construction of the depth.
+  CHECK(r.contact_area_mm2 > 0.5 * test::kPi * radius * depth);
+}
+
 TEST_CASE("a rounded punch rim presses between the sharp punches of its flat and full radius", "[sim][nonlinear][slow]") {
   const Layout layout = punch_block();
   // Rim rounded by 1.5 mm: flat out to 1.5 mm, in contact further out as it presses 0.3 mm.
