@@ -547,9 +547,10 @@ class PunchSolver {
     // ever: the release and penetration rules have no common fixed point there. The cycle
     // is settled by holding every node of the sets in it on the indenter.
     std::vector<std::vector<int>> solved_sets;
-    bool contact_held = false;
+    bool contact_held = false, frames_moved = false;
     for (int update = 0; update <= updates; ++update) {
-      if (!newton(state, used, force_N)) return false;
+      if (!newton(state, used, force_N, frames_moved)) return false;
+      frames_moved = false;
       solved_sets.push_back(state.contact);
       bool contact_changed = !contact_held && update_contact(state);
       if (contact_changed) {
@@ -577,6 +578,7 @@ class PunchSolver {
       // they are now, until they lie on its surface (the gap falls quadratically).
       if (!indenter_.sharp() && !indenter_.bonded && off_curved_surface(state)) {
         if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": the contact nodes' tangent planes follow them");
+        frames_moved = true;
         continue;
       }
       state.force_N = punch_reaction(state.contact);
@@ -712,7 +714,9 @@ class PunchSolver {
   // state.depth_mm. Force control (force_N not null): the depth is one more unknown, and
   // each iteration solves the tangent system for two right-hand sides, the residual and a
   // unit depth increment, combined so that the linearised punch force equals force_N.
-  bool newton(PunchState& state, int& used, const double* force_N) {
+  // keep_factor: the last factorisation may precondition this solve's first tangent (the
+  // contact set is the same and the state has moved little: only the contact frames did).
+  bool newton(PunchState& state, int& used, const double* force_N, bool keep_factor = false) {
     const int n = 3 * mesh_.node_count();
     const Constraints c = constraints_of(state);
     const std::vector<bool>& constrained = c.constrained;
@@ -732,7 +736,7 @@ class PunchSolver {
       return false;
     }
     add_contact_potentials(state, state.u, &energy, force_, &tangent_);
-    solver_->retire_preconditioner();
+    if (!keep_factor) solver_->retire_preconditioner();
     for (int it = 0; it < settings_.max_iterations; ++it) {
       if (settings_.max_total_iterations > 0 && iterations >= settings_.max_total_iterations) {
         char text[200];
