@@ -385,8 +385,9 @@ class PunchSolver {
     char text[600];
     const int length = std::snprintf(text, sizeof text,
                                      "nonlinear indent: no equilibrium beyond depth %.4g mm, force %.4g N (asked: %.4g %s); %s: the body buckles or "
-                                     "elements fold at the indenter rim there",
-                                     state.depth_mm, state.force_N, goal, force_controlled ? "N" : "mm", why);
+                                     "its surface folds %s there",
+                                     state.depth_mm, state.force_N, goal, force_controlled ? "N" : "mm", why,
+                                     indenter_.sharp() ? "at the punch's sharp rim (a rim rounded by [indenter] edge_radius_mm goes further)" : "under the indenter");
     if (collapsing >= 0 && length > 0 && length < static_cast<int>(sizeof text))
       std::snprintf(text + length, sizeof text - length, ", or cavity %s, which has lost %.0f %% of its volume, folds shut (self-contact is not modelled)",
                     mesh_.cavities[collapsing].name.c_str(), 100 * (1 - kept));

@@ -246,6 +246,29 @@ TEST_CASE("a rigid sphere on a thick block follows Hertz: force, exponent and co
   CHECK(std::log(force[1] / force[0]) / std::log(2.0) == Approx(1.5).epsilon(0.03));
 }
 
+TEST_CASE("an indenter's nearest surface point lies on its profile, with the profile's normal (central differences of the height)", "[sim][derivative]") {
+  const RigidIndenter indenters[] = {RigidIndenter::sphere(6), RigidIndenter::flat(3, 1)};
+  const double h = 1e-6;
+  for (const RigidIndenter& indenter : indenters)
+    for (const double rho : {0.0, 0.7, 1.9, 2.2, 2.6, 2.95})
+      for (const double offset : {-0.3, 0.0, 0.2}) {
+        // A point off the profile along its normal comes back to the profile point.
+        const double slope = (indenter.height_mm(rho + h) - indenter.height_mm(std::abs(rho - h))) / (2 * h);  // the profile is even in rho
+        const double norm = std::hypot(slope, 1.0), n_rho = -slope / norm, n_zeta = 1 / norm;  // into the indenter
+        const RigidIndenter::ProfilePoint p = indenter.closest_point(rho - offset * n_rho, indenter.height_mm(rho) - offset * n_zeta);
+        INFO((indenter.shape == RigidIndenter::Shape::sphere ? "sphere" : "rounded rim") << " at rho " << rho << ", offset " << offset);
+        CHECK(p.rho_mm == Approx(rho).margin(1e-9));
+        CHECK(p.zeta_mm == Approx(indenter.height_mm(rho)).margin(1e-9));
+        CHECK(p.normal_rho == Approx(n_rho).margin(1e-6));
+        CHECK(p.normal_zeta == Approx(n_zeta).margin(1e-6));
+      }
+  // Above a rounded rim's quarter circle the side wall is nearest: normal radial, inward.
+  const RigidIndenter::ProfilePoint wall = RigidIndenter::flat(3, 1).closest_point(3.2, 1.5);
+  CHECK(wall.rho_mm == 3);
+  CHECK(wall.zeta_mm == 1.5);
+  CHECK(wall.normal_rho == -1);
+}
+
 TEST_CASE("frictionless contact on a sphere: the touching nodes lie on it and their reactions are normal to it", "[sim][nonlinear]") {
   // The contact conditions themselves, at a depth where the surface slopes by up to 0.5
   // under the sphere: no gap and no penetration, a compressive normal reaction (in sum: the
