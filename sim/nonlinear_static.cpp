@@ -576,7 +576,10 @@ class PunchSolver {
         continue;
       }
       // The nodes slid along tangent planes of a curved indenter: solve again about where
-      // they are now, until they lie on its surface (the gap falls quadratically).
+      // they are now, until they lie on its surface. Each repeat cuts the tangential
+      // reaction by about the normal force times the surface's curvature over the node's
+      // tangential stiffness (a half per repeat on the test block under a rim rounded by
+      // 1 mm); the last factorisation preconditions it.
       if (!indenter_.sharp() && !indenter_.bonded && off_curved_surface(state)) {
         if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": the contact nodes' tangent planes follow them");
         frames_moved = true;
@@ -630,6 +633,7 @@ class PunchSolver {
   // semi-definite Hessian, so Newton stays as it is; the normal forces are then updated
   // until they settle. Adds the potential's value, gradient and (when tangent is not null)
   // Hessian at u; the slip is measured from the load step's start.
+  // On a curved indenter the slip is still measured in x and y (a small-slope approximation).
   void add_friction(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
     if (indenter_.friction == 0 || !step_start_) return;
     for (const auto& [v, normal] : state.friction_normal_N) {
