@@ -312,6 +312,31 @@ TEST_CASE("frictionless contact on a sphere: the touching nodes lie on it and th
   CHECK(r.contact_area_mm2 > 0.5 * test::kPi * radius * depth);
 }
 
+TEST_CASE("force control on a sphere reaches the force of a depth press, penetrating nowhere", "[sim][nonlinear][slow]") {
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
+  const double radius = 6, depth = 1.2;
+  const IndentResult r = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius), {IndentControl::Kind::depth, depth});
+  std::vector<int> touch(mesh.touch_surface.triangles.data(), mesh.touch_surface.triangles.data() + mesh.touch_surface.triangles.size());
+  // Force control moves the contact nodes along their normals with the depth. The press by
+  // the force found reaches that force exactly and penetrates nowhere, but its contact set
+  // may settle a ring of nodes inside the depth press's (measured: 304 against 375 nodes;
+  // the edge of a Hertzian contact carries almost no pressure, so the release rule, judged
+  // on node patches, has more than one fixed point there): its depth then differs by about
+  // a tenth of a percent (measured 1.19863 against 1.2 mm).
+  const IndentResult by_force = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius), {IndentControl::Kind::force, r.force_N});
+  double deepest_by_force = 0;
+  for (int v : touch) {
+    const Eigen::Vector3d x = mesh.nodes_mm.col(v) + by_force.displacement_mm.segment<3>(3 * v);
+    deepest_by_force = std::min(deepest_by_force, (x - Eigen::Vector3d(10, 10, 8 - by_force.depth_mm + radius)).norm() - radius);
+  }
+  INFO("by force: depth " << by_force.depth_mm << " mm, " << by_force.contact_nodes << " contact nodes, deepest " << deepest_by_force << " mm");
+  CHECK(by_force.force_N == Approx(r.force_N).epsilon(1e-8));
+  CHECK(deepest_by_force > -1e-6);
+  CHECK(by_force.depth_mm == Approx(depth).epsilon(5e-3));
+}
+
 TEST_CASE("a rounded punch rim presses between the sharp punches of its flat and full radius", "[sim][nonlinear][slow]") {
   const Layout layout = punch_block();
   // Rim rounded by 1.5 mm: flat out to 1.5 mm, in contact further out as it presses 0.3 mm.
