@@ -69,7 +69,8 @@ struct RigidIndenter {
 // finds the depth whose reaction is force_N. The contact set is found: it starts as the
 // nodes the undeformed surface overlaps (a sharp flat punch: its footprint) and is
 // updated until no contact node pulls on the indenter and no free node penetrates it;
-// a contact node follows the indenter surface at its current radial position. A flat
+// a frictionless contact node slides along the indenter surface, its reaction normal to
+// it (on a curved surface in the frame of its nearest surface point). A flat
 // punch's side wall (the cylinder r = a above its rim) holds out the free surface that
 // wraps around the rim at large depth, by a stiff frictionless penalty. Coulomb
 // friction (friction > 0) is nodal and smoothed: a contact node's slip s in a load step
