@@ -11,6 +11,7 @@
 #include "sim/inverse.hpp"
 #include "sim/nonlinear_static.hpp"
 #include "sim/punch_wall.hpp"
+#include "sim/touch_compliance.hpp"
 #include "test_support.hpp"
 
 using namespace cavsim;
@@ -40,6 +41,22 @@ void check_force_control_round_trip(const NonlinearBody& body, double depth_mm) 
   CHECK(by_force.depth_mm == Approx(depth_mm).epsilon(1e-6));
   CHECK(by_force.volume_change_uL[0] == Approx(by_depth.volume_change_uL[0]).epsilon(1e-5));
 }
+// A 6 mm sphere pressed 1.2 mm into punch_block() with the neo-Hookean model (the surface
+// slopes by up to 0.5 under it), the touch-surface nodes, and a node's signed distance (mm,
+// negative inside) from the sphere of a press.
+struct SpherePressOnBlock {
+  static constexpr double radius_mm = 6, depth_mm = 1.2;
+  Layout layout = punch_block();
+  TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  NonlinearBody body{mesh, layout.material, Volumetric::mean, Model::neohookean};
+  IndentResult by_depth = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius_mm), {IndentControl::Kind::depth, depth_mm});
+  std::vector<int> touch = touch_nodes_in_region(mesh, {0, 0}, {20, 20}, 0);
+  double distance_mm(const IndentResult& press, int node) const {
+    const Eigen::Vector3d x = mesh.nodes_mm.col(node) + press.displacement_mm.segment<3>(3 * node);
+    return (x - Eigen::Vector3d(10, 10, 8 - press.depth_mm + radius_mm)).norm() - radius_mm;
+  }
+};
+
 // Settings of the small sweeps below: a 3 × 3 map lattice, one process, calibrated or not.
 SweepSettings small_sweep_settings(bool calibrate_level_depths) {
   SweepSettings settings;
@@ -275,23 +292,17 @@ TEST_CASE("frictionless contact on a sphere: the touching nodes lie on it and th
   // corner nodes of quadratic triangles carry tensile shares of a compressive pressure),
   // and no tangential one. (Until 2026-12-18 a contact node kept a height and slid horizontally,
   // which left a horizontal reaction of up to half the normal one here.)
-  const Layout layout = punch_block();
-  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
-  const double radius = 6, depth = 1.2;
-  const IndentResult r = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius), {IndentControl::Kind::depth, depth});
+  const SpherePressOnBlock press;
+  const IndentResult& r = press.by_depth;
   Eigen::VectorXd internal;
-  body.evaluate(r.displacement_mm, internal, nullptr);
-  const Eigen::Vector3d center(10, 10, 8 - depth + radius);
-  std::vector<int> touch(mesh.touch_surface.triangles.data(), mesh.touch_surface.triangles.data() + mesh.touch_surface.triangles.size());
-  std::sort(touch.begin(), touch.end());
-  touch.erase(std::unique(touch.begin(), touch.end()), touch.end());
+  press.body.evaluate(r.displacement_mm, internal, nullptr);
+  const Eigen::Vector3d center(10, 10, 8 - press.depth_mm + press.radius_mm);
   int touching = 0;
   double largest_tangential = 0, largest_gap = 0, deepest = 0, vertical_sum = 0, normal_sum = 0;
-  for (int v : touch) {
-    const Eigen::Vector3d x = mesh.nodes_mm.col(v) + r.displacement_mm.segment<3>(3 * v);
-    const Eigen::Vector3d out_of_sphere = (x - center).normalized(), f = internal.segment<3>(3 * v);
-    const double distance = (x - center).norm() - radius;
+  for (int v : press.touch) {
+    const Eigen::Vector3d out_of_sphere = (press.mesh.nodes_mm.col(v) + r.displacement_mm.segment<3>(3 * v) - center).normalized();
+    const Eigen::Vector3d f = internal.segment<3>(3 * v);
+    const double distance = press.distance_mm(r, v);
     deepest = std::min(deepest, distance);
     if (f.norm() < 1e-9 * r.force_N) continue;  // a free node: in equilibrium
     ++touching;
@@ -309,32 +320,25 @@ TEST_CASE("frictionless contact on a sphere: the touching nodes lie on it and th
   CHECK(normal_sum > r.force_N);  // the normal reactions are compressive and lean outward
   // The slope at the contact edge is what makes the test: the contact radius exceeds a half
   // of the sphere radius's square-root law (a² ≈ R δ) by construction of the depth.
-  CHECK(r.contact_area_mm2 > 0.5 * test::kPi * radius * depth);
+  CHECK(r.contact_area_mm2 > 0.5 * test::kPi * press.radius_mm * press.depth_mm);
 }
 
 TEST_CASE("force control on a sphere reaches the force of a depth press, penetrating nowhere", "[sim][nonlinear][slow]") {
-  const Layout layout = punch_block();
-  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
-  const double radius = 6, depth = 1.2;
-  const IndentResult r = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius), {IndentControl::Kind::depth, depth});
-  std::vector<int> touch(mesh.touch_surface.triangles.data(), mesh.touch_surface.triangles.data() + mesh.touch_surface.triangles.size());
   // Force control moves the contact nodes along their normals with the depth. The press by
   // the force found reaches that force exactly and penetrates nowhere, but its contact set
   // may settle a ring of nodes inside the depth press's (measured: 304 against 375 nodes;
   // the edge of a Hertzian contact carries almost no pressure, so the release rule, judged
   // on node patches, has more than one fixed point there): its depth then differs by about
   // a tenth of a percent (measured 1.19863 against 1.2 mm).
-  const IndentResult by_force = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius), {IndentControl::Kind::force, r.force_N});
-  double deepest_by_force = 0;
-  for (int v : touch) {
-    const Eigen::Vector3d x = mesh.nodes_mm.col(v) + by_force.displacement_mm.segment<3>(3 * v);
-    deepest_by_force = std::min(deepest_by_force, (x - Eigen::Vector3d(10, 10, 8 - by_force.depth_mm + radius)).norm() - radius);
-  }
-  INFO("by force: depth " << by_force.depth_mm << " mm, " << by_force.contact_nodes << " contact nodes, deepest " << deepest_by_force << " mm");
-  CHECK(by_force.force_N == Approx(r.force_N).epsilon(1e-8));
-  CHECK(deepest_by_force > -1e-6);
-  CHECK(by_force.depth_mm == Approx(depth).epsilon(5e-3));
+  const SpherePressOnBlock press;
+  const IndentResult by_force =
+      indent_rigid_nonlinear(press.body, {10, 10}, RigidIndenter::sphere(press.radius_mm), {IndentControl::Kind::force, press.by_depth.force_N});
+  double deepest = 0;
+  for (int v : press.touch) deepest = std::min(deepest, press.distance_mm(by_force, v));
+  INFO("by force: depth " << by_force.depth_mm << " mm, " << by_force.contact_nodes << " contact nodes, deepest " << deepest << " mm");
+  CHECK(by_force.force_N == Approx(press.by_depth.force_N).epsilon(1e-8));
+  CHECK(deepest > -1e-6);
+  CHECK(by_force.depth_mm == Approx(press.depth_mm).epsilon(5e-3));
 }
 
 TEST_CASE("a rounded punch rim presses between the sharp punches of its flat and full radius", "[sim][nonlinear][slow]") {
