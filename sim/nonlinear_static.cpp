@@ -205,10 +205,13 @@ void rotate_node_rows(Eigen::Ref<Eigen::MatrixXd> m, const NodeFrames& frames, b
   }
 }
 
-Eigen::VectorXd in_frames(const Eigen::VectorXd& v, const NodeFrames& frames) {
-  Eigen::VectorXd out = v;
-  rotate_node_rows(out, frames, true);
-  return out;
+// v with the node blocks in `frames` rotated into them, in `rotated`; v itself, not copied,
+// when there are no frames (a sharp flat punch: the hot path).
+const Eigen::VectorXd& in_frames(const Eigen::VectorXd& v, const NodeFrames& frames, Eigen::VectorXd& rotated) {
+  if (frames.empty()) return v;
+  rotated = v;
+  rotate_node_rows(rotated, frames, true);
+  return rotated;
 }
 
 // K ← Tᵀ K T on a matrix of full 3 × 3 node blocks (sim/assembly's pattern, sorted rows):
@@ -443,8 +446,8 @@ class PunchSolver {
         c.depth_direction[3 * v + 2] = -normal[2];
         continue;
       }
-      // A bonded curved indenter: the node stays at the height of the surface where it was
-      // when this Newton solve began (it does not slide).
+      // The flat face (height 0), or a bonded curved indenter: the node stays at the
+      // height of the surface where it was when this Newton solve began.
       c.target[3 * v + 2] = top_z_ + surface_height_mm(v, state.u) - mesh_.nodes_mm(2, v);
       if (!indenter_.bonded) continue;
       for (int k = 0; k < 2; ++k) {
@@ -726,7 +729,8 @@ class PunchSolver {
     const Constraints c = constraints_of(state);
     const std::vector<bool>& constrained = c.constrained;
     // Residual and constraints are judged in the contact frames (global axes elsewhere).
-    const auto free_residual = [&] { return free_norm(in_frames(force_, c.frames), constrained); };
+    Eigen::VectorXd rotated_force, rotated_u;
+    const auto free_residual = [&] { return free_norm(in_frames(force_, c.frames, rotated_force), constrained); };
     const Eigen::VectorXd &target = c.target, &depth_direction = c.depth_direction;
     const std::vector<int>& contact_z = c.contact_z;
     const bool force_controlled = force_N != nullptr;
@@ -752,7 +756,7 @@ class PunchSolver {
       ++iterations;
       ++used;
       Eigen::MatrixXd prescribed = Eigen::MatrixXd::Zero(n, force_controlled ? 2 : 1), rhs = Eigen::MatrixXd::Zero(n, prescribed.cols());
-      const Eigen::VectorXd u_in_frames = in_frames(state.u, c.frames);
+      const Eigen::VectorXd& u_in_frames = in_frames(state.u, c.frames, rotated_u);
       for (int dof = 0; dof < n; ++dof)
         if (constrained[dof]) prescribed(dof, 0) = target[dof] + state.depth_mm * depth_direction[dof] - u_in_frames[dof];
       const bool on_constraints = prescribed.col(0).cwiseAbs().maxCoeff() <= 1e-12 * size_mm_;
@@ -862,7 +866,8 @@ class PunchSolver {
 
   // The force scale of the residual test: the reaction on the constrained DOFs (N).
   double reaction_scale(const NodeFrames& frames, const std::vector<bool>& constrained) const {
-    const Eigen::VectorXd reactions = in_frames(force_, frames);
+    Eigen::VectorXd rotated;
+    const Eigen::VectorXd& reactions = in_frames(force_, frames, rotated);
     double reaction = 0;
     for (int dof = 0; dof < reactions.size(); ++dof)
       if (constrained[dof]) reaction += reactions[dof] * reactions[dof];
