@@ -418,6 +418,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
     result = command.at_mm ? force_at(response.table, *command.at_mm, volumes, noise) : locate(response.table, layout, volumes, noise);
   }
   const double invert_s = seconds_since(invert_start);
+  const ErrorBound located_bound = result.bound;  // a nonlinear force update below keeps the point
   out["layout"] = layout.name;
   out["model"] = model_name(model);
   out["method"] = command.at_mm ? "opti" : command.method;
@@ -459,6 +460,13 @@ nlohmann::json run_invert(const InvertCommand& command) {
   out["degrees_of_freedom"] = result.degrees_of_freedom;
   // With no more readings than unknowns every answer fits exactly: nothing to judge.
   out["consistent"] = result.degrees_of_freedom > 0 ? nlohmann::json(result.consistent) : nlohmann::json(nullptr);
+  // The Cramér–Rao bound at the answer (null where the estimator gives none or the readings
+  // cannot tell the unknowns apart): the position only when the point was solved for.
+  out["error_bound"] = nullptr;
+  if (result.bound.identifiable) {
+    out["error_bound"] = {{"force_N", result.bound.force_N}};
+    if (!command.at_mm) out["error_bound"]["position_mm"] = located_bound.identifiable ? nlohmann::json(located_bound.position_mm) : nlohmann::json(nullptr);
+  }
   out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}};
   out["response"] = {{"model", model_name(response_model)}, {"from_cache", response.from_cache}, {"lattice", command.lattice}, {"seconds", response.seconds}};
   if (levels) out["response"]["levels_mesh_size_scale"] = command.levels_size_scale;

@@ -75,6 +75,7 @@ NeuralNetwork train_network(const std::vector<Sample>& data, const NetworkSettin
 struct Estimate {
   Vec2 at_mm;
   double force_N;
+  std::optional<ErrorBound> bound;
 };
 
 // The paper's Tables III (pad) and IV (kidney): name, position mean/std mm, F % , F mean/std N.
@@ -186,16 +187,16 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   for (const Sample& s : measured_test) {
     if (r_ann) {
       const Eigen::VectorXd r = r_ann->predict(s.volumes_uL);
-      est_r.push_back({{r[0], r[1]}, r[2]});
-      est_opti.push_back({{r[0], r[1]}, force_at(table, clamped_to_sampling(layout, {r[0], r[1]}), s.volumes_uL, noise).force_N});
+      est_r.push_back({{r[0], r[1]}, r[2], std::nullopt});
+      est_opti.push_back({{r[0], r[1]}, force_at(table, clamped_to_sampling(layout, {r[0], r[1]}), s.volumes_uL, noise).force_N, std::nullopt});
     }
     const Eigen::VectorXd t = transfer_ann.predict(s.volumes_uL);
-    est_transfer.push_back({{t[0], t[1]}, force_at(table, clamped_to_sampling(layout, {t[0], t[1]}), s.volumes_uL, noise).force_N});
+    est_transfer.push_back({{t[0], t[1]}, force_at(table, clamped_to_sampling(layout, {t[0], t[1]}), s.volumes_uL, noise).force_N, std::nullopt});
     const auto t0 = Clock::now();
     const Inversion m = locate(table, layout, s.volumes_uL, noise);
     model_seconds += since(t0);
     inconsistent += m.consistent ? 0 : 1;
-    est_model.push_back({m.at_mm, m.force_N});
+    est_model.push_back({m.at_mm, m.force_N, m.bound});
   }
   std::vector<std::pair<std::string, const std::vector<Estimate>*>> scored_scenarios{{"Transfer", &est_transfer}, {"Model", &est_model}};
   if (with_r_ann) scored_scenarios.insert(scored_scenarios.begin(), {{"R-ANN", &est_r}, {"Opti", &est_opti}});
@@ -203,7 +204,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   for (const auto& [name, estimates] : scored_scenarios) {
     std::vector<ScoredPress> scored;
     for (size_t i = 0; i < measured_test.size(); ++i)
-      scored.push_back({measured_test[i].at_mm, (*estimates)[i].at_mm, measured_test[i].force_N, (*estimates)[i].force_N});
+      scored.push_back({measured_test[i].at_mm, (*estimates)[i].at_mm, measured_test[i].force_N, (*estimates)[i].force_N, (*estimates)[i].bound});
     for (const nlohmann::json& row : error_rows(name, scored)) scenarios.push_back(row);
   }
 
@@ -294,17 +295,28 @@ nlohmann::json error_rows(const std::string& name, const std::vector<ScoredPress
     const ErrorSummary e = summarize_errors(presses, lo, hi);
     rows.push_back({{"name", name}, {"subset", subset}, {"points", e.points}, {"position_error_mm", {{"mean", e.position_mean_mm}, {"std", e.position_std_mm}}},
                     {"force_error_percent", e.force_percent}, {"force_error_N", {{"mean", e.force_mean_N}, {"std", e.force_std_N}}}});
+    if (e.bounded_points > 0)
+      rows.back()["cramer_rao"] = {{"points", e.bounded_points}, {"position_rms_mm", e.position_bound_rms_mm}, {"force_percent", e.force_bound_percent},
+                                   {"position_error_rms_mm", e.position_rms_mm}};
   }
   return rows;
 }
 
 std::string error_table_markdown(const nlohmann::json& rows) {
   std::ostringstream md;
-  md << "| scenario | subset | points | pos. err. mean mm | std | F err. % | F err. mean N | std |\n|---|---|---|---|---|---|---|---|\n";
-  for (const auto& s : rows)
+  md << "| scenario | subset | points | pos. err. mean mm | std | F err. % | F err. mean N | std | pos. err. RMS mm | bound: pos. RMS mm | bound: F % |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n";
+  for (const auto& s : rows) {
     md << "| " << s["name"].get<std::string>() << " | " << s["subset"].get<std::string>() << " | " << s["points"].get<int>() << " | "
        << fixed(s["position_error_mm"]["mean"]) << " | " << fixed(s["position_error_mm"]["std"]) << " | " << fixed(s["force_error_percent"]) << " | "
-       << fixed(s["force_error_N"]["mean"]) << " | " << fixed(s["force_error_N"]["std"]) << " |\n";
+       << fixed(s["force_error_N"]["mean"]) << " | " << fixed(s["force_error_N"]["std"]) << " | ";
+    if (s.contains("cramer_rao")) {
+      const auto& b = s["cramer_rao"];
+      md << fixed(b["position_error_rms_mm"]) << " | " << fixed(b["position_rms_mm"]) << " | " << fixed(b["force_percent"]) << " |\n";
+    } else {
+      md << "– | – | – |\n";
+    }
+  }
   return md.str();
 }
 

@@ -78,7 +78,8 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
   const MeshRequest request{layout, {}};
   std::ostringstream key;
   key.precision(17);
-  key << "cavsim-response-v3 mesh " << mesh_cache_key(request) << " nu " << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric
+  // v4: the interpolant's edge cells extrapolate quadratically (tables built before hold other values).
+  key << "cavsim-response-v4 mesh " << mesh_cache_key(request) << " nu " << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric
       << " diameter " << layout.indenter.diameter_mm << " lattice " << lattice << " sampling " << layout.sampling.origin_mm[0] << ' '
       << layout.sampling.origin_mm[1] << ' ' << layout.sampling.size_mm[0] << ' ' << layout.sampling.size_mm[1];
   if (levels) {

@@ -298,7 +298,7 @@ nlohmann::json run_validate(const ValidateCommand& command) {
       const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(press.volume_change_uL.data(), press.volume_change_uL.size());
       const Inversion e = locate(response.table, layout, v, VolumeNoise{});
       items.push_back({file, static_cast<int>(p), press, e, traces.size() - 1});
-      scored.push_back({at, e.at_mm, press.force_N, e.force_N});
+      scored.push_back({at, e.at_mm, press.force_N, e.force_N, e.bound});
     }
   }
   if (items.empty()) throw InputError("--traces: no press was detected in " + std::to_string(files.size()) + " trace(s)");

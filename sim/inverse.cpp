@@ -59,6 +59,16 @@ Inversion finish(const Vec2& at, double force, const Eigen::VectorXd& response, 
   return out;
 }
 
+// The Cramér–Rao bound of the force alone (the point known): 1/sqrt of the Fisher
+// information Σ (dV_i/dF / σ_i)², σ from the predicted volumes.
+ErrorBound force_only_bound(const Eigen::VectorXd& slope_uL_per_N, const Eigen::VectorXd& predicted_uL, const VolumeNoise& noise) {
+  const Eigen::ArrayXd sigma = noise.relative * predicted_uL.array().abs() + noise.floor_uL;
+  const double information = (slope_uL_per_N.array() / sigma).square().sum();
+  ErrorBound bound;
+  if (information > 0 && std::isfinite(information)) bound.identifiable = true, bound.force_N = 1 / std::sqrt(information);
+  return bound;
+}
+
 }  // namespace
 
 Eigen::VectorXd nonnegative_least_squares(const Eigen::MatrixXd& a, const Eigen::VectorXd& b) {
@@ -112,7 +122,10 @@ double force_from_total_N(const Eigen::VectorXd& s, const Eigen::VectorXd& v) {
 Inversion force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& v, const VolumeNoise& noise) {
   const Eigen::VectorXd w = inverse_variance(v, noise);
   const double force = best_force_at(table, at, v, w);
-  return finish(at, force, interpolate(table, at, force).value, v, w, 1);
+  const InterpolatedResponse r = interpolate(table, at, force);
+  Inversion out = finish(at, force, r.value, v, w, 1);
+  out.bound = force_only_bound(r.value + force * r.d_dF, out.predicted_uL, noise);
+  return out;
 }
 
 Inversion score_estimate(const ResponseTable& table, const Vec2& at, double force, const Eigen::VectorXd& v, const VolumeNoise& noise, int unknowns) {
@@ -134,6 +147,7 @@ Inversion force_at_nonlinear(PressPath& path, const Vec2& at, const Eigen::Vecto
     if (std::abs(step) <= 1e-6 * force) {
       Inversion out = finish(at, force, predicted / force, v, w, unknowns);
       out.iterations = iteration;
+      out.bound = force_only_bound(rate, predicted, noise);
       if (press) *press = std::move(state);
       return out;
     }
@@ -208,16 +222,27 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
     }
     if (!improved) break;
   }
-  return finish(at, force, interpolate(table, at, force).value, v, w, 3);
+  const InterpolatedResponse r = interpolate(table, at, force);
+  Inversion out = finish(at, force, r.value, v, w, 3);
+  Eigen::MatrixXd jacobian(v.size(), 3);
+  jacobian << force * r.d_dx, force * r.d_dy, r.value + force * r.d_dF;
+  out.bound = cramer_rao_bound(jacobian, out.predicted_uL, noise);
+  return out;
 }
 
 ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double lo, double hi) {
-  std::vector<double> position, force, relative;
+  std::vector<double> position, force, relative, position_bound_squared, force_bound;
+  double position_squared = 0;
   for (const ScoredPress& p : presses) {
     if (!(p.true_force_N > 0) || p.true_force_N < lo || p.true_force_N > hi) continue;
     position.push_back(std::hypot(p.estimated_at_mm[0] - p.true_at_mm[0], p.estimated_at_mm[1] - p.true_at_mm[1]));
+    position_squared += position.back() * position.back();
     force.push_back(std::abs(p.estimated_force_N - p.true_force_N));
     relative.push_back(100 * force.back() / p.true_force_N);
+    if (p.bound && p.bound->identifiable) {
+      position_bound_squared.push_back(p.bound->position_mm * p.bound->position_mm);
+      force_bound.push_back(100 * p.bound->force_N / p.true_force_N);
+    }
   }
   const auto mean = [](const std::vector<double>& v) {
     double sum = 0;
@@ -230,7 +255,12 @@ ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double lo
     for (double x : v) sum += (x - m) * (x - m);
     return v.size() > 1 ? std::sqrt(sum / (v.size() - 1)) : 0.0;
   };
-  return {static_cast<int>(position.size()), mean(position), deviation(position), mean(relative), mean(force), deviation(force)};
+  ErrorSummary out{static_cast<int>(position.size()), mean(position), deviation(position), mean(relative), mean(force), deviation(force)};
+  out.bounded_points = static_cast<int>(force_bound.size());
+  out.position_bound_rms_mm = std::sqrt(mean(position_bound_squared));
+  out.force_bound_percent = mean(force_bound);
+  out.position_rms_mm = position.empty() ? 0.0 : std::sqrt(position_squared / position.size());
+  return out;
 }
 
 ModulusFit fit_modulus(const ResponseTable& table, const std::vector<PressReading>& presses, const VolumeNoise& noise) {

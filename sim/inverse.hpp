@@ -4,6 +4,7 @@
 // IV-B, Eq. 5, and its stated next step: the location as an unknown), or through a
 // finite-strain press. Units: mm, N, µL.
 #include <Eigen/Core>
+#include <optional>
 #include <vector>
 
 #include "layouts/layout.hpp"
@@ -29,6 +30,10 @@ struct Inversion {
   int degrees_of_freedom = 0;    // cavities − unknowns
   bool consistent = false;       // chi2 within the 99.9 % quantile of its distribution
   int iterations = 0;            // force updates of an iterated (nonlinear) inversion; 0 otherwise
+  // Cramér–Rao bound at the estimate under the noise model (the σ of the predicted volumes):
+  // what an unbiased estimate's error would be if the model were exact. position_mm is 0 when
+  // the point was given (force only).
+  ErrorBound bound;
 };
 
 // Per-cavity force estimate at a known contact point (the paper's Opti scenario): the
@@ -66,12 +71,19 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
 struct ScoredPress {
   Vec2 true_at_mm{0, 0}, estimated_at_mm{0, 0};
   double true_force_N = 0, estimated_force_N = 0;
+  std::optional<ErrorBound> bound;  // the estimate's Cramér–Rao bound, when the estimator gives one
 };
 struct ErrorSummary {
   int points = 0;
   double position_mean_mm = 0, position_std_mm = 0;  // Euclidean distance
   double force_percent = 0;                          // mean of |ΔF|/F
   double force_mean_N = 0, force_std_N = 0;          // of |ΔF|
+  // Over the presses whose estimate carries an identifiable bound (bounded_points of them):
+  // the root mean square of the position bounds (mm; an efficient estimator's RMS position
+  // error) and the mean of σ_F/F (%).
+  int bounded_points = 0;
+  double position_bound_rms_mm = 0, force_bound_percent = 0;
+  double position_rms_mm = 0;                        // RMS of the distance, beside the bound
 };
 // Over the presses whose true force (> 0) lies in [min_force_N, max_force_N]; std with n − 1.
 ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double min_force_N, double max_force_N);

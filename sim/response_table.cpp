@@ -115,9 +115,23 @@ Stencil stencil(const ResponseTable& table, const Vec2& at) {
   for (int k = 0; k < 2; ++k) {
     const double x = std::clamp((at[k] - table.origin_mm[k]) / table.spacing_mm(k), 0.0, n[k] - 1.0);
     const int base = std::min(static_cast<int>(x), n[k] - 2);
-    catmull_rom(x - base, s.w[k], s.dw[k]);
-    // At the lattice edge the stencil repeats the edge point.
-    for (int a = 0; a < 4; ++a) (k == 0 ? s.i : s.j)[a] = std::clamp(base - 1 + a, 0, n[k] - 1);
+    double* w = s.w[k];
+    double* dw = s.dw[k];
+    catmull_rom(x - base, w, dw);
+    int* index = k == 0 ? s.i : s.j;
+    for (int a = 0; a < 4; ++a) index[a] = std::clamp(base - 1 + a, 0, n[k] - 1);
+    // In an edge cell the point beyond the lattice is the quadratic through the three edge
+    // points (p₋₁ = 3p₀ − 3p₁ + p₂), so that the interpolant reproduces quadratics up to the
+    // edge. Repeating the edge point instead would bend the slope there: where the lattice
+    // edge runs over a cavity, a response's peak sits at the edge (the pad's sampling region).
+    const auto fold = [&](int ghost, int p0, int p1, int p2) {
+      for (double* v : {w, dw}) {
+        v[p0] += 3 * v[ghost], v[p1] -= 3 * v[ghost], v[p2] += v[ghost];
+        v[ghost] = 0;
+      }
+    };
+    if (base == 0) fold(0, 1, 2, 3);
+    if (base == n[k] - 2) fold(3, 2, 1, 0);
   }
   return s;
 }

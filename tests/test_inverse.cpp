@@ -1,6 +1,7 @@
 // The inverse-solve core: NNLS against its optimality conditions and brute force, the
 // response interpolant against finite differences, and inversion of forward-model volumes.
 #include <catch2/catch.hpp>
+#include <algorithm>
 #include <random>
 
 #include "sim/inverse.hpp"
@@ -85,6 +86,33 @@ TEST_CASE("response interpolant: exact at lattice points, derivatives match fini
   CHECK(back.on_body == t.on_body);
   CHECK(back.stiffness_N_per_mm == t.stiffness_N_per_mm);
   CHECK(stiffer.stiffness_N_per_mm[7] == Approx(2 * t.stiffness_N_per_mm[7]));
+}
+
+TEST_CASE("response interpolant: reproduces quadratics up to the lattice edge, derivatives there match finite differences") {
+  // Two "cavities": a peak on the lattice edge x = 0 (a cavity under the edge) and a general quadratic.
+  const auto exact = [](const Vec2& p) { return Eigen::Vector2d(5 - 0.3 * p[0] * p[0] - 0.1 * p[1], 1 + 0.2 * p[0] - 0.4 * p[1] + 0.05 * p[0] * p[1] + 0.07 * p[1] * p[1]); };
+  ResponseTable t;
+  t.nx = 6, t.ny = 5, t.cavities = 2;
+  t.origin_mm = {0, 0}, t.size_mm = {10, 8};
+  t.on_body.assign(t.nx * t.ny, 1);
+  t.stiffness_N_per_mm.assign(t.nx * t.ny, 1.0);
+  for (int j = 0; j < t.ny; ++j)
+    for (int i = 0; i < t.nx; ++i) {
+      const Eigen::Vector2d v = exact(t.point_mm(i, j));
+      t.uL_per_N.insert(t.uL_per_N.end(), {v[0], v[1]});
+    }
+  const double h = 1e-5;
+  for (const Vec2& p : {Vec2{0.7, 3.1}, Vec2{9.4, 0.5}, Vec2{0.2, 7.9}, Vec2{10, 8}, Vec2{5.1, 7.3}}) {
+    const InterpolatedResponse r = interpolate(t, p);
+    CHECK((r.value - exact(p)).norm() < 1e-12);
+    const Vec2 inside{std::clamp(p[0], h, 10 - h), std::clamp(p[1], h, 8 - h)};
+    const Eigen::VectorXd fd_x = (interpolate(t, {inside[0] + h, inside[1]}).value - interpolate(t, {inside[0] - h, inside[1]}).value) / (2 * h);
+    const Eigen::VectorXd fd_y = (interpolate(t, {inside[0], inside[1] + h}).value - interpolate(t, {inside[0], inside[1] - h}).value) / (2 * h);
+    CHECK((interpolate(t, inside).d_dx - fd_x).norm() < 1e-6);
+    CHECK((interpolate(t, inside).d_dy - fd_y).norm() < 1e-6);
+  }
+  // The peak's slope across the edge is zero there.
+  CHECK(std::abs(interpolate(t, {0, 4}).d_dx[0]) < 1e-12);
 }
 
 TEST_CASE("inversion recovers the press that produced forward-model volumes") {
@@ -239,6 +267,51 @@ TEST_CASE("load-dependent response measured on a coarser mesh: a bias common to 
   ResponseTable other_cavities = coarse;
   other_cavities.cavities = 3;
   CHECK_THROWS_AS(with_finite_strain_levels(f.table, coarse_sweep, 24, &other_cavities), InputError);
+}
+
+TEST_CASE("the inversion's Cramér–Rao bound matches the scatter of its estimates under the noise model") {
+  // Volumes from the table itself (an exact model) plus the noise model's Gaussian noise: an
+  // efficient estimator's RMS position error and force std equal the bound (large-sample
+  // identity), so the bound is checked against the estimator, not against its own formula.
+  const PadFixture& f = pad();
+  const VolumeNoise noise;
+  std::mt19937 random(11);
+  std::normal_distribution<double> gauss;
+  for (const Vec2 at : {Vec2{20.3, 17.9}, Vec2{33.2, 36.1}}) {
+    const double force = 5.0;
+    const Eigen::VectorXd exact = force * interpolate(f.table, at).value;
+    const int draws = 400;
+    double squared_distance = 0, squared_force = 0, squared_force_known_point = 0;
+    // The bound at the truth: the noise-free inversion's (its estimate is the true press).
+    const ErrorBound bound = locate(f.table, f.layout, exact, noise).bound, force_bound = force_at(f.table, at, exact, noise).bound;
+    for (int d = 0; d < draws; ++d) {
+      Eigen::VectorXd v = exact;
+      for (int c = 0; c < v.size(); ++c) v[c] += (noise.relative * std::abs(exact[c]) + noise.floor_uL) * gauss(random);
+      const Inversion located = locate(f.table, f.layout, v, noise);
+      squared_distance += std::pow(std::hypot(located.at_mm[0] - at[0], located.at_mm[1] - at[1]), 2);
+      squared_force += std::pow(located.force_N - force, 2);
+      const Inversion known = force_at(f.table, at, v, noise);
+      squared_force_known_point += std::pow(known.force_N - force, 2);
+    }
+    REQUIRE(bound.identifiable);
+    REQUIRE(force_bound.identifiable);
+    CHECK(force_bound.position_mm == 0);
+    INFO("at (" << at[0] << ", " << at[1] << "): RMS distance " << std::sqrt(squared_distance / draws) << " mm against the bound " << bound.position_mm);
+    // 400 draws: the RMS scatters by about 4 % (a χ² of 800 or 400 degrees of freedom).
+    CHECK(std::sqrt(squared_distance / draws) == Approx(bound.position_mm).epsilon(0.12));
+    CHECK(std::sqrt(squared_force / draws) == Approx(bound.force_N).epsilon(0.12));
+    CHECK(std::sqrt(squared_force_known_point / draws) == Approx(force_bound.force_N).epsilon(0.12));
+    // Knowing the point can only help.
+    CHECK(force_bound.force_N <= bound.force_N);
+  }
+  // The summary carries the bounds beside the errors.
+  std::vector<ScoredPress> presses{{{10, 10}, {10.3, 10.4}, 4, 4.2, ErrorBound{true, 0.5, 0.1}}, {{20, 10}, {20, 10}, 4, 4, ErrorBound{true, 1.0, 0.2}},
+                                   {{20, 20}, {21, 20}, 4, 4.4, std::nullopt}};
+  const ErrorSummary e = summarize_errors(presses, 0, 100);
+  CHECK(e.bounded_points == 2);
+  CHECK(e.position_bound_rms_mm == Approx(std::sqrt((0.25 + 1.0) / 2)));
+  CHECK(e.force_bound_percent == Approx(100 * (0.1 + 0.2) / 2 / 4));
+  CHECK(e.position_rms_mm == Approx(std::sqrt((0.25 + 1.0) / 3)));
 }
 
 TEST_CASE("modulus fit recovers the modulus that produced the volumes") {
