@@ -709,7 +709,7 @@ class PunchSolver {
     std::vector<double> compression_N(mesh_.node_count(), 0.0);
     for (int v : state.contact) {
       active[v] = true;
-      compression_N[v] = normal_reaction_N(v, state);
+      if (!indenter_.bonded) compression_N[v] = normal_reaction_N(v, state);  // bonded nodes are never released
     }
     const double plane = top_z_ - state.depth_mm, tolerance = 1e-9 * size_mm_;
     std::vector<int> next;
