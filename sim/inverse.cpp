@@ -4,6 +4,7 @@
 #include <Eigen/QR>
 #include <algorithm>
 #include <cmath>
+#include <numeric>
 
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
@@ -62,8 +63,7 @@ Inversion finish(const Vec2& at, double force, const Eigen::VectorXd& response, 
 // The Cramér–Rao bound of the force alone (the point known): 1/sqrt of the Fisher
 // information Σ (dV_i/dF / σ_i)², σ from the predicted volumes.
 ErrorBound force_only_bound(const Eigen::VectorXd& slope_uL_per_N, const Eigen::VectorXd& predicted_uL, const VolumeNoise& noise) {
-  const Eigen::ArrayXd sigma = noise.relative * predicted_uL.array().abs() + noise.floor_uL;
-  const double information = (slope_uL_per_N.array() / sigma).square().sum();
+  const double information = (slope_uL_per_N.array().square() * inverse_variance(predicted_uL, noise).array()).sum();
   ErrorBound bound;
   if (information > 0 && std::isfinite(information)) bound.identifiable = true, bound.force_N = 1 / std::sqrt(information);
   return bound;
@@ -232,11 +232,9 @@ Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::
 
 ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double lo, double hi) {
   std::vector<double> position, force, relative, position_bound_squared, force_bound;
-  double position_squared = 0;
   for (const ScoredPress& p : presses) {
     if (!(p.true_force_N > 0) || p.true_force_N < lo || p.true_force_N > hi) continue;
     position.push_back(std::hypot(p.estimated_at_mm[0] - p.true_at_mm[0], p.estimated_at_mm[1] - p.true_at_mm[1]));
-    position_squared += position.back() * position.back();
     force.push_back(std::abs(p.estimated_force_N - p.true_force_N));
     relative.push_back(100 * force.back() / p.true_force_N);
     if (p.bound && p.bound->identifiable) {
@@ -259,7 +257,7 @@ ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double lo
   out.bounded_points = static_cast<int>(force_bound.size());
   out.position_bound_rms_mm = std::sqrt(mean(position_bound_squared));
   out.force_bound_percent = mean(force_bound);
-  out.position_rms_mm = position.empty() ? 0.0 : std::sqrt(position_squared / position.size());
+  out.position_rms_mm = std::sqrt(std::inner_product(position.begin(), position.end(), position.begin(), 0.0) / std::max<size_t>(1, position.size()));
   return out;
 }
 
