@@ -359,8 +359,9 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   out["maps"] = nlohmann::json::object();
   for (const MapLayer& layer : layers) out["maps"][layer.key] = layer_statistics(layer);
   out["map_settings"] = {{"nx", settings.map_nx}, {"ny", settings.map_ny}, {"force_N", settings.map_force_N},
-                         {"threshold_uL_per_s", settings.detection.threshold_uL_per_s}, {"response_time_s", settings.detection.response_time_s},
-                         {"noise_relative", settings.noise.relative}, {"noise_floor_uL", settings.noise.floor_uL}};
+                         {"threshold_uL_per_s", layout.sensor.detection.threshold_uL_per_s},
+                         {"response_time_s", layout.sensor.detection.response_time_s}, {"noise_relative", layout.sensor.noise.relative},
+                         {"noise_floor_uL", layout.sensor.noise.floor_uL}};
   const std::string dir = command.out_dir;
   out["out_dir"] = dir;
   out["index_html"] = dir + "/index.html";
@@ -390,7 +391,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
     throw InputError("--method model: locates the press; with a known point --at use --method opti (or leave --method out)");
   if (command.at_mm) check_sampled_point(layout, *command.at_mm, "--at");
   if (command.lattice < 4 || command.lattice > 400) throw InputError("--lattice: expected 4 to 400 points per axis");
-  const VolumeNoise noise;
+  const VolumeNoise& noise = layout.sensor.noise;
   if (volumes.cwiseAbs().maxCoeff() <= noise.floor_uL)
     throw InputError("--volumes: every volume is within the sensor's noise floor (" + std::to_string(noise.floor_uL) + " uL): no press to invert");
   const Model model = parse_model(command.model);

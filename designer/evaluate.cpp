@@ -161,7 +161,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   const ModelRun measured = run_model(fine, measured_protocol, command.mesh.use_cache, measured_model, measured_settings);
   const bool with_r_ann = !command.measured_test_only;
 
-  const VolumeNoise noise;
+  const VolumeNoise& noise = layout.sensor.noise;
   std::mt19937 random(command.seed);
   const std::vector<Sample> measured_train = samples(measured.sweep, "train", &random, noise);
   const std::vector<Sample> measured_test = samples(measured.sweep, "test", &random, noise);

@@ -44,8 +44,7 @@ double since(Clock::time_point t) { return std::chrono::duration<double>(Clock::
 // the sensor's noise (seeded, the same draws for every design) and located by the
 // model-based inversion on the design's map lattice. Adds
 // inversion_{position_error_mm,force_error_percent}.{mean,worst}.
-void add_inversion_metrics(nlohmann::json& metrics, const Layout& layout, const TouchCompliance& surface, const SweepData& data, const SweepProtocol& protocol,
-                           const SweepSettings& settings) {
+void add_inversion_metrics(nlohmann::json& metrics, const Layout& layout, const TouchCompliance& surface, const SweepData& data, const SweepProtocol& protocol) {
   const ResponseTable table = response_table_from_map(data.map, surface.youngs_modulus_MPa());
   const SweepGrid& grid = protocol.grids.front();
   std::mt19937 random(20261214);
@@ -61,9 +60,9 @@ void add_inversion_metrics(nlohmann::json& metrics, const Layout& layout, const 
         Eigen::VectorXd volumes(response.volume_change_uL_per_mm.size());
         for (int c = 0; c < volumes.size(); ++c) {
           const double v = level * response.volume_change_uL_per_mm[c] / response.force_N_per_mm;
-          volumes[c] = v + (settings.noise.relative * std::abs(v) + settings.noise.floor_uL) * gauss(random);
+          volumes[c] = v + (layout.sensor.noise.relative * std::abs(v) + layout.sensor.noise.floor_uL) * gauss(random);
         }
-        const Inversion found = locate(table, layout, volumes, settings.noise);
+        const Inversion found = locate(table, layout, volumes, layout.sensor.noise);
         position.push_back(std::hypot(found.at_mm[0] - at[0], found.at_mm[1] - at[1]));
         force.push_back(100 * std::abs(found.force_N - level) / level);
       }
@@ -170,7 +169,7 @@ class DesignEvaluator {
       result["status"] = "ok";
       result["metrics"] = design_metrics(layout, shared_.meshed.mesh, data, settings_.map_force_N);
       result["metrics"]["min_wall_mm"] = thinnest_wall_mm(layout);
-      add_inversion_metrics(result["metrics"], layout, *shared_.surface, data, protocol_, settings_);
+      add_inversion_metrics(result["metrics"], layout, *shared_.surface, data, protocol_);
       result["nodes"] = shared_.meshed.mesh.node_count();
       for (const MapLayer& layer : sensing_layers(layout, data.map))
         if (std::find(design_map_keys().begin(), design_map_keys().end(), layer.key) != design_map_keys().end())

@@ -68,6 +68,7 @@ nlohmann::json run_trace(const TraceCommand& command) {
   const Trace trace = parse_trace(text, command.trace_path, cavities, command.max_gap_s);
   IngestSettings settings;
   settings.mean_filter = command.mean_filter;
+  if (layout) settings.contact_threshold_uL_per_s = layout->sensor.detection.threshold_uL_per_s;
   const IngestResult ingested = ingest(trace, settings);
   std::optional<CachedResponse> response;
   if (layout) response = response_for(*layout, 49, command.mesh.use_cache);
@@ -86,7 +87,7 @@ nlohmann::json run_trace(const TraceCommand& command) {
     if (p.has_force) press["force_N"] = p.force_N;
     if (response) {
       const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(p.volume_change_uL.data(), p.volume_change_uL.size());
-      const Inversion e = locate(response->table, *layout, v, VolumeNoise{});
+      const Inversion e = locate(response->table, *layout, v, layout->sensor.noise);
       press["estimate"] = {{"x_mm", e.at_mm[0]}, {"y_mm", e.at_mm[1]}, {"force_N", e.force_N},
                            {"consistent", e.degrees_of_freedom > 0 ? nlohmann::json(e.consistent) : nlohmann::json(nullptr)}};
     }
@@ -183,7 +184,7 @@ nlohmann::json run_calibrate(const CalibrateCommand& command) {
     Layout trial = layout;
     trial.material.poisson_ratio = nu;
     CachedResponse response = response_for(trial, 49, command.mesh.use_cache);
-    const ModulusFit fit = fit_modulus(response.table, readings, VolumeNoise{});
+    const ModulusFit fit = fit_modulus(response.table, readings, layout.sensor.noise);
     if (table) *table = std::move(response.table);
     return fit;
   };
@@ -289,14 +290,16 @@ nlohmann::json run_validate(const ValidateCommand& command) {
     };
     const Vec2 at{coordinate("x_mm"), coordinate("y_mm")};
     if (trace.force_N.empty()) throw InputError(file + ": no force_N column: validation compares with the recorded force");
-    const IngestResult ingested = ingest(trace, IngestSettings{});
+    IngestSettings settings;
+    settings.contact_threshold_uL_per_s = layout.sensor.detection.threshold_uL_per_s;
+    const IngestResult ingested = ingest(trace, settings);
     traces.push_back(std::move(trace));
     for (size_t p = 0; p < ingested.presses.size(); ++p) {
       const Press& press = ingested.presses[p];
       if (!(press.force_N > 0))
         throw InputError(file + ": press " + std::to_string(p + 1) + " at " + std::to_string(press.start_s) + " s has no positive recorded force (force_N column)");
       const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(press.volume_change_uL.data(), press.volume_change_uL.size());
-      const Inversion e = locate(response.table, layout, v, VolumeNoise{});
+      const Inversion e = locate(response.table, layout, v, layout.sensor.noise);
       items.push_back({file, static_cast<int>(p), press, e, traces.size() - 1});
       scored.push_back({at, e.at_mm, press.force_N, e.force_N, e.bound});
     }

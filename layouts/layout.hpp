@@ -80,6 +80,25 @@ struct Sampling {
   Vec2 size_mm{0, 0};
 };
 
+// The cavity sensors' read-out, the [sensor] table: what the inversion, the error maps and
+// trace ingestion assume about one reading. Defaults: the paper's figures and one assumption.
+// Volume noise of one cavity reading: sigma = relative·|ΔV| + floor_uL.
+struct VolumeNoise {
+  double relative = 0.005;  // paper Table I: repeatability 0.3-0.5 % of the reading
+  double floor_uL = 0.05;   // ASSUMPTION: offset drift (2.5 µL/s, paper Sec. III-C) over a short hold
+};
+// Contact detection by a flow threshold (paper Sec. III-C). A bench step delivers its volume
+// change over the sensor's response time, so the peak flow of a force step ΔF is about
+// |dΔV/dF|·ΔF / response_time_s.
+struct ContactDetection {
+  double threshold_uL_per_s = 5.0;              // paper: contact threshold
+  double response_time_s = 0.05 + 5.0 / 230.0;  // paper: ~0.05 s thermal lag + 5-frame mean filter at 230 FPS
+};
+struct Sensor {
+  VolumeNoise noise;
+  ContactDetection detection;
+};
+
 // One complete, validated design.
 struct Layout {
   std::string name;
@@ -90,6 +109,7 @@ struct Layout {
   Indenter indenter;
   MeshSettings mesh;
   Sampling sampling;
+  Sensor sensor;               // the read-out's noise and contact detection ([sensor])
   double min_wall_mm = 1.0;    // thinnest wall accepted between cavities and body faces
 };
 

@@ -245,7 +245,7 @@ Layout parse_layout(const std::string& toml_text, const std::string& source) {
   }
   const Section top{root, "", source};
   top.allow_only(
-      {"name", "min_wall_mm", "generator", "body", "material", "cavity", "indenter", "mesh", "sampling"});
+      {"name", "min_wall_mm", "generator", "body", "material", "cavity", "indenter", "mesh", "sampling", "sensor"});
 
   Layout layout;
   layout.source = source;
@@ -295,6 +295,15 @@ Layout parse_layout(const std::string& toml_text, const std::string& source) {
     const Section sampling = top["sampling"].table();
     sampling.allow_only({"origin_mm", "size_mm"});
     layout.sampling = {sampling["origin_mm"].numbers<2>(), sampling["size_mm"].numbers<2>()};
+  }
+  if (top["sensor"].present()) {
+    const Section sensor = top["sensor"].table();
+    sensor.allow_only({"repeatability", "noise_floor_uL", "contact_threshold_uL_per_s", "response_time_s"});
+    Sensor& read = layout.sensor;
+    read.noise.relative = sensor["repeatability"].number_or(read.noise.relative);
+    read.noise.floor_uL = sensor["noise_floor_uL"].number_or(read.noise.floor_uL);
+    read.detection.threshold_uL_per_s = sensor["contact_threshold_uL_per_s"].number_or(read.detection.threshold_uL_per_s);
+    read.detection.response_time_s = sensor["response_time_s"].number_or(read.detection.response_time_s);
   }
   layout.mesh = read_mesh(top["mesh"], layout);
   validate_layout(layout);

@@ -165,6 +165,14 @@ void validate_layout(const Layout& layout) {
   if (!(nu > -1 && nu < 0.5))
     throw input_error(source, "material.poisson_ratio", "must lie in (-1, 0.5), got " + format_number(nu));
 
+  const Sensor& sensor = layout.sensor;
+  if (!(sensor.noise.relative >= 0 && sensor.noise.relative < 1))
+    throw input_error(source, "sensor.repeatability", "must lie in [0, 1) (a fraction of the reading), got " + format_number(sensor.noise.relative));
+  // The floor keeps every reading's weight finite, a zero reading's too.
+  require_positive(source, "sensor.noise_floor_uL", sensor.noise.floor_uL);
+  require_positive(source, "sensor.contact_threshold_uL_per_s", sensor.detection.threshold_uL_per_s);
+  require_positive(source, "sensor.response_time_s", sensor.detection.response_time_s);
+
   const std::vector<Vec2> outline = validate_body(layout);
   validate_cavity_fields(layout);
   validate_cavity_walls(layout, outline);

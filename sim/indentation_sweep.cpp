@@ -152,7 +152,7 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
     map.on_body[cell] = 1;
     for (int c = 0; c < n_cav; ++c) map.compression_uL_per_N[c][cell] = -s[c];
     map.total_uL_per_N[cell] = -s.sum();
-    map.min_detectable_force_N[cell] = min_detectable_force_N(std::vector<double>(s.data(), s.data() + s.size()), settings.detection);
+    map.min_detectable_force_N[cell] = min_detectable_force_N(std::vector<double>(s.data(), s.data() + s.size()), layout.sensor.detection);
     Eigen::MatrixXd jacobian(n_cav, 3);
     const int neighbour[2] = {1, gx};
     for (int k = 0; k < 2; ++k) {
@@ -162,7 +162,7 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
       jacobian.col(k) = span > 0 ? Eigen::VectorXd(settings.map_force_N * (hi - lo) / span) : Eigen::VectorXd::Zero(n_cav);
     }
     jacobian.col(2) = s;
-    const ErrorBound bound = cramer_rao_bound(jacobian, settings.map_force_N * s, settings.noise);
+    const ErrorBound bound = cramer_rao_bound(jacobian, settings.map_force_N * s, layout.sensor.noise);
     map.identifiable[cell] = bound.identifiable;
     map.position_bound_mm[cell] = bound.position_mm;
     map.force_bound_percent[cell] = 100 * bound.force_N / settings.map_force_N;

@@ -36,8 +36,6 @@ struct SweepSettings {
   // spans about one surface element, so the rim crossing single nodes does not dominate.
   int map_nx = 25, map_ny = 25;
   double map_force_N = 3;         // force at which the error bounds are evaluated
-  ContactDetection detection;
-  VolumeNoise noise;
   std::function<void(const std::string&)> progress;  // optional: one line per stage
   int jobs = 0;  // finite-strain sweeps: worker processes pressing positions at once (0: one per core)
   bool keep_going = false;  // finite-strain sweeps: record a failed press and go on (else it stops the sweep)

@@ -4,21 +4,9 @@
 #include <Eigen/Core>
 #include <vector>
 
+#include "layouts/layout.hpp"
+
 namespace cavsim {
-
-// Contact detection by a flow threshold (paper Sec. III-C). A bench step delivers its volume
-// change over the sensor's response time, so the peak flow of a force step ΔF is about
-// |dΔV/dF|·ΔF / response_time_s.
-struct ContactDetection {
-  double threshold_uL_per_s = 5.0;              // paper: contact threshold
-  double response_time_s = 0.05 + 5.0 / 230.0;  // paper: ~0.05 s thermal lag + 5-frame mean filter at 230 FPS
-};
-
-// Volume noise of one cavity reading: sigma = relative·|ΔV| + floor_uL.
-struct VolumeNoise {
-  double relative = 0.005;  // paper Table I: repeatability 0.3-0.5 % of the reading
-  double floor_uL = 0.05;   // ASSUMPTION: offset drift (2.5 µL/s, paper Sec. III-C) over a short hold
-};
 
 // Smallest force step (N) whose flow in the most sensitive cavity reaches the threshold;
 // sensitivity_uL_per_N holds dΔV_i/dF per cavity. Infinite when no cavity responds.

@@ -7,6 +7,8 @@
 #include <string>
 #include <vector>
 
+#include "layouts/layout.hpp"
+
 namespace cavsim {
 
 struct Trace {
@@ -34,7 +36,7 @@ Trace parse_trace(const std::string& text, const std::string& path, const std::v
 std::string trace_csv(const Trace& trace);
 
 struct IngestSettings {
-  double contact_threshold_uL_per_s = 5;   // paper: contact detection
+  double contact_threshold_uL_per_s = ContactDetection{}.threshold_uL_per_s;  // a layout's [sensor] contact_threshold_uL_per_s
   // A release ("strong negative flow", paper Sec. III-F): some cavity's flow below
   // −max(release_threshold, release_fraction × that cavity's peak flow in the press).
   double release_threshold_uL_per_s = 10;  // ASSUMPTION

@@ -208,6 +208,10 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"mesh " + good + " --size 0", "--size"},
       {"pressurize " + good + " --cavity nope --pressure 1", "nope"},
       {"mesh " + bad_nu, "bad-nu.toml: material.poisson_ratio"},
+      {"sweep " + write_layout("bad-repeat.toml", kSmallLayout + "[sensor]\nrepeatability = 1.5\n") + " --out " + scratch_dir() + "/no-sweep", "bad-repeat.toml: sensor.repeatability: must lie in [0, 1)"},
+      {"invert " + write_layout("no-floor.toml", kSmallLayout + "[sensor]\nnoise_floor_uL = 0\n") + " --volumes a=-1", "no-floor.toml: sensor.noise_floor_uL: must be"},
+      {"mesh " + write_layout("sensor-typo.toml", kSmallLayout + "[sensor]\nrepeatibility = 0.01\n"), "sensor-typo.toml: sensor.repeatibility: unknown key"},
+      {"mesh " + write_layout("sensor-type.toml", kSmallLayout + "[sensor]\nresponse_time_s = \"fast\"\n"), "sensor-type.toml: sensor.response_time_s: expected a number"},
       {"mesh " + unknown, "unknown-key.toml: mesh.colour: unknown key"},
       {"mesh /nonexistent/layout.toml", "/nonexistent/layout.toml"},
       {"sweep " + good + " --grid 0x3 --out " + scratch_dir() + "/no-sweep", "--grid"},
@@ -495,6 +499,50 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   const Run missing = run_cavsim("invert " + two + " --volumes a=-1");
   CHECK(missing.status == 2);
   CHECK(missing.err.find("missing cavity \"b\"") != std::string::npos);
+}
+
+TEST_CASE("a layout's [sensor] scales the error bounds, the detection limit and the fit's chi2 as their closed forms say", "[cli]") {
+  // Four cavities, so that (x, y, F) is identifiable. Doubling both noise terms doubles every
+  // reading's sigma: the weighted fit keeps its answer, chi2 falls to a quarter and the
+  // Cramér–Rao bounds double. The detection limit is threshold·response time / dΔV/dF.
+  std::string text = std::string(kSmallLayout).replace(kSmallLayout.find("[[cavity]]"), std::string::npos, "");
+  const char* centres[] = {"6, 6", "14, 6", "6, 14", "14, 14"};
+  for (int c = 0; c < 4; ++c)
+    text += "[[cavity]]\nname = \"c" + std::to_string(c) + "\"\nshape = \"sphere\"\ncenter_mm = [" + centres[c] + ", 4]\nradius_mm = 1.5\n";
+  text += "[indenter]\ndiameter_mm = 6\n[mesh]\nsize_mm = 3\nsurface_size_mm = 1.5\n";
+  const std::string quiet = write_layout("four.toml", text);
+  const std::string noisy = write_layout("four-noisy.toml", text + "[sensor]\nrepeatability = 0.01\nnoise_floor_uL = 0.1\ncontact_threshold_uL_per_s = 7.5\nresponse_time_s = 0.143\n");
+  nlohmann::json maps[2];
+  for (int k = 0; k < 2; ++k) {
+    const std::string dir = scratch_dir() + "/sensor-sweep-" + std::to_string(k);
+    const Run run = run_cavsim("sweep " + (k ? noisy : quiet) + " --grid 3x3 --levels 1 --map-grid 5x5 --out " + dir + " --json");
+    INFO(run.err);
+    REQUIRE(run.status == 0);
+    maps[k] = nlohmann::json::parse(run.out)["maps"];
+  }
+  REQUIRE(maps[0]["position_bound_mm"]["valid_points"].get<int>() > 0);
+  for (const char* key : {"position_bound_mm", "force_bound_percent"}) {
+    INFO(key);
+    CHECK(maps[1][key]["valid_points"] == maps[0][key]["valid_points"]);
+    CHECK(maps[1][key]["mean"].get<double>() == Approx(2 * maps[0][key]["mean"].get<double>()).epsilon(1e-9));
+  }
+  const double detection_ratio = 7.5 * 0.143 / (5 * (0.05 + 5.0 / 230));
+  CHECK(maps[1]["min_detectable_force_N"]["mean"].get<double>() == Approx(detection_ratio * maps[0]["min_detectable_force_N"]["mean"].get<double>()).epsilon(1e-9));
+
+  nlohmann::json inverted[2];
+  for (int k = 0; k < 2; ++k) {
+    const Run run = run_cavsim("invert " + (k ? noisy : quiet) + " --volumes c0=-2,c1=-0.6,c2=-0.5,c3=-0.2 --lattice 11 --json");
+    INFO(run.err);
+    REQUIRE(run.status == 0);
+    inverted[k] = nlohmann::json::parse(run.out);
+  }
+  CHECK(inverted[1]["noise"]["relative"] == 0.01);
+  CHECK(inverted[1]["noise"]["floor_uL"] == 0.1);
+  for (const char* key : {"x_mm", "y_mm", "force_N"}) CHECK(inverted[1][key].get<double>() == Approx(inverted[0][key].get<double>()).epsilon(1e-6));
+  CHECK(inverted[1]["chi2"].get<double>() == Approx(inverted[0]["chi2"].get<double>() / 4).epsilon(1e-6));
+  REQUIRE(inverted[0]["error_bound"].is_object());
+  for (const char* key : {"force_N", "position_mm"})
+    CHECK(inverted[1]["error_bound"][key].get<double>() == Approx(2 * inverted[0]["error_bound"][key].get<double>()).epsilon(1e-6));
 }
 
 TEST_CASE("cavsim pressurize --model: the follower pressure inflates more than the linear model and tends to it at low pressure", "[cli]") {

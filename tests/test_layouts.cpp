@@ -149,6 +149,16 @@ TEST_CASE("layout files accept integers for numbers, fill defaults and store out
   CHECK(fine.mesh.cavity_size_mm == 0.5);
   CHECK(fine.mesh.surface_size_mm == 0.5);
 
+  // No [sensor]: the paper's read-out (0.5 % of the reading, 5 µL/s) and the assumed floor.
+  CHECK(box.sensor.noise.relative == 0.005);
+  CHECK(box.sensor.noise.floor_uL == 0.05);
+  CHECK(box.sensor.detection.threshold_uL_per_s == 5);
+  const Layout sensed = parse_layout(box_toml + "[sensor]\nrepeatability = 0.003\nnoise_floor_uL = 0.2\ncontact_threshold_uL_per_s = 8\n", "case.toml");
+  CHECK(sensed.sensor.noise.relative == 0.003);
+  CHECK(sensed.sensor.noise.floor_uL == 0.2);
+  CHECK(sensed.sensor.detection.threshold_uL_per_s == 8);
+  CHECK(sensed.sensor.detection.response_time_s == box.sensor.detection.response_time_s);
+
   const std::string clockwise =
       replaced(box_toml, "shape = \"box\"\nsize_mm = [40, 30, 12]",
                "shape = \"outline\"\npoints_mm = [[0, 0], [0, 30], [40, 30], [40, 0]]\n"
@@ -192,6 +202,13 @@ TEST_CASE("bad layout files name the file, the key and the reason", "[layouts]")
     CHECK_THAT(
         error_of(replaced(pad_generator_toml, "type = \"pad\"", "type = \"kidney\"\ncavity_count = 6.0")),
         Contains("case.toml: generator.cavity_count: expected an integer"));
+  }
+  SECTION("sensor out of range") {
+    CHECK_THAT(error_of(box_toml + "[sensor]\nrepeatability = -0.01\n"), Contains("case.toml: sensor.repeatability: must lie in [0, 1)"));
+    CHECK_THAT(error_of(box_toml + "[sensor]\nnoise_floor_uL = -1\n"), Contains("case.toml: sensor.noise_floor_uL: must be positive, got -1"));
+    CHECK_THAT(error_of(box_toml + "[sensor]\ncontact_threshold_uL_per_s = 0\n"), Contains("case.toml: sensor.contact_threshold_uL_per_s: must be positive"));
+    CHECK_THAT(error_of(box_toml + "[sensor]\nresponse_time_s = 0\n"), Contains("case.toml: sensor.response_time_s: must be positive"));
+    CHECK_THAT(error_of(box_toml + "[sensor]\nfloor = 1\n"), Contains("case.toml: sensor.floor: unknown key"));
   }
   SECTION("material out of range") {
     CHECK_THAT(error_of(replaced(box_toml, "youngs_modulus_MPa = 0.3", "youngs_modulus_MPa = 0")),
