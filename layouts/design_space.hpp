@@ -9,7 +9,7 @@
 namespace cavsim {
 
 struct DesignParameter {
-  std::string key;             // "generator.<name>" or "material.<name>", as in the base file
+  std::string key;             // "generator.<name>", "material.<name>" or "sensor.<name>", as in the base file
   std::vector<double> values;  // list, or the grid points of a range
   double low = 0, high = 0;    // range (Latin hypercube draws within it)
   bool continuous = false;     // given as a range: the refinement may move it anywhere in it

@@ -348,8 +348,8 @@ DesignSpace load_design_space(const std::string& path) {
     p.allow_only({"key", "values", "range", "steps"});
     DesignParameter parameter;
     parameter.key = p["key"].string();
-    if (parameter.key.rfind("generator.", 0) != 0 && parameter.key.rfind("material.", 0) != 0)
-      p["key"].fail("must name a generator or material key, e.g. \"generator.cavity_radius_mm\"");
+    if (parameter.key.rfind("generator.", 0) != 0 && parameter.key.rfind("material.", 0) != 0 && parameter.key.rfind("sensor.", 0) != 0)
+      p["key"].fail("must name a generator, material or sensor key, e.g. \"generator.cavity_radius_mm\"");
     if (p["values"].present() == p["range"].present()) p["key"].fail("give exactly one of values = [...] and range = [low, high]");
     if (p["values"].present()) {
       const toml::array& values = p["values"].array("an array of numbers");
@@ -470,6 +470,9 @@ Layout design_layout(const DesignSpace& space, const std::vector<double>& values
   for (size_t j = 0; j < space.parameters.size(); ++j) {
     const std::string& key = space.parameters[j].key;
     const size_t dot = key.find('.');
+    // [sensor] is optional: a base without one reads with the defaults, which a parameter
+    // then overrides.
+    if (key.substr(0, dot) == "sensor" && !base.contains("sensor")) base.insert("sensor", toml::table{});
     toml::table* section = base[key.substr(0, dot)].as_table();
     if (!section) throw InputError(space.source + ": parameter " + key + ": the base layout " + space.base_path + " has no [" + key.substr(0, dot) + "] table");
     // An integral value is written as an integer where the base has one (a cavity count,

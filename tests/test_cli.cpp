@@ -260,7 +260,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"evaluate " + good + " --measured-model neohookean --newton-budget -5 --out " + scratch_dir() + "/no-sweep", "--newton-budget: must be >= 0"},
       {"calibrate " + good + " --presses " + write_layout("no-dv.csv", "x_mm,y_mm,force_N\n10,10,1\n"), "no dV_<cavity>_uL column"},
       {"explore " + write_layout("bad-space.toml", "name = \"s\"\nbase = \"small.toml\"\ncolour = 1\n") + " --out " + scratch_dir() + "/no-sweep", "bad-space.toml: colour: unknown key"},
-      {"explore " + write_layout("bad-key.toml", "name = \"s\"\nbase = \"small.toml\"\n[[parameter]]\nkey = \"mesh.size_mm\"\nvalues = [1]\n[[objective]]\nmetric = \"x\"\ndirection = \"minimize\"\n") + " --out " + scratch_dir() + "/no-sweep", "parameter[0].key: must name a generator or material key"},
+      {"explore " + write_layout("bad-key.toml", "name = \"s\"\nbase = \"small.toml\"\n[[parameter]]\nkey = \"mesh.size_mm\"\nvalues = [1]\n[[objective]]\nmetric = \"x\"\ndirection = \"minimize\"\n") + " --out " + scratch_dir() + "/no-sweep", "parameter[0].key: must name a generator, material or sensor key"},
       {"explore " + write_layout("bad-metric.toml", "name = \"s\"\nbase = \"small.toml\"\n[[parameter]]\nkey = \"material.poisson_ratio\"\nvalues = [0.45]\n[[objective]]\nmetric = \"beauty.mean\"\ndirection = \"maximize\"\n") + " --out " + scratch_dir() + "/no-sweep", "objective metric \"beauty.mean\""},
       {"frobnicate", ""},
   };

@@ -335,3 +335,15 @@ TEST_CASE("a design parameter on an integer generator key stays an integer", "[l
   CHECK(design_layout(space, {14.5}).body.top_z_mm() == 14.5);
   std::filesystem::remove(space.base_path);
 }
+
+TEST_CASE("a design parameter may set the sensor's read-out, also where the base has no [sensor]", "[layouts]") {
+  DesignSpace space;
+  space.source = "space.toml";
+  space.base_path = std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml";
+  space.parameters = {{"sensor.noise_floor_uL", {0.01}}, {"sensor.repeatability", {0.002}}};
+  const Layout design = design_layout(space, {0.01, 0.002});
+  CHECK(design.sensor.noise.floor_uL == 0.01);
+  CHECK(design.sensor.noise.relative == 0.002);
+  CHECK(design.sensor.detection.threshold_uL_per_s == ContactDetection{}.threshold_uL_per_s);
+  CHECK_THROWS_WITH(design_layout(space, {0.0, 0.002}), Catch::Contains("sensor.noise_floor_uL") && Catch::Contains("must be positive"));
+}
