@@ -212,6 +212,8 @@ std::string sweep_index_html(const Layout& layout, const nlohmann::json& summary
     row("cavity " + c.name, (c.shape == Cavity::Shape::sphere ? "sphere r " : (c.round_ends ? "capsule r " : "cylinder r ")) + number(c.radius_mm) + " mm, (" +
                                 number(c.from_mm[0]) + ", " + number(c.from_mm[1]) + ", " + number(c.from_mm[2]) + ") to (" + number(c.to_mm[0]) + ", " +
                                 number(c.to_mm[1]) + ", " + number(c.to_mm[2]) + ")");
+  row("sensor noise", number(100 * layout.sensor.noise.relative) + " % of the reading + " + number(layout.sensor.noise.floor_uL) + " µL (σ)");
+  row("contact threshold", number(layout.sensor.detection.threshold_uL_per_s) + " µL/s, response time " + number(layout.sensor.detection.response_time_s) + " s");
   if (summary.contains("mesh")) row("mesh", summary["mesh"].dump());
   html << "</table>\n<h2>Protocol</h2>\n<table><tr><th>set</th><th>grid</th><th>nominal N</th><th>depth mm</th><th>mean N</th><th>min N</th><th>max N</th><th>points</th></tr>\n";
   for (const auto& level : summary["levels"])

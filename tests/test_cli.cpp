@@ -519,6 +519,9 @@ TEST_CASE("a layout's [sensor] scales the error bounds, the detection limit and 
     INFO(run.err);
     REQUIRE(run.status == 0);
     maps[k] = nlohmann::json::parse(run.out)["maps"];
+    std::ifstream index_file(dir + "/index.html");
+    const std::string index((std::istreambuf_iterator<char>(index_file)), {});
+    CHECK(index.find(k ? "1 % of the reading + 0.1 µL" : "0.5 % of the reading + 0.05 µL") != std::string::npos);
   }
   REQUIRE(maps[0]["position_bound_mm"]["valid_points"].get<int>() > 0);
   for (const char* key : {"position_bound_mm", "force_bound_percent"}) {
