@@ -39,7 +39,7 @@ void print_human(const nlohmann::json& value, int indent = 0) {
 }
 
 void add_mesh_options(CLI::App* command, cavsim::MeshOverrides& mesh) {
-  command->add_option("--size", mesh.size_mm, "far-field element size (mm); cavity and surface sizes scale with it");
+  command->add_option("--size", mesh.size_mm, "far-field element size (mm); cavity, surface and rim sizes scale with it");
   command->add_option("--order", mesh.order, "element order: 1 (4-node) or 2 (10-node tets)");
   command->add_flag("!--no-cache", mesh.use_cache, "remesh even when a cached mesh exists");
 }

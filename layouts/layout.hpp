@@ -59,6 +59,7 @@ struct MeshSettings {
   double size_mm = 0;          // far from cavities and the touch surface
   double cavity_size_mm = 0;   // on cavity walls
   double surface_size_mm = 0;  // on the touch surface
+  double rim_size_mm = 0;      // on the rim of an indenter's footprint (0: surface_size_mm / 3)
   int order = 2;               // 1: 4-node tets, 2: 10-node tets
   // Volumetric treatment: "mean" (element mean dilatation, locking-free enough for
   // ν → 0.5, the default for order 2) or "full" (standard displacement element).
@@ -70,6 +71,7 @@ inline MeshSettings scaled_element_sizes(MeshSettings mesh, double scale) {
   mesh.size_mm *= scale;
   mesh.cavity_size_mm *= scale;
   mesh.surface_size_mm *= scale;
+  mesh.rim_size_mm *= scale;
   return mesh;
 }
 

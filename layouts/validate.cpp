@@ -127,6 +127,8 @@ void validate_settings(const Layout& layout, const std::vector<Vec2>& outline) {
   require_positive(source, "mesh.size_mm", mesh.size_mm);
   require_positive(source, "mesh.cavity_size_mm", mesh.cavity_size_mm);
   require_positive(source, "mesh.surface_size_mm", mesh.surface_size_mm);
+  if (!(mesh.rim_size_mm >= 0 && std::isfinite(mesh.rim_size_mm)))
+    throw input_error(source, "mesh.rim_size_mm", "must be > 0, or 0 for a third of surface_size_mm");
   if (mesh.order != 1 && mesh.order != 2)
     throw input_error(source, "mesh.order", "must be 1 or 2, got " + std::to_string(mesh.order));
   if (mesh.volumetric != "mean" && mesh.volumetric != "full")

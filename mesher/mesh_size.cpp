@@ -69,7 +69,9 @@ double mesh_size_at(const MeshRequest& request, const Vec3& p) {
 }
 
 double footprint_edge_size_mm(const MeshRequest& request, const Footprint& footprint) {
-  return footprint.edge_size_mm > 0 ? footprint.edge_size_mm : request.layout.mesh.surface_size_mm / 3;
+  if (footprint.edge_size_mm > 0) return footprint.edge_size_mm;
+  const MeshSettings& mesh = request.layout.mesh;
+  return mesh.rim_size_mm > 0 ? mesh.rim_size_mm : mesh.surface_size_mm / 3;
 }
 
 std::string mesh_request_text(const MeshRequest& request) {

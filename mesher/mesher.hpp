@@ -14,7 +14,7 @@ namespace cavsim {
 struct Footprint {
   Vec2 center_mm{0, 0};
   double radius_mm = 0;
-  double edge_size_mm = 0;  // element size on the rim; 0: a third of the surface size
+  double edge_size_mm = 0;  // element size on the rim; 0: the layout's mesh.rim_size_mm (default a third of the surface size)
 };
 
 // Everything that determines a mesh (and hence its cache key).

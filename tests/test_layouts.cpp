@@ -148,6 +148,11 @@ TEST_CASE("layout files accept integers for numbers, fill defaults and store out
   const Layout fine = parse_layout(box_toml + "[mesh]\nsize_mm = 0.5\n", "case.toml");
   CHECK(fine.mesh.cavity_size_mm == 0.5);
   CHECK(fine.mesh.surface_size_mm == 0.5);
+  // The rim size: 0 (the mesher's third of the surface size) unless given; --size scales it.
+  CHECK(box.mesh.rim_size_mm == 0);
+  const Layout rim = parse_layout(box_toml + "[mesh]\nrim_size_mm = 0.3\n", "case.toml");
+  CHECK(rim.mesh.rim_size_mm == 0.3);
+  CHECK(scaled_element_sizes(rim.mesh, 0.5).rim_size_mm == Approx(0.15));
 
   // No [sensor]: the paper's read-out (0.5 % of the reading, 5 µL/s) and the assumed floor.
   CHECK(box.sensor.noise.relative == 0.005);
@@ -202,6 +207,11 @@ TEST_CASE("bad layout files name the file, the key and the reason", "[layouts]")
     CHECK_THAT(
         error_of(replaced(pad_generator_toml, "type = \"pad\"", "type = \"kidney\"\ncavity_count = 6.0")),
         Contains("case.toml: generator.cavity_count: expected an integer"));
+  }
+  SECTION("rim size out of range") {
+    CHECK_THAT(error_of(box_toml + "[mesh]\nrim_size_mm = 0\n"), Contains("case.toml: mesh.rim_size_mm: must be > 0"));
+    CHECK_THAT(error_of(box_toml + "[mesh]\nrim_size_mm = -0.2\n"), Contains("case.toml: mesh.rim_size_mm: must be > 0"));
+    CHECK_THAT(error_of(box_toml + "[mesh]\nrim_size_mm = \"fine\"\n"), Contains("case.toml: mesh.rim_size_mm: expected a number"));
   }
   SECTION("sensor out of range") {
     CHECK_THAT(error_of(box_toml + "[sensor]\nrepeatability = -0.01\n"), Contains("case.toml: sensor.repeatability: must lie in [0, 1)"));

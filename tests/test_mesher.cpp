@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <set>
@@ -155,4 +156,37 @@ TEST_CASE("size field: fine at cavity walls, touch surface and punch rim, graded
   CHECK(mesh_size_at(request, {25, 25, 30}) == Approx(layout.mesh.surface_size_mm));          // on the top
   CHECK(mesh_size_at(request, {15, 15, 0}) == Approx(layout.mesh.size_mm));                   // far away
   CHECK(mesh_size_at(request, {15, 18, 15}) == Approx(layout.mesh.cavity_size_mm + 0.35 * 2));  // 2 mm off the wall
+  // A footprint without a size of its own takes the layout's rim size, else a third of the
+  // surface size.
+  MeshRequest by_layout{layout, {Footprint{{10, 10}, 3, 0}}};
+  CHECK(mesh_size_at(by_layout, {13, 10, 30}) == Approx(layout.mesh.surface_size_mm / 3));
+  by_layout.layout.mesh.rim_size_mm = 0.15;
+  CHECK(mesh_size_at(by_layout, {13, 10, 30}) == Approx(0.15));
+  CHECK(mesh_size_at(by_layout, {10, 14, 30}) == Approx(0.15 + 0.35 * 1));  // 1 mm off the rim
+  CHECK(mesh_size_at(MeshRequest{by_layout.layout, request.footprints}, {13, 10, 30}) == Approx(0.2));
+  CHECK(mesh_cache_key(by_layout) != mesh_cache_key(MeshRequest{layout, {Footprint{{10, 10}, 3, 0}}}));
+}
+
+TEST_CASE("a footprint's rim is meshed at the layout's rim size", "[mesher]") {
+  // The rim circle (radius 3 mm) is imprinted, so its nodes (corners and mid-edge nodes of
+  // order 2) lie on it: about 2 · 2π · 3 mm / h of them for an element size h on the rim.
+  Layout layout = test::block_with_sphere(16, 1.5, 1.0, 0.45);
+  layout.mesh.size_mm = 4;
+  layout.mesh.surface_size_mm = 1.5;
+  const auto rim_nodes = [](const TetMesh& mesh) {
+    int count = 0;
+    for (int n = 0; n < mesh.node_count(); ++n) {
+      const Eigen::Vector3d p = mesh.nodes_mm.col(n);
+      count += std::abs(p[2] - 16) < 1e-9 && std::abs(std::hypot(p[0] - 8, p[1] - 8) - 3) < 1e-6;
+    }
+    return count;
+  };
+  for (const double rim_mm : {0.5, 0.25}) {
+    layout.mesh.rim_size_mm = rim_mm;
+    const int nodes = rim_nodes(test::mesh_of(layout, {Footprint{{8, 8}, 3, 0}}));
+    INFO("rim size " << rim_mm << " mm: " << nodes << " nodes on the rim");
+    const double expected = 2 * 2 * M_PI * 3 / rim_mm;
+    CHECK(nodes > 0.9 * expected);
+    CHECK(nodes < 1.15 * expected);
+  }
 }

@@ -531,7 +531,7 @@ TEST_CASE("a linear sweep without maps presses the same points and skips the map
   }
 }
 
-TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and keeps the levels before it", "[sim][nonlinear]") {
+TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and keeps the levels before it", "[sim][nonlinear][slow]") {
   // The centre of a block whose sphere lies 2 mm under the surface, pressed at 1 N and
   // 10 N (linear level depths): the corotational press folds the sphere shut before the
   // second depth.
@@ -612,7 +612,7 @@ TEST_CASE("calibrated level depths make the finite-strain press carry the linear
   }
 }
 
-TEST_CASE("a calibration press that fails gives the levels above the depth ratio of the level below, noted and cached", "[sim][nonlinear]") {
+TEST_CASE("a calibration press that fails gives the levels above the depth ratio of the level below, noted and cached", "[sim][nonlinear][slow]") {
   // The collapsing press of the keep-going test: corotational at 1 N and 10 N over a sphere
   // 2 mm under the surface; the force-controlled calibration cannot reach 10 N either.
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
@@ -721,7 +721,7 @@ TEST_CASE("a finite-strain sweep resumes from its journal: finished positions ar
   for (const std::string& file : {journal, journal + ".set-aside-1", journal + ".set-aside-2"}) std::filesystem::remove(file);
 }
 
-TEST_CASE("a contact set that cycles at the sharp rim is held, and the press converges", "[sim][nonlinear]") {
+TEST_CASE("a contact set that cycles at the sharp rim is held, and the press converges", "[sim][nonlinear][slow]") {
   // On this block the displacement element (pointwise J) pressed 1.6 mm deep sees the
   // contact set come back to an earlier one: a rim node released under tension and re-added
   // as penetrating by turns. Holding the nodes of the cycle settles it. (Before the side
