@@ -46,6 +46,12 @@ void check_levels_size_scale(double scale, Model model, const std::string& optio
   if (model == Model::linear && scale != 1) throw InputError(option + ": only with " + model_option + " corotational or neohookean");
 }
 
+MeshSettings levels_mesh_settings(const MeshSettings& table, double scale) {
+  MeshSettings out = scaled_element_sizes(table, scale);
+  out.rim_size_mm = rim_element_size_mm(table);
+  return out;
+}
+
 SweepProtocol response_levels_protocol() { return {"response table levels", {{"grid", 9, 9, {1, 4, 8, 12, 16}}}}; }
 
 namespace {
@@ -92,7 +98,7 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
     // it against the table's weak punch and are not served), pressed with the punch's side
     // wall.
     key << " reference linear_press side_wall";
-    if (level_scale != 1) key << " levels_mesh_scale " << level_scale;
+    if (level_scale != 1) key << " levels_mesh_scale " << level_scale << " rim kept";
   }
   key << '\n';
   CachedResponse out;
@@ -119,7 +125,7 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
     Layout pressed = layout;
     std::optional<LinearPass> coarse;
     if (level_scale != 1) {
-      pressed.mesh = scaled_element_sizes(layout.mesh, level_scale);
+      pressed.mesh = levels_mesh_settings(layout.mesh, level_scale);
       coarse = linear_pass(pressed, lattice, use_cache, &settings);
     }
     const SweepData& grid = coarse ? coarse->level_sweep : pass.level_sweep;

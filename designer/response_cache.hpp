@@ -29,9 +29,15 @@ struct ResponseLevels {
   // Element sizes of the finite-strain sweep's meshes relative to the table's, in [1, 4]:
   // above 1 the correction is measured on coarser meshes (against each press's linear
   // reference; s_ref from their linear table) and applied to the table's
-  // (with_finite_strain_levels), for a fraction of the cost.
+  // (with_finite_strain_levels), for a fraction of the cost. The rim of each press keeps
+  // the table's element size (levels_mesh_settings).
   double mesh_size_scale = 1;
 };
+// The mesh settings of the finite-strain sweep for a table meshed with `table`: every size
+// times `scale` but the rim's, which stays rim_element_size_mm(table). The finite-strain
+// deviation a press measures is decided by the rim's elements (README, Inversion against
+// finite-strain measured data); the bulk is where coarsening saves time.
+MeshSettings levels_mesh_settings(const MeshSettings& table, double scale);
 // InputError naming `option` unless scale lies in [1, 4], and unless it is 1 when the model
 // (given by `model_option`) is linear: there is no finite-strain sweep to coarsen then.
 void check_levels_size_scale(double scale, Model model, const std::string& option, const std::string& model_option);

@@ -66,7 +66,11 @@ struct MeshSettings {
   std::string volumetric = "mean";
 };
 
-// The same settings with all three element sizes multiplied by `scale` (> 0; < 1 is finer).
+// The element size (mm) these settings ask for on a footprint's rim: rim_size_mm, or a
+// third of surface_size_mm when it is 0.
+inline double rim_element_size_mm(const MeshSettings& mesh) { return mesh.rim_size_mm > 0 ? mesh.rim_size_mm : mesh.surface_size_mm / 3; }
+
+// The same settings with every element size multiplied by `scale` (> 0; < 1 is finer).
 inline MeshSettings scaled_element_sizes(MeshSettings mesh, double scale) {
   mesh.size_mm *= scale;
   mesh.cavity_size_mm *= scale;

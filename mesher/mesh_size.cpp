@@ -70,8 +70,7 @@ double mesh_size_at(const MeshRequest& request, const Vec3& p) {
 
 double footprint_edge_size_mm(const MeshRequest& request, const Footprint& footprint) {
   if (footprint.edge_size_mm > 0) return footprint.edge_size_mm;
-  const MeshSettings& mesh = request.layout.mesh;
-  return mesh.rim_size_mm > 0 ? mesh.rim_size_mm : mesh.surface_size_mm / 3;
+  return rim_element_size_mm(request.layout.mesh);
 }
 
 std::string mesh_request_text(const MeshRequest& request) {

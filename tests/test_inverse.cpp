@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <random>
 
+#include "designer/response_cache.hpp"
 #include "sim/inverse.hpp"
 #include "test_support.hpp"
 
@@ -267,6 +268,20 @@ TEST_CASE("load-dependent response measured on a coarser mesh: a bias common to 
   ResponseTable other_cavities = coarse;
   other_cavities.cavities = 3;
   CHECK_THROWS_AS(with_finite_strain_levels(f.table, coarse_sweep, 24, &other_cavities), InputError);
+}
+
+TEST_CASE("a coarser finite-strain correction is pressed with the table's rim size") {
+  // The pad's sizes: the rim a third of the surface size unless the layout gives it.
+  MeshSettings table = load_layout(test::source_path("layouts/pad.toml")).mesh;
+  REQUIRE(table.rim_size_mm == 0);
+  const MeshSettings coarse = levels_mesh_settings(table, 1.9);
+  CHECK(coarse.size_mm == Approx(1.9 * table.size_mm));
+  CHECK(coarse.cavity_size_mm == Approx(1.9 * table.cavity_size_mm));
+  CHECK(coarse.surface_size_mm == Approx(1.9 * table.surface_size_mm));
+  CHECK(rim_element_size_mm(coarse) == Approx(table.surface_size_mm / 3));
+  table.rim_size_mm = 0.39;
+  CHECK(rim_element_size_mm(levels_mesh_settings(table, 1.9)) == 0.39);
+  CHECK(rim_element_size_mm(scaled_element_sizes(table, 1.9)) == Approx(1.9 * 0.39));
 }
 
 TEST_CASE("the inversion's Cramér–Rao bound matches the scatter of its estimates under the noise model") {
