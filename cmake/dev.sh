@@ -36,7 +36,7 @@ case "${1:-build}" in
     echo "output: $(pwd)/out/pad-sweep/index.html"
     ;;
   test)
-    cd build && ctest --output-on-failure
+    cd build && ctest -j "$(nproc)" --output-on-failure
     ;;
   build) ;;
   *) echo "usage: cmake/dev.sh [run|test|build]" >&2; exit 2 ;;

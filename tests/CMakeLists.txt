@@ -6,10 +6,18 @@ target_compile_definitions(cavsim_tests PRIVATE
 set_target_properties(cavsim_tests PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 add_dependencies(cavsim_tests cavsim cavsim-mesh-worker)
 
-# Fast tests (everything not tagged [slow]) and the slow reference/convergence tests.
+# Fast tests (everything not tagged [slow]) and the slow reference, convergence and stress
+# tests, these in two parts of about equal length: one test process keeps about 1.2 to 1.4
+# of 2 cores busy (meshing and Newton's bookkeeping run on one), so `ctest -j 2` runs the
+# suite in about two thirds of the time (README). COST (seconds on the 2-core machine of
+# 2026-12-20) makes ctest start the two long parts first.
 add_test(NAME fast COMMAND cavsim_tests "~[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-add_test(NAME slow COMMAND cavsim_tests "[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
-set_tests_properties(fast slow PROPERTIES ENVIRONMENT "CAVSIM_CACHE_DIR=${PROJECT_BINARY_DIR}/mesh-cache")
+add_test(NAME slow-nonlinear COMMAND cavsim_tests "[slow][nonlinear]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+add_test(NAME slow-other COMMAND cavsim_tests "[slow]~[nonlinear]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(fast slow-nonlinear slow-other PROPERTIES ENVIRONMENT "CAVSIM_CACHE_DIR=${PROJECT_BINARY_DIR}/mesh-cache")
+set_tests_properties(fast PROPERTIES COST 530)
+set_tests_properties(slow-nonlinear PROPERTIES COST 1055)
+set_tests_properties(slow-other PROPERTIES COST 555)
 
 # Benchmarks for the README (not run by ctest).
 add_executable(cavsim_bench bench_foundation.cpp)

@@ -666,8 +666,8 @@ TEST_CASE("a journaled sweep keeps its level calibration beside the journal and 
   std::ofstream(kept, std::ios::trunc) << "another sweep\n" << edited_mm << '\n';
   const SweepData third = run_nonlinear_sweep(layout, Model::neohookean, linear, settings, true);
   CHECK(third.levels[0].depth_mm == Approx(first.levels[0].depth_mm).epsilon(1e-12));
-  std::filesystem::remove(journal);
-  std::filesystem::remove(kept);
+  // The journals of the other depths were set aside, not deleted (they may hold hours).
+  for (const std::string& file : {journal, kept, journal + ".set-aside-1", journal + ".set-aside-2"}) std::filesystem::remove(file);
 }
 
 TEST_CASE("a finite-strain sweep resumes from its journal: finished positions are read, a record cut short is pressed again", "[sim][nonlinear]") {
