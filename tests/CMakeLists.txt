@@ -7,10 +7,10 @@ set_target_properties(cavsim_tests PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT
 add_dependencies(cavsim_tests cavsim cavsim-mesh-worker)
 
 # Fast tests (everything not tagged [slow]) and the slow reference, convergence and stress
-# tests, these in two parts of about equal length: one test process keeps about 1.2 to 1.4
-# of 2 cores busy (meshing and Newton's bookkeeping run on one), so `ctest -j 2` runs the
-# suite in about two thirds of the time (README). COST (seconds on the 2-core machine of
-# 2026-12-20) makes ctest start the two long parts first.
+# tests, these in two parts: the longer runs beside the other two. One test process keeps
+# 1.15 to 1.4 of 2 cores busy (meshing and much of Newton's work run on one), so `ctest -j 2`
+# runs the suite in about two thirds of the time (README). COST (seconds alone on the
+# 2-core machine of 2026-12-20) makes ctest start the two slow parts first.
 add_test(NAME fast COMMAND cavsim_tests "~[slow]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 add_test(NAME slow-nonlinear COMMAND cavsim_tests "[slow][nonlinear]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 add_test(NAME slow-other COMMAND cavsim_tests "[slow]~[nonlinear]" WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
