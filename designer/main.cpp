@@ -112,7 +112,7 @@ int main(int argc, char** argv) {
   invert_cmd->add_option("--response", invert.response,
                          "response table: linear (default), or corotational or neohookean for a load-dependent table (a 9x9 finite-strain sweep, computed once, cached)");
   invert_cmd->add_option("--levels-size-scale", invert.levels_size_scale,
-                         "with --response corotational|neohookean: element sizes of the finite-strain sweep relative to the table's, 1 to 4 (default 1)");
+                         "with --response corotational|neohookean: element sizes of the finite-strain sweep relative to the table's, but the rim's, 1 to 4 (default 1)");
   invert_cmd->add_option("--deformed", invert.deformed_path, "write the deformed mesh of the press found (.vtu or .msh)");
   add_mesh_options(invert_cmd, invert.mesh);
 
@@ -125,7 +125,7 @@ int main(int argc, char** argv) {
   evaluate_cmd->add_option("--inverting-model", evaluate.inverting_model,
                            "response table of the inverting model: linear (default), or corotational or neohookean levels from a 9x9 finite-strain sweep");
   evaluate_cmd->add_option("--levels-size-scale", evaluate.levels_size_scale,
-                           "with --inverting-model corotational|neohookean: element sizes of its finite-strain sweep relative to the inverting mesh, 1 to 4 (default 1)");
+                           "with --inverting-model corotational|neohookean: element sizes of its finite-strain sweep relative to the inverting mesh, but the rim's, 1 to 4 (default 1)");
   evaluate_cmd->add_option("--jobs", evaluate.jobs, "finite-strain sweeps: worker processes pressing positions at once (default: one per core)");
   evaluate_cmd->add_option("--newton-budget", evaluate.newton_budget, cavsim::newton_budget_help("is left out"));
   evaluate_cmd->add_option("--seed", evaluate.seed, "seed of the sensor noise and the networks (default 1)");
