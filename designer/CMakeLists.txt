@@ -4,6 +4,9 @@ target_include_directories(cavsim_designer PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(cavsim_designer PUBLIC cavsim::reports PRIVATE NLopt::nlopt OpenMP::OpenMP_CXX)
 
 add_executable(cavsim main.cpp)
+# The command-line front end only parses options (CLI11, header-only and slow to compile);
+# the work is in the libraries.
+set_source_files_properties(main.cpp PROPERTIES COMPILE_OPTIONS $<$<CONFIG:Release>:-O1>)
 target_link_libraries(cavsim PRIVATE cavsim::designer CLI11::CLI11)
 set_target_properties(cavsim PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR})
 add_dependencies(cavsim cavsim-mesh-worker)

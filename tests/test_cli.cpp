@@ -423,15 +423,34 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
 }
 
 TEST_CASE("a press that collapses a cavity until its walls meet exits 1 naming the cavity and writes nothing", "[cli][slow]") {
-  // The small layout's sphere (radius 1.5 mm, its top 2.5 mm under the surface) flattens
-  // under a spherical indenter (radius 5 mm) and folds shut near 2 mm of depth (a flat
-  // punch's rim might fold the elements under it first).
-  std::string text = kSmallLayout;
-  text.replace(text.find("[indenter]\ndiameter_mm = 6\n"), std::string("[indenter]\ndiameter_mm = 6\n").size(), "[indenter]\nshape = \"sphere\"\nradius_mm = 5\n");
-  const std::string layout = write_layout("collapsing.toml", text);
+  // A sphere (radius 1.5 mm) 2 mm under the surface of a 6 mm block, pressed by the 6 mm
+  // punch with the corotational model, which lets it fold shut (the neo-Hookean volume
+  // term holds it open longer): on this mesh the path ends at 1.56 mm with half the
+  // cavity's volume gone. A spherical indenter on the small layout collapsed it too, after
+  // three times the Newton iterations.
+  const std::string layout = write_layout("collapsing.toml", R"(name = "shallow"
+min_wall_mm = 1.0
+[body]
+shape = "box"
+size_mm = [16, 16, 6]
+[material]
+youngs_modulus_MPa = 0.5
+poisson_ratio = 0.45
+[[cavity]]
+name = "a"
+shape = "sphere"
+center_mm = [8, 8, 2.5]
+radius_mm = 1.5
+[indenter]
+diameter_mm = 6
+[mesh]
+size_mm = 4.5
+surface_size_mm = 2.25
+cavity_size_mm = 0.9
+)");
   const std::string deformed = scratch_dir() + "/collapsed.vtu";
   std::filesystem::remove(deformed);
-  const Run run = run_cavsim("indent " + layout + " --at 10,10 --depth 2.5 --model neohookean --deformed " + deformed + " --json");
+  const Run run = run_cavsim("indent " + layout + " --at 8,8 --depth 1.69 --model corotational --deformed " + deformed + " --json");
   CHECK(run.status == 1);
   CHECK(run.out.empty());
   // Caught either as the walls meeting or as the snap of the folding wall (a limit point

@@ -531,37 +531,6 @@ TEST_CASE("a linear sweep without maps presses the same points and skips the map
   }
 }
 
-TEST_CASE("a finite-strain sweep that keeps going lists a collapsing press and keeps the levels before it", "[sim][nonlinear][slow]") {
-  // The centre of a block whose sphere lies 2 mm under the surface, pressed at 1 N and
-  // 10 N (linear level depths): the corotational press folds the sphere shut before the
-  // second depth.
-  const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
-  SweepSettings settings;
-  settings.map_nx = settings.map_ny = 3;
-  const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {1.0, 10.0}}}}, settings);
-  REQUIRE(linear.points.size() == 2);
-  settings.keep_going = true;
-  const SweepData pressed = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
-  REQUIRE(pressed.failures.size() == 1);
-  CHECK_THAT(pressed.failures[0], Catch::Contains("level 2 of grid 1") && Catch::Contains("self-contact is not modelled"));
-  REQUIRE(pressed.points.size() == 1);
-  CHECK(pressed.points[0].level == 0);
-  CHECK(pressed.points[0].depth_mm == Approx(linear.levels[0].depth_mm).epsilon(1e-12));
-  CHECK(pressed.levels[1].points == 0);
-  // The cache record restores what the finite-strain sweep added to the linear one.
-  SweepData restored = linear;
-  REQUIRE(deserialize_finite_strain_points(serialize_finite_strain_points(pressed), restored));
-  CHECK(restored.failures == pressed.failures);
-  REQUIRE(restored.points.size() == 1);
-  CHECK(restored.points[0].volume_change_uL == pressed.points[0].volume_change_uL);
-  CHECK(restored.points[0].force_N == pressed.points[0].force_N);
-  CHECK(restored.levels[0].mean_force_N == pressed.levels[0].mean_force_N);
-  CHECK(restored.newton_iterations == pressed.newton_iterations);
-  std::string truncated = serialize_finite_strain_points(pressed);
-  truncated.pop_back();
-  CHECK_FALSE(deserialize_finite_strain_points(truncated, restored));
-}
-
 TEST_CASE("a finite-strain sweep's linear reference is the small-load limit of its own presses", "[sim][nonlinear]") {
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
   SweepSettings settings;
@@ -612,25 +581,42 @@ TEST_CASE("calibrated level depths make the finite-strain press carry the linear
   }
 }
 
-TEST_CASE("a calibration press that fails gives the levels above the depth ratio of the level below, noted and cached", "[sim][nonlinear][slow]") {
-  // The collapsing press of the keep-going test: corotational at 1 N and 10 N over a sphere
-  // 2 mm under the surface; the force-controlled calibration cannot reach 10 N either.
+TEST_CASE("a finite-strain sweep that keeps going: a failed calibration keeps the depth ratio of the level below, a collapsing press is listed, both cached", "[sim][nonlinear][slow]") {
+  // The centre of a block whose sphere lies 2 mm under the surface, at 1 N and 10 N: the
+  // corotational press folds the sphere shut before 10 N, so the force-controlled
+  // calibration cannot reach it, and the second level's press, at the first level's depth
+  // ratio, fails too. (One test for both: each failing press costs minutes.)
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
   SweepSettings settings = small_sweep_settings(true);
   settings.keep_going = true;
   const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {1.0, 10.0}}}}, settings);
+  REQUIRE(linear.points.size() == 2);
   const SweepData pressed = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
   REQUIRE(pressed.calibration_notes.size() == 1);
   CHECK_THAT(pressed.calibration_notes[0], Catch::Contains("calibrating the level depths of grid 1") && Catch::Contains("keep the depth ratio"));
   const double ratio = pressed.levels[0].depth_mm / linear.levels[0].depth_mm;
   CHECK(ratio != Approx(1).epsilon(1e-3));  // level 1 was calibrated
   CHECK(pressed.levels[1].depth_mm == Approx(ratio * linear.levels[1].depth_mm).epsilon(1e-12));
-  REQUIRE(!pressed.points.empty());
+  REQUIRE(pressed.failures.size() == 1);
+  CHECK_THAT(pressed.failures[0], Catch::Contains("level 2 of grid 1") && Catch::Contains("self-contact is not modelled"));
+  REQUIRE(pressed.points.size() == 1);
+  CHECK(pressed.points[0].level == 0);
   CHECK(pressed.points[0].force_N == Approx(linear.points[0].force_N).epsilon(1e-6));  // level 1 carries its linear force
+  CHECK(pressed.levels[1].points == 0);
+  // The cache record restores what the finite-strain sweep added to the linear one.
   SweepData restored = linear;
   REQUIRE(deserialize_finite_strain_points(serialize_finite_strain_points(pressed), restored));
   CHECK(restored.calibration_notes == pressed.calibration_notes);
+  CHECK(restored.failures == pressed.failures);
   CHECK(restored.levels[1].depth_mm == pressed.levels[1].depth_mm);
+  CHECK(restored.levels[0].mean_force_N == pressed.levels[0].mean_force_N);
+  REQUIRE(restored.points.size() == 1);
+  CHECK(restored.points[0].volume_change_uL == pressed.points[0].volume_change_uL);
+  CHECK(restored.points[0].force_N == pressed.points[0].force_N);
+  CHECK(restored.newton_iterations == pressed.newton_iterations);
+  std::string truncated = serialize_finite_strain_points(pressed);
+  truncated.pop_back();
+  CHECK_FALSE(deserialize_finite_strain_points(truncated, restored));
 }
 
 TEST_CASE("a journaled sweep keeps its level calibration beside the journal and a resumed run reads it", "[sim][nonlinear]") {

@@ -100,7 +100,7 @@ TEST_CASE("sensor round trip: ingestion recovers the true volumes within the sen
     }
 }
 
-TEST_CASE("recorded presses: the shipped Table I file parses; bad files name line and reason") {
+TEST_CASE("recorded presses: the shipped Table I file parses, and bad files name line and reason") {
   std::ifstream in(std::string(CAVSIM_SOURCE_DIR) + "/layouts/recorded/pad_table1.csv");
   const std::string text((std::istreambuf_iterator<char>(in)), {});
   const std::vector<RecordedPress> table1 = parse_recorded_presses(text, "pad_table1.csv", {"left", "bottom", "right", "top"});
