@@ -422,7 +422,7 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
   CHECK(!std::filesystem::exists(starved_dir));
 }
 
-TEST_CASE("a press that collapses a cavity until its walls meet exits 1 naming the cavity and writes nothing", "[cli][slow]") {
+TEST_CASE("a press that folds a cavity shut exits 1 naming the cavity and writes nothing", "[cli][slow]") {
   // A sphere (radius 1.5 mm) 2 mm under the surface of a 6 mm block, pressed by the 6 mm
   // punch with the corotational model, which lets it fold shut (the neo-Hookean volume
   // term holds it open longer): on this mesh the path ends at 1.56 mm with half the
@@ -892,7 +892,17 @@ direction = "minimize"
   CHECK(folder_files(root + "/again") == whole);
   CHECK(folder_files(root + "/merged") == whole);
   // Shards of another space are refused.
-  const Run other = run_cavsim("merge " + root + "/part0 " + scratch_dir() + "/explore --out " + root + "/bad --json");
+  const std::string other_space = write_layout("space-other.toml", R"(name = "small-other"
+base = "small-pad.toml"
+[[parameter]]
+key = "material.youngs_modulus_MPa"
+values = [0.5]
+)" + kSmallSweep + R"([[objective]]
+metric = "sensitivity_total_uL_per_N.mean"
+direction = "maximize"
+)");
+  REQUIRE(run_cavsim("explore " + other_space + " --out " + root + "/other --json").status == 0);
+  const Run other = run_cavsim("merge " + root + "/part0 " + root + "/other --out " + root + "/bad --json");
   CHECK(other.status == 2);
   CHECK(other.err.find("different spaces") != std::string::npos);
   CHECK(!std::filesystem::exists(root + "/bad"));

@@ -41,14 +41,15 @@ void check_force_control_round_trip(const NonlinearBody& body, double depth_mm) 
   CHECK(by_force.depth_mm == Approx(depth_mm).epsilon(1e-6));
   CHECK(by_force.volume_change_uL[0] == Approx(by_depth.volume_change_uL[0]).epsilon(1e-5));
 }
-// A 6 mm sphere pressed 1.2 mm into punch_block() with the neo-Hookean model (the surface
-// slopes by up to 0.5 under it), the touch-surface nodes, and a node's signed distance (mm,
+// A 6 mm sphere pressed 1.2 mm into punch_block() with the neo-Hookean model or another
+// (the surface slopes by up to 0.5 under it), the touch-surface nodes, and a node's signed distance (mm,
 // negative inside) from the sphere of a press.
 struct SpherePressOnBlock {
   static constexpr double radius_mm = 6, depth_mm = 1.2;
+  explicit SpherePressOnBlock(Model model = Model::neohookean) : body(mesh, layout.material, Volumetric::mean, model) {}
   Layout layout = punch_block();
   TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  NonlinearBody body{mesh, layout.material, Volumetric::mean, Model::neohookean};
+  NonlinearBody body;
   IndentResult by_depth = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius_mm), {IndentControl::Kind::depth, depth_mm});
   std::vector<int> touch = touch_nodes_in_region(mesh, {0, 0}, {20, 20}, 0);
   double distance_mm(const IndentResult& press, int node) const {
@@ -163,18 +164,14 @@ TEST_CASE("a press that needs more Newton iterations than its budget fails, nami
   CHECK(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.9}, budget).force_N == Approx(r.force_N).epsilon(1e-12));
 }
 
-TEST_CASE("presses to 30 % of the thickness fail naming where the path ends: a limit point, or the cavity's collapse", "[sim][nonlinear][slow]") {
+TEST_CASE("a corotational press to 30 % of the thickness fails naming the cavity whose walls meet", "[sim][nonlinear][slow]") {
   const Layout layout = punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  // Under the sharp rim the mean-dilatation neo-Hookean element loses definiteness near
-  // 16 % of the thickness on this mesh (README: Why the fine neo-Hookean presses fail near
-  // 12 N).
-  CHECK_THROWS_WITH(indent_flat_punch_nonlinear(NonlinearBody(mesh, layout.material, Volumetric::mean, Model::neohookean), {10, 10}, 3,
-                                                {IndentControl::Kind::depth, 2.4}),
-                    Catch::Contains("no equilibrium beyond depth") && Catch::Contains("asked: 2.4 mm"));
   // Without the side wall the corotational press met a limit point at 1.398 mm (5.30 N):
   // the surface beside the rim folded into the punch. With it the press goes on until the
-  // cavity collapses.
+  // cavity collapses. (The neo-Hookean press of this block ends at a limit point under the
+  // sharp rim, near 16 % of the thickness: README, Validation; it took 248 s to find, and
+  // the limit-point message is tested by the CLI's collapsing press.)
   CHECK_THROWS_WITH(indent_flat_punch_nonlinear(NonlinearBody(mesh, layout.material, Volumetric::mean, Model::corotational), {10, 10}, 3,
                                                 {IndentControl::Kind::depth, 2.4}),
                     Catch::Contains("the walls of cavity sphere meet") && Catch::Contains("self-contact is not modelled"));
@@ -364,16 +361,18 @@ TEST_CASE("bonded contact on a sphere: load steps converge, and every touching n
 TEST_CASE("force control on a sphere reaches the force of a depth press, penetrating nowhere", "[sim][nonlinear][slow]") {
   // Force control moves the contact nodes along their normals with the depth. The press by
   // the force found reaches that force exactly and penetrates nowhere, but its contact set
-  // may settle a ring of nodes inside the depth press's (measured: 304 against 375 nodes;
-  // the edge of a Hertzian contact carries almost no pressure, so the release rule, judged
-  // on node patches, has more than one fixed point there): its depth then differs by about
-  // a tenth of a percent (measured 1.19863 against 1.2 mm).
-  const SpherePressOnBlock press;
+  // may settle a ring of nodes inside the depth press's (the edge of a Hertzian contact
+  // carries almost no pressure, so the release rule, judged on node patches, has more than
+  // one fixed point there): its depth then differs by about a tenth of a percent (measured
+  // with the neo-Hookean model: 304 against 375 nodes, 1.19863 against 1.2 mm). The contact
+  // conditions do not depend on the material law: the small-strain one (a constant
+  // tangent) presses the same curved contact in two thirds of the time (98 against 145 s).
+  const SpherePressOnBlock press(Model::linear);
   const IndentResult by_force =
       indent_rigid_nonlinear(press.body, {10, 10}, RigidIndenter::sphere(press.radius_mm), {IndentControl::Kind::force, press.by_depth.force_N});
   double deepest = 0;
   for (int v : press.touch) deepest = std::min(deepest, press.distance_mm(by_force, v));
-  INFO("by force: depth " << by_force.depth_mm << " mm, " << by_force.contact_nodes << " contact nodes, deepest " << deepest << " mm");
+  INFO("by force: depth " << by_force.depth_mm << " mm, " << by_force.contact_nodes << " contact nodes (by depth " << press.by_depth.contact_nodes << "), deepest " << deepest << " mm");
   CHECK(by_force.force_N == Approx(press.by_depth.force_N).epsilon(1e-8));
   CHECK(deepest > -1e-6);
   CHECK(by_force.depth_mm == Approx(press.depth_mm).epsilon(5e-3));
