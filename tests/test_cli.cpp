@@ -428,26 +428,13 @@ TEST_CASE("a press that folds a cavity shut exits 1 naming the cavity and writes
   // term holds it open longer): on this mesh the path ends at 1.56 mm with half the
   // cavity's volume gone. A spherical indenter on the small layout collapsed it too, after
   // three times the Newton iterations.
-  const std::string layout = write_layout("collapsing.toml", R"(name = "shallow"
-min_wall_mm = 1.0
-[body]
-shape = "box"
-size_mm = [16, 16, 6]
-[material]
-youngs_modulus_MPa = 0.5
-poisson_ratio = 0.45
-[[cavity]]
-name = "a"
-shape = "sphere"
-center_mm = [8, 8, 2.5]
-radius_mm = 1.5
-[indenter]
-diameter_mm = 6
-[mesh]
-size_mm = 4.5
-surface_size_mm = 2.25
-cavity_size_mm = 0.9
-)");
+  std::string text = kSmallLayout;
+  const auto edit = [&text](const std::string& from, const std::string& to) { text.replace(text.find(from), from.size(), to); };
+  edit("name = \"small\"\n", "name = \"shallow\"\nmin_wall_mm = 1.0\n");
+  edit("size_mm = [20, 20, 8]", "size_mm = [16, 16, 6]");
+  edit("center_mm = [10, 10, 4]", "center_mm = [8, 8, 2.5]");
+  edit("[mesh]\nsize_mm = 3\nsurface_size_mm = 1.5\n", "[mesh]\nsize_mm = 4.5\nsurface_size_mm = 2.25\ncavity_size_mm = 0.9\n");
+  const std::string layout = write_layout("collapsing.toml", text);
   const std::string deformed = scratch_dir() + "/collapsed.vtu";
   std::filesystem::remove(deformed);
   const Run run = run_cavsim("indent " + layout + " --at 8,8 --depth 1.69 --model corotational --deformed " + deformed + " --json");
