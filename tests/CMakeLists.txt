@@ -9,6 +9,10 @@ add_dependencies(cavsim_tests cavsim cavsim-mesh-worker)
 # -O1 they compile in about two thirds of the time (tests/main.cpp, Catch2's runner: 35
 # against 54 s on the slower 2-core machine).
 target_compile_options(cavsim_tests PRIVATE $<$<CONFIG:Release>:-O1>)
+# Catch2's, Eigen's and the JSON library's headers parsed once for the target, not per file;
+# main.cpp includes Catch2 with its runner switched on, so it keeps its own parse.
+target_precompile_headers(cavsim_tests PRIVATE <catch2/catch.hpp> <Eigen/Core> <Eigen/Sparse> <nlohmann/json.hpp>)
+set_source_files_properties(main.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 
 # One ctest test per test case, so that `ctest -j N` keeps N cores busy to the end (three
 # large groups left one slow group running alone for half the suite). Labels: `fast` (not
