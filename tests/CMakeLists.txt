@@ -17,9 +17,10 @@ set_source_files_properties(main.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
 # One ctest test per test case, so that `ctest -j N` keeps N cores busy to the end (three
 # large groups left one slow group running alone for half the suite). Labels: `fast` (not
 # tagged [slow]) and `slow` (`ctest -L fast`). The slow cases get a COST so that ctest
-# starts them first; `--warn NoTests` fails a case whose name no longer matches. Each process runs OpenMP and OpenBLAS on one thread: the test meshes
-# are small, a second thread made them no faster (a 2 739-node corotational press: 39.4 s
-# on one thread, 40.6 s on two) and took the core another test needed.
+# starts them first; `--warn NoTests` fails a case whose name no longer matches. Each
+# process runs OpenMP and OpenBLAS on one thread: the test meshes are small, a second
+# thread made them no faster (a 2 739-node corotational press: 39.4 s on one thread, 40.6 s
+# on two) and took the core another test needed.
 include(Catch)
 catch_discover_tests(cavsim_tests TEST_SPEC "~[slow]" TEST_LIST cavsim_fast_tests EXTRA_ARGS --warn NoTests
   WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} PROPERTIES LABELS fast)
