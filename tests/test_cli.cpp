@@ -426,8 +426,9 @@ TEST_CASE("a press that folds a cavity shut exits 1 naming the cavity and writes
   // A sphere (radius 1.5 mm) 2 mm under the surface of a 6 mm block, pressed by the 6 mm
   // punch with the corotational model, which lets it fold shut (the neo-Hookean volume
   // term holds it open longer): on this mesh the path ends at 1.56 mm with half the
-  // cavity's volume gone. A spherical indenter on the small layout collapsed it too, after
-  // three times the Newton iterations.
+  // cavity's volume gone. A 5 mm spherical indenter on the small layout (neo-Hookean)
+  // collapsed its sphere too, in as many Newton iterations (234 against 235) on a mesh
+  // three times the size: 272 s against 79 s.
   std::string text = kSmallLayout;
   const auto edit = [&text](const std::string& from, const std::string& to) { text.replace(text.find(from), from.size(), to); };
   edit("name = \"small\"\n", "name = \"shallow\"\nmin_wall_mm = 1.0\n");
