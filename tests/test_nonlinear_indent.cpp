@@ -42,8 +42,8 @@ void check_force_control_round_trip(const NonlinearBody& body, double depth_mm) 
   CHECK(by_force.volume_change_uL[0] == Approx(by_depth.volume_change_uL[0]).epsilon(1e-5));
 }
 // A 6 mm sphere pressed 1.2 mm into punch_block() with the neo-Hookean model or another
-// (the surface slopes by up to 0.5 under it), the touch-surface nodes, and a node's signed distance (mm,
-// negative inside) from the sphere of a press.
+// (the surface slopes by up to 0.5 under it), the touch-surface nodes, and a node's signed
+// distance (mm, negative inside) from the sphere of a press.
 struct SpherePressOnBlock {
   static constexpr double radius_mm = 6, depth_mm = 1.2;
   explicit SpherePressOnBlock(Model model = Model::neohookean) : body(mesh, layout.material, Volumetric::mean, model) {}
