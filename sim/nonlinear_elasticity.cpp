@@ -242,7 +242,9 @@ StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
 }
 
 NonlinearBody::NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model)
-    : mesh_(&mesh), material_(material), constants_(elastic_constants(material)), volumetric_(volumetric), model_(model), pattern_(block_pattern(mesh)) {}
+    : mesh_(&mesh), material_(material), constants_(elastic_constants(material)), volumetric_(volumetric), model_(model), pattern_(block_pattern(mesh)) {
+  if (model == Model::linear) linear_stiffness_ = assemble_stiffness(mesh, material, volumetric);
+}
 
 double NonlinearBody::element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const {
   const bool mean = volumetric_ == Volumetric::mean;
@@ -277,6 +279,13 @@ void project_to_psd(Eigen::Ref<Eigen::MatrixXd> k) {
 }  // namespace
 
 void NonlinearBody::evaluate(const Eigen::VectorXd& u, Eigen::VectorXd& force, SparseMatrix* tangent, double* energy, bool psd_tangent) const {
+  if (model_ == Model::linear) {
+    // Every element stiffness is positive semi-definite: the projection leaves K as it is.
+    force = linear_stiffness_ * u;
+    if (tangent) *tangent = linear_stiffness_;
+    if (energy) *energy = 0.5 * u.dot(force);
+    return;
+  }
   std::vector<double> element_energies(energy ? mesh_->tet_count() : 0);
   const ElementKernel kernel = [&](int t, Eigen::Ref<Eigen::MatrixXd> ke, Eigen::Ref<Eigen::VectorXd> fe) {
     const double e = element(t, gather(*mesh_, t, u), fe, ke);

@@ -58,6 +58,8 @@ class NonlinearBody {
   Volumetric volumetric_;
   Model model_;
   BlockPattern pattern_;
+  // Model::linear: K, assembled once (3n × 3n, N/mm, pattern_): its tangent is constant.
+  SparseMatrix linear_stiffness_;
 };
 
 }  // namespace cavsim

@@ -563,6 +563,15 @@ class PunchSolver {
     // ever: the release and penetration rules have no common fixed point there. The cycle
     // is settled by holding every node of the sets in it on the indenter.
     std::vector<std::vector<int>> solved_sets;
+    // A set that swings between a larger and a smaller one without ever repeating itself
+    // exactly (a curved indenter under force control given too large a step: the depth
+    // overshoots with the few nodes of the start, the set jumps to most of the indenter's
+    // reach, is released, comes back) does not settle: holding the union of its swings did
+    // not converge either (the test block's sphere pressed by force: 17 swings, then 13
+    // tangent-plane repeats, 50 s, before the step was halved). After six swings in a row
+    // the step is given up at once.
+    constexpr int kSwingsToGiveUp = 6;
+    int swings = 0, last_change = 0;
     bool contact_held = false, frames_moved = false;
     for (int update = 0; update <= updates; ++update) {
       if (!newton(state, used, force_N, frames_moved)) return false;
@@ -580,6 +589,15 @@ class PunchSolver {
           contact_changed = held != solved_sets.back();
           state.contact = std::move(held);
           if (settings_.log) settings_.log("  contact set cycles: holding the " + std::to_string(state.contact.size()) + " nodes of its sets");
+        }
+      }
+      if (contact_changed && !contact_held) {
+        const int change = static_cast<int>(state.contact.size()) - static_cast<int>(solved_sets.back().size());
+        swings = (change > 0 && last_change < 0) || (change < 0 && last_change > 0) ? swings + 1 : 0;
+        if (change != 0) last_change = change;
+        if (swings >= kSwingsToGiveUp) {
+          if (settings_.log) settings_.log("  the contact set swings between larger and smaller sets: the step is too long");
+          return false;
         }
       }
       if (contact_changed || update_friction_normals(state)) {

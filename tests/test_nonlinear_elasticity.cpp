@@ -67,6 +67,38 @@ TEST_CASE("both finite-strain models reduce to the linear element at zero displa
   CHECK((k - k_linear).norm() < 1e-10 * k_linear.norm());
 }
 
+TEST_CASE("the linear model's stiffness, assembled once, gives the element-by-element force, tangent and energy", "[sim][identity]") {
+  // The fast path (K u from the stiffness kept by the body) against the element kernels
+  // summed tet by tet, including the positive semi-definite projection.
+  const int order = GENERATE(1, 2);
+  const TetMesh mesh = small_mesh(order);
+  const NonlinearBody body(mesh, kSilicone, Volumetric::mean, Model::linear);
+  const int n = 3 * mesh.node_count(), m = 3 * mesh.nodes_per_tet();
+  const Eigen::VectorXd u = random_vector(n, 0.05, 3);
+  Eigen::VectorXd slow_force = Eigen::VectorXd::Zero(n);
+  Eigen::MatrixXd slow_tangent = Eigen::MatrixXd::Zero(n, n);
+  double slow_energy = 0;
+  for (int t = 0; t < mesh.tet_count(); ++t) {
+    Eigen::VectorXd ue(m), fe(m);
+    Eigen::MatrixXd ke(m, m);
+    for (int a = 0; a < mesh.nodes_per_tet(); ++a) ue.segment<3>(3 * a) = u.segment<3>(3 * mesh.tets(a, t));
+    slow_energy += body.element(t, ue, fe, ke);
+    for (int b = 0; b < mesh.nodes_per_tet(); ++b) {
+      slow_force.segment<3>(3 * mesh.tets(b, t)) += fe.segment<3>(3 * b);
+      for (int a = 0; a < mesh.nodes_per_tet(); ++a) slow_tangent.block<3, 3>(3 * mesh.tets(a, t), 3 * mesh.tets(b, t)) += ke.block<3, 3>(3 * a, 3 * b);
+    }
+  }
+  for (const bool psd : {false, true}) {
+    Eigen::VectorXd force;
+    SparseMatrix tangent;
+    double energy = 0;
+    body.evaluate(u, force, &tangent, &energy, psd);
+    CHECK((force - slow_force).norm() < 1e-12 * slow_force.norm());
+    CHECK((Eigen::MatrixXd(tangent) - slow_tangent).norm() < 1e-12 * slow_tangent.norm());
+    CHECK(energy == Approx(slow_energy).epsilon(1e-12));
+  }
+}
+
 TEST_CASE("frame indifference: a rigid rotation gives zero internal force", "[sim][identity]") {
   const Model model = GENERATE(Model::neohookean, Model::corotational);
   const TetMesh mesh = small_mesh(2);
