@@ -21,6 +21,15 @@ BlockPattern block_pattern(const TetMesh& mesh) {
     list.erase(std::unique(list.begin(), list.end()), list.end());
     for (int j = 0; j < 3; ++j) p.col_start[3 * node + j + 1] = p.col_start[3 * node + j] + 3 * static_cast<int>(list.size());
   }
+  // Assembly then adds each element block without searching the row lists.
+  p.block_offsets.resize(static_cast<size_t>(n_el) * n_el * mesh.tet_count());
+  for (int t = 0; t < mesh.tet_count(); ++t)
+    for (int b = 0; b < n_el; ++b) {
+      const auto& rows = p.neighbours[mesh.tets(b, t)];
+      for (int a = 0; a < n_el; ++a)
+        p.block_offsets[(static_cast<size_t>(t) * n_el + b) * n_el + a] =
+            3 * static_cast<int>(std::lower_bound(rows.begin(), rows.end(), mesh.tets(a, t)) - rows.begin());
+    }
   // Greedy colouring in tet order: the smallest group none of whose tets touches this one.
   std::vector<std::vector<int>> node_colors(n_nodes);
   std::vector<char> taken;
@@ -82,9 +91,9 @@ void assemble(const TetMesh& mesh, const BlockPattern& pattern, const ElementKer
           if (vector)
             for (int j = 0; j < 3; ++j) (*vector)[3 * nb + j] += fe[3 * b + j];
           if (!matrix) continue;
-          const auto& rows = pattern.neighbours[nb];
+          const int* offsets = pattern.block_offsets.data() + (static_cast<size_t>(t) * n_el + b) * n_el;
           for (int a = 0; a < n_el; ++a) {
-            const int offset = 3 * static_cast<int>(std::lower_bound(rows.begin(), rows.end(), mesh.tets(a, t)) - rows.begin());
+            const int offset = offsets[a];
             for (int j = 0; j < 3; ++j) {
               double* column = values + pattern.col_start[3 * nb + j] + offset;
               for (int i2 = 0; i2 < 3; ++i2) column[i2] += ke(3 * a + i2, 3 * b + j);

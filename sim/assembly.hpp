@@ -19,6 +19,9 @@ struct BlockPattern {
   // group in parallel without atomics: every entry is summed in the same order whatever
   // the thread count, so results are reproducible to the last bit.
   std::vector<std::vector<int>> colors;
+  // Per tet t and node pair (a, b) of it, at N² t + N b + a (N nodes per tet): where the
+  // rows of node a start in the columns of node b, relative to the column start.
+  std::vector<int> block_offsets;
 };
 BlockPattern block_pattern(const TetMesh& mesh);
 
