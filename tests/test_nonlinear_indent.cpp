@@ -367,12 +367,19 @@ TEST_CASE("force control on a sphere reaches the force of a depth press, penetra
   // with the neo-Hookean model: 304 against 375 nodes, 1.19863 against 1.2 mm). The contact
   // conditions do not depend on the material law: the small-strain one (a constant
   // tangent) presses the same curved contact in two thirds of the time (98 against 145 s).
+  // The first force steps overshoot in depth and their contact sets swing (sim's rule
+  // then ends them at once, and the step is halved).
   const SpherePressOnBlock press(Model::linear);
+  NewtonSettings settings;
+  int swinging_steps = 0;
+  settings.log = [&](const std::string& line) { swinging_steps += line.find("the contact set swings") != std::string::npos; };
   const IndentResult by_force =
-      indent_rigid_nonlinear(press.body, {10, 10}, RigidIndenter::sphere(press.radius_mm), {IndentControl::Kind::force, press.by_depth.force_N});
+      indent_rigid_nonlinear(press.body, {10, 10}, RigidIndenter::sphere(press.radius_mm), {IndentControl::Kind::force, press.by_depth.force_N}, settings);
   double deepest = 0;
   for (int v : press.touch) deepest = std::min(deepest, press.distance_mm(by_force, v));
-  INFO("by force: depth " << by_force.depth_mm << " mm, " << by_force.contact_nodes << " contact nodes (by depth " << press.by_depth.contact_nodes << "), deepest " << deepest << " mm");
+  INFO("by force: depth " << by_force.depth_mm << " mm, " << by_force.contact_nodes << " contact nodes (by depth " << press.by_depth.contact_nodes << "), deepest " << deepest
+                          << " mm; " << swinging_steps << " load steps ended by swinging contact sets, " << by_force.depth_steps << " converged");
+  CHECK(swinging_steps >= 1);
   CHECK(by_force.force_N == Approx(press.by_depth.force_N).epsilon(1e-8));
   CHECK(deepest > -1e-6);
   CHECK(by_force.depth_mm == Approx(press.depth_mm).epsilon(5e-3));
