@@ -37,6 +37,10 @@ Eigen::MatrixXd element_stiffness(const TetMesh& mesh, int t, const ElasticConst
 }
 
 SparseMatrix assemble_stiffness(const TetMesh& mesh, const Material& material, Volumetric volumetric) {
+  return assemble_stiffness(mesh, block_pattern(mesh), material, volumetric);
+}
+
+SparseMatrix assemble_stiffness(const TetMesh& mesh, const BlockPattern& pattern, const Material& material, Volumetric volumetric) {
   const ElasticConstants c = elastic_constants(material);
   SparseMatrix k;
   const ElementKernel kernel = [&](int t, Eigen::Ref<Eigen::MatrixXd> ke, Eigen::Ref<Eigen::VectorXd>) {
@@ -50,7 +54,7 @@ SparseMatrix assemble_stiffness(const TetMesh& mesh, const Material& material, V
       ke = fixed;
     }
   };
-  assemble(mesh, block_pattern(mesh), kernel, &k, nullptr);
+  assemble(mesh, pattern, kernel, &k, nullptr);
   return k;
 }
 

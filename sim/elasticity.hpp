@@ -5,6 +5,7 @@
 
 #include "layouts/layout.hpp"
 #include "mesher/tet_mesh.hpp"
+#include "sim/assembly.hpp"
 #include "sim/sparse_solver.hpp"
 
 namespace cavsim {
@@ -28,6 +29,8 @@ Eigen::MatrixXd element_stiffness(const TetMesh& mesh, int t, const ElasticConst
 
 // Global stiffness K (3n × 3n, N/mm, both triangles stored), assembled in parallel.
 SparseMatrix assemble_stiffness(const TetMesh& mesh, const Material& material, Volumetric volumetric);
+// The same on a block pattern already built for the mesh (block_pattern(mesh)).
+SparseMatrix assemble_stiffness(const TetMesh& mesh, const BlockPattern& pattern, const Material& material, Volumetric volumetric);
 
 // Element-mean Cauchy stress (MPa) of every tet, rows xx, yy, zz, yz, xz, xy: 6 × n_tets.
 using StressField = Eigen::Matrix<double, 6, Eigen::Dynamic>;

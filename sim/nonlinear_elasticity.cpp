@@ -243,7 +243,7 @@ StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
 
 NonlinearBody::NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model)
     : mesh_(&mesh), material_(material), constants_(elastic_constants(material)), volumetric_(volumetric), model_(model), pattern_(block_pattern(mesh)) {
-  if (model == Model::linear) linear_stiffness_ = assemble_stiffness(mesh, material, volumetric);
+  if (model == Model::linear) linear_stiffness_ = assemble_stiffness(mesh, pattern_, material, volumetric);
 }
 
 double NonlinearBody::element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const {
