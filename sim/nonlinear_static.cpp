@@ -352,6 +352,8 @@ class PunchSolver {
         const double ratio = (target - reached) / (reached - previous_reached);
         trial.u += ratio * (state.u - previous.u);
         trial.depth_mm += ratio * (state.depth_mm - previous.depth_mm);
+      } else if (force_controlled) {
+        seed_sphere_step(trial, target);
       }
       if (!force_controlled) trial.depth_mm = target;
       int used = 0;
@@ -383,6 +385,22 @@ class PunchSolver {
         if (std::abs(step) < 1e-4 * std::abs(goal)) throw NumericalError(limit_point_message(state, force_controlled, goal, "load steps down to 1e-4 of the load failed to converge"));
       }
     }
+  }
+
+  // A force step of a sphere (frictionless or Coulomb) without a predictor (the first of a move) would
+  // start from the few nodes the depth pre-press touched: with so few, the first Newton
+  // step overshoots in depth and the contact set needs many updates to come back (a 10 mm
+  // sphere on the pad at 3 N: 910 nodes after the first solve, 232 at the end, 8 updates).
+  // Hertz gives the step a better start: the depth grows as F^(2/3), and the contact
+  // radius sqrt(R d) is where the undeformed surface overlaps the sphere lowered by d / 2.
+  // Only a set larger than the trial's is taken (an unloading step keeps its own).
+  void seed_sphere_step(PunchState& trial, double force_N) const {
+    if (indenter_.shape != RigidIndenter::Shape::sphere || indenter_.bonded || !(trial.force_N > 0) || !(trial.depth_mm > 0)) return;
+    const double depth_mm = trial.depth_mm * std::pow(force_N / trial.force_N, 2.0 / 3.0);
+    std::vector<int> contact = initial_contact(0.5 * depth_mm);
+    if (contact.size() <= trial.contact.size()) return;
+    trial.depth_mm = depth_mm;
+    trial.contact = std::move(contact);
   }
 
   // Names the load where the path ends and why. A cavity that has lost a quarter of its
@@ -563,15 +581,6 @@ class PunchSolver {
     // ever: the release and penetration rules have no common fixed point there. The cycle
     // is settled by holding every node of the sets in it on the indenter.
     std::vector<std::vector<int>> solved_sets;
-    // A set that swings between a larger and a smaller one without ever repeating itself
-    // exactly (a curved indenter under force control given too large a step: the depth
-    // overshoots with the few nodes of the start, the set jumps to most of the indenter's
-    // reach, is released, comes back) does not settle: holding the union of its swings did
-    // not converge either (the test block's sphere pressed by force: 17 swings, then 13
-    // tangent-plane repeats, 50 s, before the step was halved). After six swings in a row
-    // the step is given up at once.
-    constexpr int kSwingsToGiveUp = 6;
-    int swings = 0, last_change = 0;
     bool contact_held = false, frames_moved = false;
     for (int update = 0; update <= updates; ++update) {
       if (!newton(state, used, force_N, frames_moved)) return false;
@@ -589,15 +598,6 @@ class PunchSolver {
           contact_changed = held != solved_sets.back();
           state.contact = std::move(held);
           if (settings_.log) settings_.log("  contact set cycles: holding the " + std::to_string(state.contact.size()) + " nodes of its sets");
-        }
-      }
-      if (contact_changed && !contact_held) {
-        const int change = static_cast<int>(state.contact.size()) - static_cast<int>(solved_sets.back().size());
-        swings = (change > 0 && last_change < 0) || (change < 0 && last_change > 0) ? swings + 1 : 0;
-        if (change != 0) last_change = change;
-        if (swings >= kSwingsToGiveUp) {
-          if (settings_.log) settings_.log("  the contact set swings between larger and smaller sets: the step is too long");
-          return false;
         }
       }
       if (contact_changed || update_friction_normals(state)) {

@@ -358,31 +358,52 @@ TEST_CASE("bonded contact on a sphere: load steps converge, and every touching n
   CHECK(r.force_N > frictionless);  // no slip stiffens the contact
 }
 
-TEST_CASE("force control on a sphere reaches the force of a depth press, penetrating nowhere", "[sim][nonlinear][slow]") {
+TEST_CASE("force control on a sphere reaches the force of a depth press in one force step with or without Coulomb friction", "[sim][nonlinear][slow]") {
   // Force control moves the contact nodes along their normals with the depth. The press by
   // the force found reaches that force exactly and penetrates nowhere, but its contact set
   // may settle a ring of nodes inside the depth press's (the edge of a Hertzian contact
   // carries almost no pressure, so the release rule, judged on node patches, has more than
-  // one fixed point there): its depth then differs by about a tenth of a percent (measured
-  // with the neo-Hookean model: 304 against 375 nodes, 1.19863 against 1.2 mm). The contact
-  // conditions do not depend on the material law: the small-strain one (a constant
-  // tangent) presses the same curved contact in two thirds of the time (98 against 145 s).
-  // The first force steps overshoot in depth and their contact sets swing (sim's rule
-  // then ends them at once, and the step is halved).
+  // one fixed point there): its depth may then differ by about a tenth of a percent
+  // (measured with the neo-Hookean model: 304 against 375 nodes, 1.19863 against 1.2 mm).
+  // The contact conditions do not depend on the material law: the small-strain one (a
+  // constant tangent) presses the same curved contact in two thirds of the time. The force
+  // step starts from the Hertz estimate of its depth and contact set: without it the
+  // first Newton step overshot from the pre-press's few nodes, the frictionless set
+  // swung for many updates (two halved steps, 31 s instead of 7) and the Coulomb press
+  // stalled at 0.02 of its 3.3 N.
   const SpherePressOnBlock press(Model::linear);
-  NewtonSettings settings;
-  int swinging_steps = 0;
-  settings.log = [&](const std::string& line) { swinging_steps += line.find("the contact set swings") != std::string::npos; };
-  const IndentResult by_force =
-      indent_rigid_nonlinear(press.body, {10, 10}, RigidIndenter::sphere(press.radius_mm), {IndentControl::Kind::force, press.by_depth.force_N}, settings);
-  double deepest = 0;
-  for (int v : press.touch) deepest = std::min(deepest, press.distance_mm(by_force, v));
-  INFO("by force: depth " << by_force.depth_mm << " mm, " << by_force.contact_nodes << " contact nodes (by depth " << press.by_depth.contact_nodes << "), deepest " << deepest
-                          << " mm; " << swinging_steps << " load steps ended by swinging contact sets, " << by_force.depth_steps << " converged");
-  CHECK(swinging_steps >= 1);
-  CHECK(by_force.force_N == Approx(press.by_depth.force_N).epsilon(1e-8));
-  CHECK(deepest > -1e-6);
-  CHECK(by_force.depth_mm == Approx(press.depth_mm).epsilon(5e-3));
+  const IndentControl by_force{IndentControl::Kind::force, press.by_depth.force_N};
+  const auto deepest_mm = [&](const IndentResult& r) {
+    double deepest = 0;
+    for (int v : press.touch) deepest = std::min(deepest, press.distance_mm(r, v));
+    return deepest;
+  };
+  const IndentResult frictionless = indent_rigid_nonlinear(press.body, {10, 10}, RigidIndenter::sphere(press.radius_mm), by_force);
+  INFO("frictionless by force: depth " << frictionless.depth_mm << " mm, " << frictionless.contact_nodes << " contact nodes (by depth "
+                                       << press.by_depth.contact_nodes << "), deepest " << deepest_mm(frictionless) << " mm, " << frictionless.depth_steps
+                                       << " load steps");
+  CHECK(frictionless.depth_steps == 2);  // the depth pre-press until a few nodes touch, then one force step
+  CHECK(frictionless.force_N == Approx(press.by_depth.force_N).epsilon(1e-8));
+  CHECK(deepest_mm(frictionless) > -1e-6);
+  CHECK(frictionless.depth_mm == Approx(press.depth_mm).epsilon(5e-3));
+
+  // Coulomb friction holds the surface back from sliding into the contact: the same force
+  // needs less depth. The depth press to the depth found carries the same force but for the
+  // path (a slip is measured from its load step's start, and the force press began at the
+  // pre-press: 0.15 % apart), while friction itself adds 3 % there.
+  const RigidIndenter coulomb = RigidIndenter::sphere(press.radius_mm, false, 0.3);
+  const IndentResult rough = indent_rigid_nonlinear(press.body, {10, 10}, coulomb, by_force);
+  const IndentControl to_its_depth{IndentControl::Kind::depth, rough.depth_mm};
+  const double rough_by_depth = indent_rigid_nonlinear(press.body, {10, 10}, coulomb, to_its_depth).force_N;
+  const double smooth_by_depth = indent_rigid_nonlinear(press.body, {10, 10}, RigidIndenter::sphere(press.radius_mm), to_its_depth).force_N;
+  INFO("Coulomb by force: depth " << rough.depth_mm << " mm, " << rough.depth_steps << " load steps; by depth " << rough_by_depth << " N, frictionless "
+                                  << smooth_by_depth << " N");
+  CHECK(rough.depth_steps == 2);
+  CHECK(rough.force_N == Approx(press.by_depth.force_N).epsilon(1e-8));
+  CHECK(deepest_mm(rough) > -1e-6);
+  CHECK(rough.depth_mm < press.depth_mm);
+  CHECK(rough_by_depth == Approx(rough.force_N).epsilon(5e-3));
+  CHECK(smooth_by_depth < 0.98 * rough.force_N);
 }
 
 TEST_CASE("a rounded punch rim presses between the sharp punches of its flat and full radius", "[sim][nonlinear][slow]") {
