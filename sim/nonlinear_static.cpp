@@ -1,5 +1,6 @@
 #include "sim/nonlinear_static.hpp"
 
+#include <Eigen/SparseCholesky>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -12,6 +13,7 @@
 #include "sim/friction.hpp"
 #include "sim/punch_wall.hpp"
 #include "sim/self_contact.hpp"
+#include "sim/triangle_element.hpp"
 
 namespace cavsim {
 
@@ -305,6 +307,23 @@ class PunchSolver {
       std::sort(ring.begin(), ring.end());
       ring.erase(std::unique(ring.begin(), ring.end()), ring.end());
     }
+    surface_mass_.reserve(tris.cols());
+    for (int t = 0; t < tris.cols(); ++t) {
+      const int count = static_cast<int>(tris.rows());
+      Eigen::MatrixXd mass = Eigen::MatrixXd::Zero(count, count);
+      double shape[6], dxi[6], deta[6];
+      for (const TrianglePoint& q : triangle_rule()) {
+        triangle_shape(count, q.xi, q.eta, shape, dxi, deta);
+        Eigen::Vector3d x_xi = Eigen::Vector3d::Zero(), x_eta = Eigen::Vector3d::Zero();
+        for (int a = 0; a < count; ++a) {
+          x_xi += dxi[a] * mesh_.nodes_mm.col(tris(a, t));
+          x_eta += deta[a] * mesh_.nodes_mm.col(tris(a, t));
+        }
+        const Eigen::Map<const Eigen::VectorXd> n(shape, count);
+        mass += q.weight * x_xi.cross(x_eta).norm() * n * n.transpose();
+      }
+      surface_mass_.push_back(std::move(mass));
+    }
     body_.evaluate(Eigen::VectorXd::Zero(n), force_, &tangent_);
     wall_stiffness_.assign(mesh_.node_count(), 0.0);
     for (int v : touch_) wall_stiffness_[v] = 1e2 * std::max(tangent_.coeff(3 * v, 3 * v), tangent_.coeff(3 * v + 1, 3 * v + 1));
@@ -353,7 +372,7 @@ class PunchSolver {
         trial.u += ratio * (state.u - previous.u);
         trial.depth_mm += ratio * (state.depth_mm - previous.depth_mm);
       } else if (force_controlled) {
-        seed_sphere_step(trial, target);
+        seed_force_step(trial, target);
       }
       if (!force_controlled) trial.depth_mm = target;
       int used = 0;
@@ -387,20 +406,25 @@ class PunchSolver {
     }
   }
 
-  // A force step of a sphere (frictionless or Coulomb) without a predictor (the first of a move) would
-  // start from the few nodes the depth pre-press touched: with so few, the first Newton
-  // step overshoots in depth and the contact set needs many updates to come back (a 10 mm
-  // sphere on the pad at 3 N: 910 nodes after the first solve, 232 at the end, 8 updates).
-  // Hertz gives the step a better start: the depth grows as F^(2/3), and the contact
-  // radius sqrt(R d) is where the undeformed surface overlaps the sphere lowered by d / 2.
-  // Only a set larger than the trial's is taken (an unloading step keeps its own).
-  void seed_sphere_step(PunchState& trial, double force_N) const {
-    if (indenter_.shape != RigidIndenter::Shape::sphere || indenter_.bonded || !(trial.force_N > 0) || !(trial.depth_mm > 0)) return;
-    const double depth_mm = trial.depth_mm * std::pow(force_N / trial.force_N, 2.0 / 3.0);
-    std::vector<int> contact = initial_contact(0.5 * depth_mm);
-    if (contact.size() <= trial.contact.size()) return;
+  // A force step without a predictor (the first of a move) would start at the depth it
+  // starts from, with the contact set of the depth pre-press. Both are poor starts: with
+  // the few nodes a sphere's pre-press touched, the first Newton step overshoots in depth
+  // and the contact set needs many updates to come back (a 10 mm sphere on the pad at 3 N:
+  // 910 nodes after the first solve, 232 at the end, 8 updates); and Coulomb friction,
+  // whose stick ε is sized by the step's depth increment, sticks hard from the start of a
+  // long step, so that the press stalls at a hundredth of its force. The step starts from
+  // the power law of its contact instead: the depth grows as F^(2/3) under a sphere
+  // (Hertz) and as F under a flat face (its rim rounded or not), and a sphere's contact
+  // set starts where the undeformed surface overlaps it lowered by half that depth (the
+  // Hertz contact radius sqrt(R d)). An unloading step keeps its own set.
+  void seed_force_step(PunchState& trial, double force_N) const {
+    if (!(trial.force_N > 0) || !(trial.depth_mm > 0)) return;
+    const bool sphere = indenter_.shape == RigidIndenter::Shape::sphere;
+    const double depth_mm = trial.depth_mm * std::pow(force_N / trial.force_N, sphere ? 2.0 / 3.0 : 1.0);
     trial.depth_mm = depth_mm;
-    trial.contact = std::move(contact);
+    if (!sphere || indenter_.bonded) return;
+    std::vector<int> contact = initial_contact(0.5 * depth_mm);
+    if (contact.size() > trial.contact.size()) trial.contact = std::move(contact);
   }
 
   // Names the load where the path ends and why. A cavity that has lost a quarter of its
@@ -573,7 +597,7 @@ class PunchSolver {
     // slipped by many ε, into that stick: ε starts at the increment and shrinks fourfold
     // whenever the normal forces have settled (a homotopy), so a long step is as easy as a
     // short one.
-    const double increment = std::max({std::abs(state.depth_mm - committed.depth_mm), 1e-3 * state.depth_mm, 1e-6 * size_mm_});
+    double increment = std::max({std::abs(state.depth_mm - committed.depth_mm), 1e-3 * state.depth_mm, 1e-6 * size_mm_});
     friction_slip_mm_ = increment;
     const int updates = settings_.max_contact_updates + (indenter_.friction > 0 ? 30 : 0);
     // Contact sets this load step has solved, to catch a set that comes back: on a sharp
@@ -581,17 +605,35 @@ class PunchSolver {
     // ever: the release and penetration rules have no common fixed point there. The cycle
     // is settled by holding every node of the sets in it on the indenter.
     std::vector<std::vector<int>> solved_sets;
+    // A set that swings between a larger and a smaller one without repeating itself exactly
+    // is held the same way once it has swung three times in a row, as the union of its last
+    // three sets: at the edge of a curved contact a node whose pressure is slightly negative
+    // is released and penetrates once free (the 6 mm sphere pressed 1 mm into the test
+    // block: 318, 303, 318, 304, 317, 304, 317 nodes before the set repeated itself).
+    constexpr int kSwingsToHold = 3;
+    int swings = 0, last_change = 0;
     bool contact_held = false, frames_moved = false;
     for (int update = 0; update <= updates; ++update) {
       if (!newton(state, used, force_N, frames_moved)) return false;
       frames_moved = false;
+      if (update == 0 && force_N && std::abs(state.depth_mm - committed.depth_mm) > increment) {
+        // Under force control the step's depth increment is known once Newton has found it
+        // (a press from rest has no estimate before: its first solve is frictionless, no
+        // normal force being known yet).
+        increment = std::abs(state.depth_mm - committed.depth_mm);
+        friction_slip_mm_ = increment;
+      }
       solved_sets.push_back(state.contact);
       bool contact_changed = !contact_held && update_contact(state);
       if (contact_changed) {
-        const auto repeat = std::find(solved_sets.begin(), solved_sets.end(), state.contact);
-        if (repeat != solved_sets.end()) {
-          std::vector<int> held;
-          for (auto set = repeat; set != solved_sets.end(); ++set) held.insert(held.end(), set->begin(), set->end());
+        const int change = static_cast<int>(state.contact.size()) - static_cast<int>(solved_sets.back().size());
+        swings = (change > 0 && last_change < 0) || (change < 0 && last_change > 0) ? swings + 1 : 0;
+        if (change != 0) last_change = change;
+        auto first_held = std::find(solved_sets.begin(), solved_sets.end(), state.contact);
+        if (first_held == solved_sets.end() && swings >= kSwingsToHold) first_held = solved_sets.end() - 2;
+        if (first_held != solved_sets.end()) {
+          std::vector<int> held = state.contact;
+          for (auto set = first_held; set != solved_sets.end(); ++set) held.insert(held.end(), set->begin(), set->end());
           std::sort(held.begin(), held.end());
           held.erase(std::unique(held.begin(), held.end()), held.end());
           contact_held = true;
@@ -712,12 +754,51 @@ class PunchSolver {
     return force;
   }
 
+  // The contact pressure (MPa, compressive positive) at each contact node: the nodal values
+  // p of the pressure field Σ p_w N_w over the touch surface (zero at the free nodes) whose
+  // consistent nodal loads ∫ p N_v dA are the contact reactions (N): M p = reaction, with M
+  // the surface mass matrix of the contact nodes. Under a uniform pressure a quadratic
+  // triangle's corner nodes carry no load at all, and with a gradient a small one of either
+  // sign, while the pressure field is positive at them; at the edge of a curved contact,
+  // where the pressure falls to zero, a node that pulls on the indenter gives a negative
+  // one. (Judging the sum of the reactions over each node's patch instead kept such edge
+  // nodes, held by their pressed neighbours: a ring of nodes pulling on a 6 mm sphere
+  // pressed 0.3 mm into the test block lowered its force by 1.4 %.)
+  std::vector<double> contact_pressure_MPa(const std::vector<int>& contact, const std::vector<double>& reaction_N) const {
+    std::vector<double> pressure(mesh_.node_count(), 0.0);
+    if (contact.empty()) return pressure;
+    std::vector<int> slot(mesh_.node_count(), -1);
+    for (size_t k = 0; k < contact.size(); ++k) slot[contact[k]] = static_cast<int>(k);
+    const auto& tris = mesh_.touch_surface.triangles;
+    std::vector<Eigen::Triplet<double>> entries;
+    for (int t = 0; t < tris.cols(); ++t)
+      for (int i = 0; i < tris.rows(); ++i) {
+        if (slot[tris(i, t)] < 0) continue;
+        for (int j = 0; j < tris.rows(); ++j)
+          if (slot[tris(j, t)] >= 0) entries.emplace_back(slot[tris(i, t)], slot[tris(j, t)], surface_mass_[t](i, j));
+      }
+    SparseMatrix mass(static_cast<int>(contact.size()), static_cast<int>(contact.size()));
+    mass.setFromTriplets(entries.begin(), entries.end());
+    Eigen::VectorXd load(static_cast<int>(contact.size()));
+    for (size_t k = 0; k < contact.size(); ++k) load[k] = reaction_N[contact[k]];
+    const Eigen::SimplicialLDLT<SparseMatrix> factor(mass);
+    if (factor.info() != Eigen::Success) throw NumericalError("nonlinear indent: the contact surface's mass matrix does not factorise (degenerate touch-surface triangles)");
+    const Eigen::VectorXd values = factor.solve(load);
+    for (size_t k = 0; k < contact.size(); ++k) pressure[contact[k]] = values[k];
+    return pressure;
+  }
+
   // Releases contact nodes under tension or slid past the rim, adds free nodes that
   // penetrate the punch. Returns true when the set changed.
-  //  - Tension is judged on a node's patch (itself and its touch-surface neighbours, their
-  //    reactions along the indenter's normal): a quadratic triangle gives corner nodes
-  //    reactions of either sign even under a uniform compressive pressure, so a single
-  //    node's reaction cannot decide.
+  //  - Tension is not judged on a node's own reaction (along the indenter's normal): a
+  //    quadratic triangle gives corner nodes reactions of either sign even under a uniform
+  //    compressive pressure. Under a curved indenter it is judged on the contact pressure
+  //    the reactions stand for (contact_pressure_MPa); under a sharp flat punch, on the
+  //    sum of the reactions over the node's patch (itself and its touch-surface
+  //    neighbours): the pressure recovered from the rim's singular reactions oscillates,
+  //    negative a ring inside the rim (on linear triangles 16 of 171 footprint nodes
+  //    released at once, and Newton failed), while the face's pressure is compressive
+  //    everywhere.
   //  - Nodes from outside the undeformed footprint touch the face only from below (see
   //    below).
   //  - A contact node may slide up to a quarter of its node spacing beyond the rim before
@@ -729,6 +810,8 @@ class PunchSolver {
       active[v] = true;
       if (!indenter_.bonded) compression_N[v] = normal_reaction_N(v, state);  // bonded nodes are never released
     }
+    const std::vector<double> pressure_MPa =
+        indenter_.bonded || indenter_.sharp() ? std::vector<double>() : contact_pressure_MPa(state.contact, compression_N);
     const double plane = top_z_ - state.depth_mm, tolerance = 1e-9 * size_mm_;
     std::vector<int> next;
     bool changed = false;
@@ -739,10 +822,14 @@ class PunchSolver {
       if (active[v] && indenter_.bonded) {
         keep = true;  // bonded: a node that touched stays, and stays where it touched
       } else if (active[v]) {
-        double patch_compression = 0;
-        for (int w : ring_[v]) patch_compression += compression_N[w];
+        double compression = 0;
+        if (indenter_.sharp()) {
+          for (int w : ring_[v]) compression += compression_N[w];
+        } else {
+          compression = pressure_MPa[v];
+        }
         const double reach = indenter_.sharp() ? radius_ + 0.25 * spacing_[v] : radius_;
-        keep = r <= reach && patch_compression >= 0;
+        keep = r <= reach && compression >= 0;
       } else if (indenter_.sharp()) {
         // A footprint node back above the punch face penetrates it. A node from outside the
         // footprint inside the punch touches the face only when the face is nearer than
@@ -929,6 +1016,7 @@ class PunchSolver {
   std::vector<bool> is_bottom_;
   std::vector<bool> in_footprint_;       // per node: under the punch in the reference configuration
   std::vector<std::vector<int>> ring_;  // per touch node: itself and its touch-surface neighbours
+  std::vector<Eigen::MatrixXd> surface_mass_;  // per touch-surface triangle: ∫ N_a N_b dA over it (mm², its nodes' order)
   std::vector<double> spacing_;  // per node: distance to its nearest touch-surface neighbour (mm)
   std::vector<double> wall_stiffness_;  // per touch node: the side wall's penalty stiffness (N/mm)
   double top_z_ = 0, size_mm_ = 1;
@@ -1013,12 +1101,32 @@ IndentResult PressPath::press_to(const IndentControl& control) {
   result.contact_nodes = static_cast<int>(state.contact.size());
   std::vector<bool> active(mesh.node_count(), false);
   for (int v : state.contact) active[v] = true;
+  // The deformed contact area projected on the xy plane. A sharp punch's contact ends at
+  // its rim, an edge of the rim-conforming mesh: the triangles whose corners all touch. A
+  // curved contact ends between its last contact node and the first free one: each contact
+  // node's share of the touch surface, a third of each triangle to its corners (a
+  // quadratic triangle split into its four corner and mid-edge triangles first); counting
+  // whole triangles would give no area to a contact narrower than a triangle.
   const auto& tris = mesh.touch_surface.triangles;
-  for (int t = 0; t < tris.cols(); ++t) {
-    if (!active[tris(0, t)] || !active[tris(1, t)] || !active[tris(2, t)]) continue;
+  const bool whole_triangles = !p.solver.curved_indenter();
+  const auto add_area = [&](int a, int b, int c) {
+    const int nodes[3] = {a, b, c};
+    if (whole_triangles && !(active[a] && active[b] && active[c])) return;
     Eigen::Vector3d x[3];
-    for (int k = 0; k < 3; ++k) x[k] = mesh.nodes_mm.col(tris(k, t)) + state.u.segment<3>(3 * tris(k, t));
-    result.contact_area_mm2 += 0.5 * std::abs((x[1] - x[0]).cross(x[2] - x[0]).z());
+    for (int k = 0; k < 3; ++k) x[k] = mesh.nodes_mm.col(nodes[k]) + state.u.segment<3>(3 * nodes[k]);
+    const double area = 0.5 * std::abs((x[1] - x[0]).cross(x[2] - x[0]).z());
+    for (int v : nodes)
+      if (active[v]) result.contact_area_mm2 += area / 3;
+  };
+  for (int t = 0; t < tris.cols(); ++t) {
+    if (tris.rows() == 3 || whole_triangles) {
+      add_area(tris(0, t), tris(1, t), tris(2, t));
+      continue;
+    }
+    add_area(tris(0, t), tris(3, t), tris(5, t));
+    add_area(tris(3, t), tris(1, t), tris(4, t));
+    add_area(tris(5, t), tris(4, t), tris(2, t));
+    add_area(tris(3, t), tris(4, t), tris(5, t));
   }
   result.newton_iterations = p.solver.iterations;
   result.factorizations = p.solver.factorizations();

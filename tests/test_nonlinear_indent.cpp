@@ -360,17 +360,17 @@ TEST_CASE("bonded contact on a sphere: load steps converge, and every touching n
 
 TEST_CASE("force control on a sphere reaches the force of a depth press in one force step with or without Coulomb friction", "[sim][nonlinear][slow]") {
   // Force control moves the contact nodes along their normals with the depth. The press by
-  // the force found reaches that force exactly and penetrates nowhere, but its contact set
-  // may settle a ring of nodes inside the depth press's (the edge of a Hertzian contact
-  // carries almost no pressure, so the release rule, judged on node patches, has more than
-  // one fixed point there): its depth may then differ by about a tenth of a percent
-  // (measured with the neo-Hookean model: 304 against 375 nodes, 1.19863 against 1.2 mm).
-  // The contact conditions do not depend on the material law: the small-strain one (a
-  // constant tangent) presses the same curved contact in two thirds of the time. The force
-  // step starts from the Hertz estimate of its depth and contact set: without it the
-  // first Newton step overshot from the pre-press's few nodes, the frictionless set
-  // swung for many updates (two halved steps, 31 s instead of 7) and the Coulomb press
-  // stalled at 0.02 of its 3.3 N.
+  // the force found reaches that force exactly, penetrates nowhere and finds the depth
+  // (292 contact nodes by depth, 294 by force: at the edge of a Hertzian contact the
+  // pressure vanishes, and a node there may touch or not). Judged on the sum of the
+  // reactions over each node's patch, the release rule had more than one fixed point there,
+  // and the two presses differed by a tenth of a percent in depth (304 against 375 nodes
+  // with the neo-Hookean model). The contact conditions do not depend on the material law:
+  // the small-strain one (a constant tangent) presses the same curved contact in two
+  // thirds of the time. The force step starts from the Hertz estimate of its depth and
+  // contact set: without it the first Newton step overshot from the pre-press's few nodes,
+  // the frictionless set swung for many updates (two halved steps, 31 s instead of 7) and
+  // the Coulomb press stalled at 0.02 of its 3.3 N.
   const SpherePressOnBlock press(Model::linear);
   const IndentControl by_force{IndentControl::Kind::force, press.by_depth.force_N};
   const auto deepest_mm = [&](const IndentResult& r) {
@@ -385,12 +385,12 @@ TEST_CASE("force control on a sphere reaches the force of a depth press in one f
   CHECK(frictionless.depth_steps == 2);  // the depth pre-press until a few nodes touch, then one force step
   CHECK(frictionless.force_N == Approx(press.by_depth.force_N).epsilon(1e-8));
   CHECK(deepest_mm(frictionless) > -1e-6);
-  CHECK(frictionless.depth_mm == Approx(press.depth_mm).epsilon(5e-3));
+  CHECK(frictionless.depth_mm == Approx(press.depth_mm).epsilon(1e-4));
 
   // Coulomb friction holds the surface back from sliding into the contact: the same force
   // needs less depth. The depth press to the depth found carries the same force but for the
   // path (a slip is measured from its load step's start, and the force press began at the
-  // pre-press: 0.15 % apart), while friction itself adds 3 % there.
+  // pre-press: 0.12 % apart), while friction itself adds 3 % there.
   const RigidIndenter coulomb = RigidIndenter::sphere(press.radius_mm, false, 0.3);
   const IndentResult rough = indent_rigid_nonlinear(press.body, {10, 10}, coulomb, by_force);
   const IndentControl to_its_depth{IndentControl::Kind::depth, rough.depth_mm};
@@ -529,6 +529,42 @@ TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bon
   CHECK(frictionless < low);
   CHECK(low < mid);
   CHECK(mid < bonded);
+}
+
+TEST_CASE("force control finds the depth whose press carries its force: sharp and rounded punch, frictionless and Coulomb", "[sim][nonlinear][friction]") {
+  // The block of the test above. Frictionless, a press by force and the press by depth to
+  // the depth it finds are one problem; with friction they differ by their paths (a slip
+  // counts from its load step's start: a rounded punch presses by depth until its face
+  // touches before the force leads, and a press by force sizes the stick of its friction
+  // by the depth its first solve reaches; measured 2e-5 and 3e-4), while friction itself
+  // stiffens the press by 0.4 % (rounded) and 1.7 % (sharp). Before the contact pressure
+  // decided the release (update_contact), the rounded punch's press by depth kept a ring
+  // of nodes that pulled on it: 7.6 % below the press by force at the same depth. Before
+  // the force step started from the power law of its contact, the presses with friction
+  // stalled at a hundredth of their force.
+  Layout layout = punch_block();
+  layout.material.poisson_ratio = 0.3;
+  layout.mesh.order = 1;
+  layout.mesh.surface_size_mm = 1;
+  validate_layout(layout);
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
+  const IndentControl to_depth{IndentControl::Kind::depth, 0.05};
+  for (const double edge_radius : {0.0, 1.5}) {
+    const RigidIndenter smooth = RigidIndenter::flat(3, edge_radius), rough = RigidIndenter::flat(3, edge_radius, false, 0.3);
+    const double smooth_force = indent_rigid_nonlinear(body, {10, 10}, smooth, to_depth).force_N;
+    const double rough_force = indent_rigid_nonlinear(body, {10, 10}, rough, to_depth).force_N;
+    const IndentResult smooth_by_force = indent_rigid_nonlinear(body, {10, 10}, smooth, {IndentControl::Kind::force, smooth_force});
+    const IndentResult rough_by_force = indent_rigid_nonlinear(body, {10, 10}, rough, {IndentControl::Kind::force, rough_force});
+    const double rough_at_its_depth = indent_rigid_nonlinear(body, {10, 10}, rough, {IndentControl::Kind::depth, rough_by_force.depth_mm}).force_N;
+    INFO("edge radius " << edge_radius << " mm: frictionless " << smooth_force << " N, by force at " << smooth_by_force.depth_mm << " mm; Coulomb " << rough_force
+                        << " N, by force at " << rough_by_force.depth_mm << " mm, where the press by depth carries " << rough_at_its_depth << " N");
+    CHECK(smooth_by_force.force_N == Approx(smooth_force).epsilon(1e-8));
+    CHECK(smooth_by_force.depth_mm == Approx(to_depth.value).epsilon(1e-6));
+    CHECK(rough_by_force.force_N == Approx(rough_force).epsilon(1e-8));
+    CHECK(rough_at_its_depth == Approx(rough_force).epsilon(1e-3));
+    CHECK(rough_force > 1.003 * smooth_force);
+  }
 }
 
 namespace {
