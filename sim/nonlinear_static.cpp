@@ -416,10 +416,12 @@ class PunchSolver {
   // the power law of its contact instead: the depth grows as F^(2/3) under a sphere
   // (Hertz) and as F under a flat face (its rim rounded or not), and a sphere's contact
   // set starts where the undeformed surface overlaps it lowered by half that depth (the
-  // Hertz contact radius sqrt(R d)). An unloading step keeps its own set.
+  // Hertz contact radius sqrt(R d)). An unloading step keeps its own set. A frictionless
+  // flat face starts where it stands: its contact set is its face from the start, and the
+  // first Newton iteration's tangent predicts the depth better than a secant.
   void seed_force_step(PunchState& trial, double force_N) const {
-    if (!(trial.force_N > 0) || !(trial.depth_mm > 0)) return;
     const bool sphere = indenter_.shape == RigidIndenter::Shape::sphere;
+    if (!(trial.force_N > 0) || !(trial.depth_mm > 0) || (!sphere && indenter_.friction == 0)) return;
     const double depth_mm = trial.depth_mm * std::pow(force_N / trial.force_N, sphere ? 2.0 / 3.0 : 1.0);
     trial.depth_mm = depth_mm;
     if (!sphere || indenter_.bonded) return;
