@@ -31,6 +31,18 @@ Layout punch_block() {
   return layout;
 }
 
+// punch_block() meshed with linear tets (surface elements 1 mm) at ν = 0.3: every contact
+// node of a flat punch carries a positive normal reaction, and friction alone makes the
+// linear model's press nonlinear.
+Layout linear_tet_punch_block() {
+  Layout layout = punch_block();
+  layout.material.poisson_ratio = 0.3;
+  layout.mesh.order = 1;
+  layout.mesh.surface_size_mm = 1;
+  validate_layout(layout);
+  return layout;
+}
+
 // A press at depth_mm under the 6 mm punch at the block's centre, then the press by force of
 // its reaction: the same depth, force and cavity volume.
 void check_force_control_round_trip(const NonlinearBody& body, double depth_mm) {
@@ -508,11 +520,7 @@ TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bon
   // On linear tets every contact node carries a positive normal reaction, so a vanishing
   // coefficient must give the frictionless force (to solver precision) and a large one the
   // bonded force (to the slip at the rim), with the force growing with the coefficient.
-  Layout layout = punch_block();
-  layout.material.poisson_ratio = 0.3;
-  layout.mesh.order = 1;
-  layout.mesh.surface_size_mm = 1;
-  validate_layout(layout);
+  const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
   const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
   const IndentControl control{IndentControl::Kind::depth, 0.05};
@@ -542,11 +550,7 @@ TEST_CASE("force control finds the depth whose press carries its force: sharp an
   // of nodes that pulled on it: 7.6 % below the press by force at the same depth. Before
   // the force step started from the power law of its contact, the presses with friction
   // stalled at a hundredth of their force.
-  Layout layout = punch_block();
-  layout.material.poisson_ratio = 0.3;
-  layout.mesh.order = 1;
-  layout.mesh.surface_size_mm = 1;
-  validate_layout(layout);
+  const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
   const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
   const IndentControl to_depth{IndentControl::Kind::depth, 0.05};
