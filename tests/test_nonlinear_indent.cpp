@@ -418,6 +418,28 @@ TEST_CASE("force control on a sphere reaches the force of a depth press in one f
   CHECK(smooth_by_depth < 0.98 * rough.force_N);
 }
 
+TEST_CASE("a sphere's contact set that swings at its edge is held, and the press by force to its force finds its depth", "[sim][nonlinear]") {
+  // At the edge of a curved contact the pressure vanishes: a node there whose recovered
+  // pressure is slightly negative is released, penetrates once free, and is added again,
+  // with its neighbours by turns (the 6 mm sphere pressed 1 mm into the block: 318, 303,
+  // 318, 304 ... nodes). Three swings in a row hold the union of the last three sets. The
+  // press by force then finds the same depth: the rule has one answer up to that ring.
+  const Layout layout = punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}, Footprint{{10, 10}, 1.5, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::linear);
+  const RigidIndenter sphere = RigidIndenter::sphere(6);
+  NewtonSettings settings;
+  int held = 0;
+  settings.log = [&](const std::string& line) { held += line.find("contact set cycles") != std::string::npos; };
+  const IndentResult by_depth = indent_rigid_nonlinear(body, {10, 10}, sphere, {IndentControl::Kind::depth, 1.0}, settings);
+  const IndentResult by_force = indent_rigid_nonlinear(body, {10, 10}, sphere, {IndentControl::Kind::force, by_depth.force_N});
+  INFO("by depth " << by_depth.force_N << " N, " << by_depth.contact_nodes << " contact nodes, " << held << " sets held; by force " << by_force.depth_mm << " mm, "
+                   << by_force.contact_nodes << " contact nodes");
+  CHECK(held >= 1);
+  CHECK(by_force.depth_mm == Approx(1.0).epsilon(1e-4));
+  CHECK(std::abs(by_force.contact_nodes - by_depth.contact_nodes) <= 0.02 * by_depth.contact_nodes);
+}
+
 TEST_CASE("a rounded punch rim presses between the sharp punches of its flat and full radius", "[sim][nonlinear][slow]") {
   const Layout layout = punch_block();
   // Rim rounded by 1.5 mm: flat out to 1.5 mm, in contact further out as it presses 0.3 mm.
