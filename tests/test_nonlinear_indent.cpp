@@ -266,8 +266,10 @@ TEST_CASE("a rigid sphere on a thick block follows Hertz: force, exponent and co
     const double hertz = 4.0 / 3.0 * modulus * std::sqrt(radius) * std::pow(depths[i], 1.5);
     INFO("depth " << depths[i] << ": force " << r.force_N << " N, Hertz " << hertz << " N, contact area " << r.contact_area_mm2 << " mm2");
     CHECK(r.force_N == Approx(hertz).epsilon(0.05));
-    // The contact set is found node by node: its area brackets π a² within the node spacing.
-    CHECK(r.contact_area_mm2 == Approx(test::kPi * radius * depths[i]).epsilon(0.25));
+    // The contact set is found node by node, and each contact node counts with its share of
+    // the surface, so the edge of the area lies halfway to the first free node: π a² within
+    // 10 % (+3.8 % and +3.2 %; counting whole triangles only gave +5 % and −12 %).
+    CHECK(r.contact_area_mm2 == Approx(test::kPi * radius * depths[i]).epsilon(0.1));
   }
   CHECK(std::log(force[1] / force[0]) / std::log(2.0) == Approx(1.5).epsilon(0.03));
 }
