@@ -261,6 +261,46 @@ std::vector<int> touch_nodes(const TetMesh& mesh) {
   return nodes;
 }
 
+// Per node of the touch surface: itself and its touch-surface neighbours (the nodes of the
+// triangles it belongs to), sorted.
+std::vector<std::vector<int>> touch_surface_rings(const TetMesh& mesh) {
+  const auto& tris = mesh.touch_surface.triangles;
+  std::vector<std::vector<int>> rings(mesh.node_count());
+  for (int t = 0; t < tris.cols(); ++t)
+    for (int i = 0; i < tris.rows(); ++i)
+      for (int j = 0; j < tris.rows(); ++j) rings[tris(i, t)].push_back(tris(j, t));
+  for (auto& ring : rings) {
+    std::sort(ring.begin(), ring.end());
+    ring.erase(std::unique(ring.begin(), ring.end()), ring.end());
+  }
+  return rings;
+}
+
+// Per touch-surface triangle, its mass matrix ∫ N_a N_b dA over the undeformed surface (mm²,
+// its nodes' order).
+std::vector<Eigen::MatrixXd> touch_surface_mass(const TetMesh& mesh) {
+  const auto& tris = mesh.touch_surface.triangles;
+  const int count = static_cast<int>(tris.rows());
+  std::vector<Eigen::MatrixXd> masses;
+  masses.reserve(tris.cols());
+  double shape[6], dxi[6], deta[6];
+  for (int t = 0; t < tris.cols(); ++t) {
+    Eigen::MatrixXd mass = Eigen::MatrixXd::Zero(count, count);
+    for (const TrianglePoint& q : triangle_rule()) {
+      triangle_shape(count, q.xi, q.eta, shape, dxi, deta);
+      Eigen::Vector3d x_xi = Eigen::Vector3d::Zero(), x_eta = Eigen::Vector3d::Zero();
+      for (int a = 0; a < count; ++a) {
+        x_xi += dxi[a] * mesh.nodes_mm.col(tris(a, t));
+        x_eta += deta[a] * mesh.nodes_mm.col(tris(a, t));
+      }
+      const Eigen::Map<const Eigen::VectorXd> n(shape, count);
+      mass += q.weight * x_xi.cross(x_eta).norm() * n * n.transpose();
+    }
+    masses.push_back(std::move(mass));
+  }
+  return masses;
+}
+
 // Throws NumericalError when a cavity has (nearly) vanished or its deformed wall meets
 // itself: self-contact is not modelled, so such a state is no answer. `what` names the
 // analysis and `where` the load reached.
@@ -299,31 +339,9 @@ class PunchSolver {
       }
     in_footprint_.assign(mesh_.node_count(), false);
     for (int v : nodes_under_punch(mesh_, center_, radius_)) in_footprint_[v] = true;
-    ring_.resize(mesh_.node_count());
-    for (int t = 0; t < tris.cols(); ++t)
-      for (int i = 0; i < tris.rows(); ++i)
-        for (int j = 0; j < tris.rows(); ++j) ring_[tris(i, t)].push_back(tris(j, t));
-    for (auto& ring : ring_) {
-      std::sort(ring.begin(), ring.end());
-      ring.erase(std::unique(ring.begin(), ring.end()), ring.end());
-    }
-    surface_mass_.reserve(tris.cols());
-    for (int t = 0; t < tris.cols(); ++t) {
-      const int count = static_cast<int>(tris.rows());
-      Eigen::MatrixXd mass = Eigen::MatrixXd::Zero(count, count);
-      double shape[6], dxi[6], deta[6];
-      for (const TrianglePoint& q : triangle_rule()) {
-        triangle_shape(count, q.xi, q.eta, shape, dxi, deta);
-        Eigen::Vector3d x_xi = Eigen::Vector3d::Zero(), x_eta = Eigen::Vector3d::Zero();
-        for (int a = 0; a < count; ++a) {
-          x_xi += dxi[a] * mesh_.nodes_mm.col(tris(a, t));
-          x_eta += deta[a] * mesh_.nodes_mm.col(tris(a, t));
-        }
-        const Eigen::Map<const Eigen::VectorXd> n(shape, count);
-        mass += q.weight * x_xi.cross(x_eta).norm() * n * n.transpose();
-      }
-      surface_mass_.push_back(std::move(mass));
-    }
+    // What update_contact judges a release on (bonded nodes are never released).
+    if (!indenter_.bonded && indenter_.sharp()) ring_ = touch_surface_rings(mesh_);
+    if (!indenter_.bonded && !indenter_.sharp()) surface_mass_ = touch_surface_mass(mesh_);
     body_.evaluate(Eigen::VectorXd::Zero(n), force_, &tangent_);
     wall_stiffness_.assign(mesh_.node_count(), 0.0);
     for (int v : touch_) wall_stiffness_[v] = 1e2 * std::max(tangent_.coeff(3 * v, 3 * v), tangent_.coeff(3 * v + 1, 3 * v + 1));
@@ -790,6 +808,17 @@ class PunchSolver {
     return pressure;
   }
 
+  // Per node, what a contact node's release is judged on (negative: it pulls on the
+  // indenter): under a sharp punch the sum of the normal reactions (N) over its patch,
+  // under a curved indenter the contact pressure (MPa). See update_contact.
+  std::vector<double> release_measure(const std::vector<int>& contact, const std::vector<double>& reaction_N) const {
+    if (!indenter_.sharp()) return contact_pressure_MPa(contact, reaction_N);
+    std::vector<double> patch_N(mesh_.node_count(), 0.0);
+    for (int v : contact)
+      for (int w : ring_[v]) patch_N[v] += reaction_N[w];
+    return patch_N;
+  }
+
   // Releases contact nodes under tension or slid past the rim, adds free nodes that
   // penetrate the punch. Returns true when the set changed.
   //  - Tension is not judged on a node's own reaction (along the indenter's normal): a
@@ -807,13 +836,12 @@ class PunchSolver {
   //    it is released: without this band the node on a sharp rim alternates forever.
   bool update_contact(PunchState& state) {
     std::vector<bool> active(mesh_.node_count(), false);
-    std::vector<double> compression_N(mesh_.node_count(), 0.0);
+    std::vector<double> reaction_N(mesh_.node_count(), 0.0);
     for (int v : state.contact) {
       active[v] = true;
-      if (!indenter_.bonded) compression_N[v] = normal_reaction_N(v, state);  // bonded nodes are never released
+      if (!indenter_.bonded) reaction_N[v] = normal_reaction_N(v, state);  // bonded nodes are never released
     }
-    const std::vector<double> pressure_MPa =
-        indenter_.bonded || indenter_.sharp() ? std::vector<double>() : contact_pressure_MPa(state.contact, compression_N);
+    const std::vector<double> compression = indenter_.bonded ? reaction_N : release_measure(state.contact, reaction_N);
     const double plane = top_z_ - state.depth_mm, tolerance = 1e-9 * size_mm_;
     std::vector<int> next;
     bool changed = false;
@@ -824,14 +852,8 @@ class PunchSolver {
       if (active[v] && indenter_.bonded) {
         keep = true;  // bonded: a node that touched stays, and stays where it touched
       } else if (active[v]) {
-        double compression = 0;
-        if (indenter_.sharp()) {
-          for (int w : ring_[v]) compression += compression_N[w];
-        } else {
-          compression = pressure_MPa[v];
-        }
         const double reach = indenter_.sharp() ? radius_ + 0.25 * spacing_[v] : radius_;
-        keep = r <= reach && compression >= 0;
+        keep = r <= reach && compression[v] >= 0;
       } else if (indenter_.sharp()) {
         // A footprint node back above the punch face penetrates it. A node from outside the
         // footprint inside the punch touches the face only when the face is nearer than
@@ -1017,8 +1039,8 @@ class PunchSolver {
   std::vector<int> touch_;
   std::vector<bool> is_bottom_;
   std::vector<bool> in_footprint_;       // per node: under the punch in the reference configuration
-  std::vector<std::vector<int>> ring_;  // per touch node: itself and its touch-surface neighbours
-  std::vector<Eigen::MatrixXd> surface_mass_;  // per touch-surface triangle: ∫ N_a N_b dA over it (mm², its nodes' order)
+  std::vector<std::vector<int>> ring_;         // sharp, not bonded: touch_surface_rings
+  std::vector<Eigen::MatrixXd> surface_mass_;  // curved, not bonded: touch_surface_mass
   std::vector<double> spacing_;  // per node: distance to its nearest touch-surface neighbour (mm)
   std::vector<double> wall_stiffness_;  // per touch node: the side wall's penalty stiffness (N/mm)
   double top_z_ = 0, size_mm_ = 1;
