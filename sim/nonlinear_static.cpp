@@ -245,13 +245,23 @@ void rotate_node_blocks(SparseMatrix& k, const NodeFrames& frames) {
     }
 }
 
+// Coulomb friction on one contact node in a load step: where its slip counts from, and its
+// normal force and tangent plane lagged from the last solve (as in Li et al.'s incremental
+// potential contact), fixed while Newton runs.
+struct LaggedFriction {
+  Eigen::Vector3d reference_u_mm = Eigen::Vector3d::Zero();  // the node's displacement where its slip counts from
+  double reference_depth_mm = 0;                             // the depth then
+  double normal_N = 0;                                       // compressive normal reaction
+  Eigen::Matrix<double, 3, 2> tangent_basis = Eigen::Matrix<double, 3, 2>::Identity();  // orthonormal: the indenter's tangent plane at the node
+};
+
 struct PunchState {
   double depth_mm = 0;
   double force_N = 0;  // the punch reaction at equilibrium
   Eigen::VectorXd u;
   std::vector<int> contact;  // active touch-surface nodes
   std::map<int, Eigen::Vector2d> stuck_xy_mm;  // bonded contact: each contact node's x, y displacement when it touched
-  std::map<int, double> friction_normal_N;     // Coulomb: each contact node's lagged normal force (N)
+  std::map<int, LaggedFriction> friction;      // Coulomb: each contact node's lagged normal force and tangent plane
 };
 
 std::vector<int> touch_nodes(const TetMesh& mesh) {
@@ -362,9 +372,12 @@ class PunchSolver {
     // when its load step began, so a long step sticks the nodes that touch late where they
     // were long before (a 6 mm sphere pressed 1.2 mm into the test block of
     // tests/test_nonlinear_indent.cpp in one step: 13 to 15 % below the answer of 80
-    // steps; 10 steps: within 0.15 %, 20: within 0.1 %). Steps of at most a twentieth of
-    // the load.
-    const double longest_step = indenter_.bonded && !indenter_.sharp() ? std::max(std::abs(goal), span) / 20 : span;
+    // steps; 10 steps: within 0.15 %, 20: within 0.1 %). So does Coulomb friction there: a
+    // step measures each node's slip from where the step found it (or where the node first
+    // touched in it) and so lumps the slips of a long stretch of the path. Steps of at most
+    // a twentieth of the load.
+    const bool path_dependent = (indenter_.bonded || indenter_.friction > 0) && !indenter_.sharp();
+    const double longest_step = path_dependent ? std::max(std::abs(goal), span) / 20 : span;
     double step = std::copysign(std::min(span, longest_step), goal - reached);
     PunchState previous = state;
     std::vector<double> reached_at_attempt;
@@ -396,6 +409,7 @@ class PunchSolver {
       int used = 0;
       const int factorizations_before = factorizations();
       const bool converged = equilibrate_with_contact(trial, used, force_controlled ? &target : nullptr, state);
+      last_attempt_failed_ = !converged;
       if (settings_.log) {
         char line[200];
         std::snprintf(line, sizeof line, "load step %d: %s %.6g -> %.6g %s, %d Newton iterations, %d factorisations, %s", attempts_,
@@ -457,12 +471,15 @@ class PunchSolver {
       const double ratio = cavity_volume_mm3(mesh_, mesh_.cavities[c], state.u) / cavity_volume_mm3(mesh_, mesh_.cavities[c]);
       if (ratio < kept) kept = ratio, collapsing = static_cast<int>(c);
     }
-    char text[600];
+    char text[800];
     const int length = std::snprintf(text, sizeof text,
                                      "nonlinear indent: no equilibrium beyond depth %.4g mm, force %.4g N (asked: %.4g %s); %s: the body buckles or "
                                      "its surface folds %s there",
                                      state.depth_mm, state.force_N, goal, force_controlled ? "N" : "mm", why,
-                                     indenter_.sharp() ? "at the punch's sharp rim (a rim rounded by [indenter] edge_radius_mm goes further)" : "under the indenter");
+                                     indenter_.sharp()            ? "at the punch's sharp rim (a rim rounded by [indenter] edge_radius_mm goes further)"
+                                     : indenter_.friction > 0 ? "under the indenter, or Coulomb friction's stick and slip under the curved indenter do not settle "
+                                                                "(a smaller friction coefficient, or contact = \"bonded\" for a surface that does not slip, goes further)"
+                                                              : "under the indenter");
     if (collapsing >= 0 && length > 0 && length < static_cast<int>(sizeof text))
       std::snprintf(text + length, sizeof text - length, ", or cavity %s, which has lost %.0f %% of its volume, folds shut (self-contact is not modelled)",
                     mesh_.cavities[collapsing].name.c_str(), 100 * (1 - kept));
@@ -535,18 +552,20 @@ class PunchSolver {
   std::pair<Eigen::VectorXd, double> depth_rate(const PunchState& state) {
     const Constraints c = constraints_of(state);
     body_.evaluate(state.u, force_, &tangent_);
-    step_start_ = &state.u;  // no slip yet: friction holds the contact nodes (stiff stick)
+    // No slip yet: friction holds the contact nodes to the indenter (stiff stick).
+    PunchState from_here = state;
+    for (auto& [v, lagged] : from_here.friction) count_slip_from(lagged, state, v);
     friction_slip_mm_ = 0.016 * std::max(1e-3 * state.depth_mm, 1e-6 * size_mm_);
-    add_contact_potentials(state, state.u, nullptr, force_, &tangent_);
+    friction_lift_N_ = add_contact_potentials(from_here, state.u, nullptr, force_, &tangent_);
     // A derivative, not a Newton step: solved exactly (conjugate gradients stop at 1e-4).
     solver_->retire_preconditioner();
     Eigen::MatrixXd solution;
     const Eigen::MatrixXd prescribed = c.depth_direction;
-    if (!solve_tangent(state, c.frames, Eigen::MatrixXd::Zero(prescribed.rows(), 1), prescribed, c.constrained, solution))
+    if (!solve_tangent(from_here, c.frames, friction_depth_load(from_here), prescribed, c.constrained, solution))
       throw NumericalError("nonlinear indent: the tangent at the converged press does not factorise");
-    const Eigen::VectorXd k_du = tangent_ * solution.col(0);
+    const Eigen::MatrixXd k_du = body_stiffness_times(from_here, solution);
     double stiffness = 0;
-    for (int dof : c.contact_z) stiffness -= k_du[dof];
+    for (int dof : c.contact_z) stiffness -= k_du(dof, 0);
     return {solution.col(0), stiffness};
   }
 
@@ -611,14 +630,17 @@ class PunchSolver {
       state.contact = initial_contact(state.depth_mm);
       for (int v : state.contact) state.stuck_xy_mm[v] = state.u.segment<2>(3 * v);
     }
-    step_start_ = &committed.u;
+    committed_ = &committed;
+    for (auto& [v, lagged] : state.friction) count_slip_from(lagged, committed, v);
     // Friction sticks below a slip ε of about 1.6 % of the step's depth increment (the
     // predicted one under force control). Newton cannot jump from the frictionless answer,
     // slipped by many ε, into that stick: ε starts at the increment and shrinks fourfold
     // whenever the normal forces have settled (a homotopy), so a long step is as easy as a
-    // short one.
+    // short one. A step from a state with friction starts from its normal forces and
+    // predicted slips, and at the final ε, unless the last attempt failed.
     double increment = std::max({std::abs(state.depth_mm - committed.depth_mm), 1e-3 * state.depth_mm, 1e-6 * size_mm_});
-    friction_slip_mm_ = increment;
+    const auto first_slip_mm = [&] { return committed.friction.empty() || last_attempt_failed_ ? increment : 0.02 * increment; };
+    friction_slip_mm_ = first_slip_mm();
     const int updates = settings_.max_contact_updates + (indenter_.friction > 0 ? 30 : 0);
     // Contact sets this load step has solved, to catch a set that comes back: on a sharp
     // rim a node can be released under tension and re-added as penetrating by turns, for
@@ -641,7 +663,7 @@ class PunchSolver {
         // (a press from rest has no estimate before: its first solve is frictionless, no
         // normal force being known yet).
         increment = std::abs(state.depth_mm - committed.depth_mm);
-        friction_slip_mm_ = increment;
+        friction_slip_mm_ = first_slip_mm();
       }
       solved_sets.push_back(state.contact);
       bool contact_changed = !contact_held && update_contact(state);
@@ -687,10 +709,13 @@ class PunchSolver {
   }
 
   // The potentials besides the strain energy: friction on the contact nodes and the
-  // punch's side wall on the others. Adds value, gradient and (tangent not null) Hessian.
-  void add_contact_potentials(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
-    add_friction(state, u, energy, force, tangent);
+  // punch's side wall on the others. Adds value, gradient and (tangent not null) Hessian;
+  // returns the friction's derivative in the depth (N: the friction's share of the punch
+  // force, Σ of its gradient's z components).
+  double add_contact_potentials(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
+    const double lift = add_friction(state, u, energy, force, tangent);
     add_side_wall(state, u, energy, force, tangent);
+    return lift;
   }
 
   // The side wall of a flat punch (the cylinder r = a above its rim): at large depth the
@@ -723,37 +748,110 @@ class PunchSolver {
     }
   }
 
-  // Coulomb friction (sim/friction.hpp) with each contact node's normal force lagged from
-  // the last solve: with N fixed the potential is convex with a symmetric positive
-  // semi-definite Hessian, so Newton stays as it is; the normal forces are then updated
-  // until they settle. Adds the potential's value, gradient and (when tangent is not null)
-  // Hessian at u; the slip is measured from the load step's start.
-  // On a curved indenter the slip is still measured in x and y (a small-slope approximation).
-  void add_friction(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
-    if (indenter_.friction == 0 || !step_start_) return;
-    for (const auto& [v, normal] : state.friction_normal_N) {
-      if (normal <= 0) continue;
-      const SmoothedFriction f = smoothed_friction(u.segment<2>(3 * v) - step_start_->segment<2>(3 * v), indenter_.friction * normal, friction_slip_mm_);
+  // Coulomb friction (sim/friction.hpp) with each contact node's normal force and tangent
+  // plane lagged from the last solve: with both fixed the potential is convex with a
+  // symmetric positive semi-definite Hessian, so Newton stays as it is; they are then
+  // updated until they settle. The slip is the node's motion relative to the indenter
+  // (node_friction) projected on the tangent plane, so the friction force lies in that
+  // plane: on the slope of a curved indenter a slipping node carries μ times its normal
+  // force along the surface (measured in x and y, the slip and force were short by the
+  // cosine of the slope, and the force's normal part leaked into the normal reaction).
+  // Adds the potential's value, gradient and (when tangent is not null) Hessian at u;
+  // returns the friction's share of the punch force (N: the gradient's z components, the
+  // potential's derivative in the depth).
+  double add_friction(const PunchState& state, const Eigen::VectorXd& u, double* energy, Eigen::VectorXd& force, SparseMatrix* tangent) const {
+    double lift = 0;
+    if (indenter_.friction == 0) return lift;
+    for (const auto& [v, lagged] : state.friction) {
+      if (lagged.normal_N <= 0) continue;
+      const NodeFriction f = node_friction(v, lagged, u, state.depth_mm);
       if (energy) *energy += f.value;
-      force.segment<2>(3 * v) += f.gradient;
+      force.segment<3>(3 * v) += f.gradient;
+      lift += f.gradient[2];
       if (!tangent) continue;
-      for (int a = 0; a < 2; ++a)
-        for (int b = 0; b < 2; ++b) tangent->coeffRef(3 * v + a, 3 * v + b) += f.hessian(a, b);
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) tangent->coeffRef(3 * v + a, 3 * v + b) += f.hessian(a, b);
     }
+    return lift;
   }
 
-  // Sets each contact node's lagged normal force to its compressive reaction; true when
-  // one moved by more than 1e-6 of the punch force divided by the friction coefficient.
+  // One contact node's friction potential at displacement u and depth (global axes: value
+  // N·mm, gradient N, Hessian N/mm). The slip is relative to the indenter, which has moved
+  // down by the depth increment since the load step began: a node carried along with it
+  // does not slip, also on a slope, where the indenter's motion has a tangential part.
+  struct NodeFriction {
+    double value;
+    Eigen::Vector3d gradient;
+    Eigen::Matrix3d hessian;
+  };
+  NodeFriction node_friction(int v, const LaggedFriction& lagged, const Eigen::VectorXd& u, double depth_mm) const {
+    const Eigen::Matrix<double, 3, 2>& t = lagged.tangent_basis;
+    Eigen::Vector3d relative = u.segment<3>(3 * v) - lagged.reference_u_mm;
+    relative[2] += depth_mm - lagged.reference_depth_mm;
+    const SmoothedFriction f = smoothed_friction(t.transpose() * relative, indenter_.friction * lagged.normal_N, friction_slip_mm_);
+    return {f.value, t * f.gradient, t * f.hessian * t.transpose()};
+  }
+
+  // The load (global axes, 3n × 1) that a unit depth increment puts on the friction nodes
+  // with u held: −∂(friction gradient)/∂depth. Zero under a flat face, whose motion is normal.
+  Eigen::MatrixXd friction_depth_load(const PunchState& state) const {
+    Eigen::MatrixXd load = Eigen::MatrixXd::Zero(3 * mesh_.node_count(), 1);
+    if (indenter_.friction == 0) return load;
+    for (const auto& [v, lagged] : state.friction)
+      if (lagged.normal_N > 0) load.block<3, 1>(3 * v, 0) = -node_friction(v, lagged, state.u, state.depth_mm).hessian.col(2);
+    return load;
+  }
+
+  // tangent_ less the friction's Hessian, times x (3n × k): the change of the body's
+  // internal force, which at the contact nodes is the indenter's force on them.
+  Eigen::MatrixXd body_stiffness_times(const PunchState& state, const Eigen::MatrixXd& x) const {
+    Eigen::MatrixXd product = tangent_ * x;
+    if (indenter_.friction == 0) return product;
+    for (const auto& [v, lagged] : state.friction)
+      if (lagged.normal_N > 0) product.middleRows<3>(3 * v) -= node_friction(v, lagged, state.u, state.depth_mm).hessian * x.middleRows<3>(3 * v);
+    return product;
+  }
+
+  // A slip counts from where the node was in `from`: relative to the indenter, which has
+  // moved down by the depth since.
+  static void count_slip_from(LaggedFriction& lagged, const PunchState& from, int v) {
+    lagged.reference_u_mm = from.u.segment<3>(3 * v);
+    lagged.reference_depth_mm = from.depth_mm;
+  }
+
+  // Whether contact node v lay on the indenter when the load step began: in its contact
+  // set, or, from rest, under the flat part of the face (on an imprinted rim up to gmsh's
+  // tolerance, as nodes_under_punch). A node that touches during the step slips from where
+  // it first touched (its first solve in contact, frictionless): counted from the step's
+  // start, its approach before it touched would count as slip, and under a curved indenter,
+  // whose surface it meets at a slope, that made Coulomb friction stiffer than bonded
+  // contact (the 6 mm sphere 1.2 mm into the linear-tet test block in 20 steps: μ = 1 1 %
+  // above bonded).
+  bool on_indenter_at_step_start(int v) const {
+    if (std::binary_search(committed_->contact.begin(), committed_->contact.end(), v)) return true;
+    const double r = radial_mm(mesh_.nodes_mm.col(v));
+    return committed_->depth_mm == 0 && committed_->contact.empty() && r <= radius_ * (1 + 1e-7) && indenter_.height_mm(std::min(r, radius_)) == 0;
+  }
+
+  // Sets each contact node's lagged normal force to its compressive reaction and its tangent
+  // plane to the indenter's at its nearest surface point; true when either moved the
+  // friction force by more than 1e-6 of the punch force.
   bool update_friction_normals(PunchState& state) {
     if (indenter_.friction == 0) return false;
     const double tolerance = 1e-6 * std::max(std::abs(punch_reaction(state.contact)), 1e-12 * body_scale_force()) / indenter_.friction;
     bool changed = false;
     for (int v : state.contact) {
       if (is_bottom_[3 * v + 2]) continue;
-      const double normal = std::max(0.0, normal_reaction_N(v, state));
-      double& lagged = state.friction_normal_N[v];
-      if (std::abs(normal - lagged) > tolerance) changed = true;
-      lagged = normal;
+      LaggedFriction now;
+      now.normal_N = std::max(0.0, normal_reaction_N(v, state));
+      if (!indenter_.sharp()) now.tangent_basis = nearest_surface_point(v, state).frame.leftCols<2>();
+      const bool joined = state.friction.count(v) == 0;
+      LaggedFriction& lagged = state.friction[v];
+      if (joined) count_slip_from(lagged, on_indenter_at_step_start(v) ? *committed_ : state, v);
+      if (std::abs(now.normal_N - lagged.normal_N) > tolerance || now.normal_N * (now.tangent_basis - lagged.tangent_basis).cwiseAbs().maxCoeff() > tolerance)
+        changed = true;
+      lagged.normal_N = now.normal_N;
+      lagged.tangent_basis = now.tangent_basis;
     }
     return changed;
   }
@@ -767,11 +865,12 @@ class PunchSolver {
     return -force_.segment<3>(3 * v).dot(nearest_surface_point(v, state).frame.col(2));
   }
 
-  // The punch force (N) of the last evaluated state: the reaction on the contact nodes.
+  // The punch force (N) of the last evaluated state: the reactions on the contact nodes and
+  // the friction forces' vertical part.
   double punch_reaction(const std::vector<int>& contact) const {
     double force = 0;
     for (int v : contact) force -= force_[3 * v + 2];
-    return force;
+    return force + friction_lift_N_;
   }
 
   // The contact pressure (MPa, compressive positive) at each contact node: the nodal values
@@ -865,7 +964,7 @@ class PunchSolver {
       }
       if (keep) next.push_back(v);
       if (keep && !active[v] && indenter_.bonded) state.stuck_xy_mm[v] = state.u.segment<2>(3 * v);
-      if (!keep && active[v]) state.friction_normal_N.erase(v);
+      if (!keep && active[v]) state.friction.erase(v);
       changed |= keep != active[v];
     }
     state.contact = next;
@@ -898,9 +997,12 @@ class PunchSolver {
     } catch (const NumericalError&) {
       return false;
     }
-    add_contact_potentials(state, state.u, &energy, force_, &tangent_);
+    friction_lift_N_ = add_contact_potentials(state, state.u, &energy, force_, &tangent_);
     if (!keep_factor) solver_->retire_preconditioner();
-    for (int it = 0; it < settings_.max_iterations; ++it) {
+    // Friction's stick-slip transitions leave Newton in its linear phase for longer (up to
+    // 24 iterations in a solve of the Coulomb sphere press of tests/test_nonlinear_indent.cpp).
+    const int iteration_limit = indenter_.friction > 0 ? std::max(settings_.max_iterations, 60) : settings_.max_iterations;
+    for (int it = 0; it < iteration_limit; ++it) {
       if (settings_.max_total_iterations > 0 && iterations >= settings_.max_total_iterations) {
         char text[200];
         std::snprintf(text, sizeof text, "nonlinear indent: no equilibrium within the budget of %d Newton iterations (reached depth %.4g mm, force %.4g N)",
@@ -915,14 +1017,19 @@ class PunchSolver {
         if (constrained[dof]) prescribed(dof, 0) = target[dof] + state.depth_mm * depth_direction[dof] - u_in_frames[dof];
       const bool on_constraints = prescribed.col(0).cwiseAbs().maxCoeff() <= 1e-12 * size_mm_;
       rhs.col(0) = -force_;
-      if (force_controlled) prescribed.col(1) = depth_direction;
+      if (force_controlled) {
+        prescribed.col(1) = depth_direction;
+        rhs.col(1) = friction_depth_load(state);
+      }
       Eigen::MatrixXd solution;
       if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution)) return false;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
       if (force_controlled) {
-        // Linearised reaction after the step: P − Σ_contact (K du)_z.
-        const Eigen::MatrixXd k_du = tangent_ * solution;
+        // Linearised reaction after the step: P − Σ_contact (K du)_z, K the body's stiffness
+        // (the friction forces are the indenter's: they move with the slip and the depth
+        // alike and leave the reaction's linearisation).
+        const Eigen::MatrixXd k_du = body_stiffness_times(state, solution);
         double from_residual = 0, per_depth = 0;
         for (int dof : contact_z) {
           from_residual -= k_du(dof, 0);
@@ -936,7 +1043,7 @@ class PunchSolver {
       }
       const double before = std::hypot(free_residual(), force_mismatch());
       const double potential_before = potential(energy, state.depth_mm);
-      const double slope = force_.dot(du) - (force_controlled ? *force_N * depth_step : 0.0);
+      const double slope = force_.dot(du) + (force_controlled ? (friction_lift_N_ - *force_N) * depth_step : 0.0);
       // Backtracking line search; elements that invert reject a trial. Once the
       // constraints hold, a trial is accepted when it lowers the potential enough (Armijo)
       // or the residual: far from equilibrium the energy is the better guide, near it the
@@ -954,7 +1061,7 @@ class PunchSolver {
         // The tangent too: most trials are accepted, and the next iteration needs it.
         try {
           body_.evaluate(trial, force_, &tangent_, &energy);
-          add_contact_potentials(state, trial, &energy, force_, &tangent_);
+          friction_lift_N_ = add_contact_potentials(state, trial, &energy, force_, &tangent_);
         } catch (const NumericalError&) {
           evaluated = false;
         }
@@ -985,7 +1092,7 @@ class PunchSolver {
       // A step that has not gained two digits after ten iterations is outside Newton's
       // basin: a shorter load step is cheaper than iterating on.
       if (it == 1) first_residual = before;
-      if (it >= 10 && before > 1e-2 * first_residual) return false;
+      if (it >= (indenter_.friction > 0 ? 40 : 10) && before > 1e-2 * first_residual) return false;
     }
     return false;
   }
@@ -1047,8 +1154,10 @@ class PunchSolver {
   int attempts_ = 0;
   double committed_depth_mm_ = 0, committed_force_N_ = 0;  // the last accepted load step
   Eigen::VectorXd force_;
-  const Eigen::VectorXd* step_start_ = nullptr;  // the committed state of the current load step (friction's slip reference)
+  const PunchState* committed_ = nullptr;        // the state the current load step began from
+  double friction_lift_N_ = 0;                   // the friction's share of the punch force in the last evaluation of force_
   double friction_slip_mm_ = 0;                  // ε of the friction mollifier in this load step
+  bool last_attempt_failed_ = false;             // the last load step attempted did not converge
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log
   SparseMatrix tangent_;
   SparseMatrix rotated_tangent_;                 // tangent_ in the contact frames (the factor refers to it)

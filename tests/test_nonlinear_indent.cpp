@@ -372,7 +372,7 @@ TEST_CASE("bonded contact on a sphere: load steps converge, and every touching n
   CHECK(r.force_N > frictionless);  // no slip stiffens the contact
 }
 
-TEST_CASE("force control on a sphere reaches the force of a depth press in one force step with or without Coulomb friction", "[sim][nonlinear][slow]") {
+TEST_CASE("force control on a sphere reaches the force of a depth press in one force step", "[sim][nonlinear][slow]") {
   // Force control moves the contact nodes along their normals with the depth. The press by
   // the force found reaches that force exactly, penetrates nowhere and finds the depth
   // (292 contact nodes by depth, 294 by force: at the edge of a Hertzian contact the
@@ -383,8 +383,8 @@ TEST_CASE("force control on a sphere reaches the force of a depth press in one f
   // the small-strain one (a constant tangent) presses the same curved contact in two
   // thirds of the time. The force step starts from the Hertz estimate of its depth and
   // contact set: without it the first Newton step overshot from the pre-press's few nodes,
-  // the frictionless set swung for many updates (two halved steps, 31 s instead of 7) and
-  // the Coulomb press stalled at 0.02 of its 3.3 N.
+  // the frictionless set swung for many updates (two halved steps, 31 s instead of 7).
+  // (Coulomb friction on a sphere: the test of its own below.)
   const SpherePressOnBlock press(Model::linear);
   const IndentControl by_force{IndentControl::Kind::force, press.by_depth.force_N};
   const auto deepest_mm = [&](const IndentResult& r) {
@@ -400,24 +400,6 @@ TEST_CASE("force control on a sphere reaches the force of a depth press in one f
   CHECK(frictionless.force_N == Approx(press.by_depth.force_N).epsilon(1e-8));
   CHECK(deepest_mm(frictionless) > -1e-6);
   CHECK(frictionless.depth_mm == Approx(press.depth_mm).epsilon(1e-4));
-
-  // Coulomb friction holds the surface back from sliding into the contact: the same force
-  // needs less depth. The depth press to the depth found carries the same force but for the
-  // path (a slip is measured from its load step's start, and the force press began at the
-  // pre-press: 0.12 % apart), while friction itself adds 3 % there.
-  const RigidIndenter coulomb = RigidIndenter::sphere(press.radius_mm, false, 0.3);
-  const IndentResult rough = indent_rigid_nonlinear(press.body, {10, 10}, coulomb, by_force);
-  const IndentControl to_its_depth{IndentControl::Kind::depth, rough.depth_mm};
-  const double rough_by_depth = indent_rigid_nonlinear(press.body, {10, 10}, coulomb, to_its_depth).force_N;
-  const double smooth_by_depth = indent_rigid_nonlinear(press.body, {10, 10}, RigidIndenter::sphere(press.radius_mm), to_its_depth).force_N;
-  INFO("Coulomb by force: depth " << rough.depth_mm << " mm, " << rough.depth_steps << " load steps; by depth " << rough_by_depth << " N, frictionless "
-                                  << smooth_by_depth << " N");
-  CHECK(rough.depth_steps == 2);
-  CHECK(rough.force_N == Approx(press.by_depth.force_N).epsilon(1e-8));
-  CHECK(deepest_mm(rough) > -1e-6);
-  CHECK(rough.depth_mm < press.depth_mm);
-  CHECK(rough_by_depth == Approx(rough.force_N).epsilon(5e-3));
-  CHECK(smooth_by_depth < 0.98 * rough.force_N);
 }
 
 TEST_CASE("a sphere's contact set that swings at its edge is held, and the press by force to its force finds its depth", "[sim][nonlinear]") {
@@ -563,13 +545,69 @@ TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bon
   CHECK(mid < bonded);
 }
 
-TEST_CASE("force control finds the depth whose press carries its force: sharp and rounded punch, frictionless and Coulomb", "[sim][nonlinear][friction]") {
+TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane and presses between frictionless and bonded contact", "[sim][nonlinear][friction][slow]") {
+  // A 6 mm sphere pressed 1.2 mm into the block of linear tets (ν = 0.3), μ = 0.3. At
+  // every touching node the indenter's force on the body (the internal force there)
+  // splits along the sphere's normal into a compressive N and a tangential part of at most
+  // μN, which is μN where the node slips. The press goes in load steps of a twentieth of
+  // the depth, as bonded contact on a sphere does: friction depends on the path. Until
+  // 2026-12-21 the slip was measured and the friction applied in x and y, in one load step
+  // from where the node was when the press began: on the slope (up to 0.45 here) no node
+  // reached μN, and the force went 14 % of the way from frictionless (3.3644 N) to bonded
+  // contact (3.4353 N), 3.3743 N; now 82 %, 3.4229 N.
+  const Layout layout = linear_tet_punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
+  const double mu = 0.3, radius = 6, depth = 1.2;
+  const IndentControl to_depth{IndentControl::Kind::depth, depth};
+  const RigidIndenter rough = RigidIndenter::sphere(radius, false, mu);
+  const IndentResult r = indent_rigid_nonlinear(body, {10, 10}, rough, to_depth);
+  Eigen::VectorXd internal;
+  body.evaluate(r.displacement_mm, internal, nullptr);
+  const Eigen::Vector3d center(10, 10, 8 - depth + radius);
+  int compressive = 0, slipping = 0, steep_slipping = 0;
+  double worst_excess = 0, deepest = 0;
+  for (int v : touch_nodes_in_region(mesh, {0, 0}, {20, 20}, 0)) {
+    const Eigen::Vector3d x = mesh.nodes_mm.col(v) + r.displacement_mm.segment<3>(3 * v);
+    deepest = std::min(deepest, (x - center).norm() - radius);
+    const Eigen::Vector3d n = (x - center).normalized(), f = internal.segment<3>(3 * v);
+    const double normal = f.dot(n), tangential = (f - normal * n).norm();
+    if (normal < 1e-6 * r.force_N) continue;
+    ++compressive;
+    // In N, against the punch force: the normal forces are settled to 1e-6 of it over μ.
+    worst_excess = std::max(worst_excess, (tangential - mu * normal) / r.force_N);
+    if (tangential > (1 - 1e-4) * mu * normal) {
+      ++slipping;
+      if (std::hypot(n[0], n[1]) > 0.3) ++steep_slipping;
+    }
+  }
+  const double frictionless = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius), to_depth).force_N;
+  const double bonded = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius, true), to_depth).force_N;
+  INFO(r.force_N << " N in " << r.depth_steps << " load steps (frictionless " << frictionless << ", bonded " << bonded << "), " << r.contact_nodes << " contact nodes, "
+                 << compressive << " compressive, " << slipping << " slipping (" << steep_slipping << " where the slope exceeds 0.3), tangential − μN at most "
+                 << worst_excess << " of the force, deepest " << deepest << " mm");
+  CHECK(r.depth_steps >= 20);
+  CHECK(deepest > -1e-6);
+  CHECK(worst_excess < 2e-6);
+  CHECK(steep_slipping > 0);
+  CHECK(frictionless < r.force_N);
+  CHECK(r.force_N < bonded);
+  // The press by force to that force finds the depth but for its path (its load steps are
+  // steps of force, and a node slips from where it touched within one).
+  const IndentResult by_force = indent_rigid_nonlinear(body, {10, 10}, rough, {IndentControl::Kind::force, r.force_N});
+  INFO("by force: " << by_force.depth_mm << " mm in " << by_force.depth_steps << " load steps");
+  CHECK(by_force.force_N == Approx(r.force_N).epsilon(1e-8));
+  CHECK(by_force.depth_mm == Approx(depth).epsilon(2e-3));
+}
+
+TEST_CASE("force control finds the depth whose press carries its force: sharp and rounded punch, frictionless and Coulomb", "[sim][nonlinear][friction][slow]") {
   // The block of the test above. Frictionless, a press by force and the press by depth to
   // the depth it finds are one problem; with friction they differ by their paths (a slip
   // counts from its load step's start: a rounded punch presses by depth until its face
   // touches before the force leads, and a press by force sizes the stick of its friction
-  // by the depth its first solve reaches; measured 2e-5 and 3e-4), while friction itself
-  // stiffens the press by 0.4 % (rounded) and 1.7 % (sharp). Before the contact pressure
+  // by the depth its first solve reaches; measured 2e-5 sharp, 1e-5 rounded, whose rim makes
+  // friction path-dependent: both press in 20 load steps), while friction itself stiffens
+  // the press by 0.35 % (rounded) and 1.7 % (sharp). Before the contact pressure
   // decided the release (update_contact), the rounded punch's press by depth kept a ring
   // of nodes that pulled on it: 7.6 % below the press by force at the same depth. Before
   // the force step started from the power law of its contact, the presses with friction
