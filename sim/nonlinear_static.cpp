@@ -631,13 +631,18 @@ class PunchSolver {
       for (int v : state.contact) state.stuck_xy_mm[v] = state.u.segment<2>(3 * v);
     }
     committed_ = &committed;
+    // Friction belongs to contact nodes only (a seeded contact set may have left some).
+    for (auto it = state.friction.begin(); it != state.friction.end();)
+      it = std::binary_search(state.contact.begin(), state.contact.end(), it->first) ? std::next(it) : state.friction.erase(it);
     for (auto& [v, lagged] : state.friction) count_slip_from(lagged, committed, v);
     // Friction sticks below a slip ε of about 1.6 % of the step's depth increment (the
     // predicted one under force control). Newton cannot jump from the frictionless answer,
     // slipped by many ε, into that stick: ε starts at the increment and shrinks fourfold
     // whenever the normal forces have settled (a homotopy), so a long step is as easy as a
     // short one. A step from a state with friction starts from its normal forces and
-    // predicted slips, and at the final ε, unless the last attempt failed.
+    // predicted slips, and at about the final ε (2 % of the increment: a 64th, where the
+    // homotopy ends, failed a rounded rim's press by force on the test block at 0.039 of
+    // 0.05 mm), unless the last attempt failed.
     double increment = std::max({std::abs(state.depth_mm - committed.depth_mm), 1e-3 * state.depth_mm, 1e-6 * size_mm_});
     const auto first_slip_mm = [&] { return committed.friction.empty() || last_attempt_failed_ ? increment : 0.02 * increment; };
     friction_slip_mm_ = first_slip_mm();
@@ -777,8 +782,8 @@ class PunchSolver {
 
   // One contact node's friction potential at displacement u and depth (global axes: value
   // N·mm, gradient N, Hessian N/mm). The slip is relative to the indenter, which has moved
-  // down by the depth increment since the load step began: a node carried along with it
-  // does not slip, also on a slope, where the indenter's motion has a tangential part.
+  // down since the slip's reference (count_slip_from): a node carried along with it does
+  // not slip, also on a slope, where the indenter's motion has a tangential part.
   struct NodeFriction {
     double value;
     Eigen::Vector3d gradient;
@@ -822,7 +827,8 @@ class PunchSolver {
   // Whether contact node v lay on the indenter when the load step began: in its contact
   // set, or, from rest, under the flat part of the face (on an imprinted rim up to gmsh's
   // tolerance, as nodes_under_punch). A node that touches during the step slips from where
-  // it first touched (its first solve in contact, frictionless): counted from the step's
+  // its normal force was first taken (after its first, frictionless, solves in contact;
+  // once the contact set has stopped changing): counted from the step's
   // start, its approach before it touched would count as slip, and under a curved indenter,
   // whose surface it meets at a slope, that made Coulomb friction stiffer than bonded
   // contact (the 6 mm sphere 1.2 mm into the linear-tet test block in 20 steps: μ = 1 1 %
@@ -848,8 +854,10 @@ class PunchSolver {
       const bool joined = state.friction.count(v) == 0;
       LaggedFriction& lagged = state.friction[v];
       if (joined) count_slip_from(lagged, on_indenter_at_step_start(v) ? *committed_ : state, v);
-      if (std::abs(now.normal_N - lagged.normal_N) > tolerance || now.normal_N * (now.tangent_basis - lagged.tangent_basis).cwiseAbs().maxCoeff() > tolerance)
-        changed = true;
+      // The potential depends on the plane, not on its basis (which turns with the radial
+      // direction, undefined on the axis): compared as projectors.
+      const Eigen::Matrix3d plane_moved = now.tangent_basis * now.tangent_basis.transpose() - lagged.tangent_basis * lagged.tangent_basis.transpose();
+      if (std::abs(now.normal_N - lagged.normal_N) > tolerance || now.normal_N * plane_moved.cwiseAbs().maxCoeff() > tolerance) changed = true;
       lagged.normal_N = now.normal_N;
       lagged.tangent_basis = now.tangent_basis;
     }

@@ -75,11 +75,14 @@ struct RigidIndenter {
 // punch's side wall (the cylinder r = a above its rim) holds out the free surface that
 // wraps around the rim at large depth, by a stiff frictionless penalty. Coulomb
 // friction (friction > 0) is nodal and smoothed: a contact node's slip s in a load step
-// costs μ N f0(|s|) with N its normal reaction lagged from the last solve and f0 = |s|
-// beyond a small slip ε (a cubic below it: sticking is a very stiff elastic hold), so each
-// Newton solve keeps a symmetric tangent; ε shrinks from the step's depth increment to
-// 1.6 % of it, and the normal forces are iterated until they settle (1e-6 of the punch
-// force over μ). Fills
+// (its motion relative to the indenter in the indenter's tangent plane, from where the
+// step found it or, touching during the step, from where it touched) costs μ N f0(|s|)
+// with N its normal reaction lagged from the last solve and f0 = |s| beyond a small slip ε
+// (a cubic below it: sticking is a very stiff elastic hold), so each Newton solve keeps a
+// symmetric tangent; ε shrinks from the step's depth increment to 1.6 % of it, and the
+// normal forces and tangent planes are iterated until they settle (1e-6 of the punch force
+// over μ). Under a curved indenter the press goes in load steps of at most a twentieth of
+// the load (friction depends on the path). Fills
 // newton_iterations, residual, depth_steps, contact_area_mm2. Throws NumericalError
 // when Newton does not converge after the allowed cut-backs, or when a cavity collapses
 // after an accepted load step (its volume nearly vanishes or its deformed wall meets

@@ -595,15 +595,21 @@ TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane
   // The press by force to that force finds the depth but for its path (its load steps are
   // steps of force, and a node slips from where it touched within one).
   const IndentResult by_force = indent_rigid_nonlinear(body, {10, 10}, rough, {IndentControl::Kind::force, r.force_N});
-  INFO("by force: " << by_force.depth_mm << " mm in " << by_force.depth_steps << " load steps");
+  double deepest_by_force = 0;
+  for (int v : touch_nodes_in_region(mesh, {0, 0}, {20, 20}, 0)) {
+    const Eigen::Vector3d x = mesh.nodes_mm.col(v) + by_force.displacement_mm.segment<3>(3 * v);
+    deepest_by_force = std::min(deepest_by_force, (x - Eigen::Vector3d(10, 10, 8 - by_force.depth_mm + radius)).norm() - radius);
+  }
+  INFO("by force: " << by_force.depth_mm << " mm in " << by_force.depth_steps << " load steps, deepest " << deepest_by_force << " mm");
   CHECK(by_force.force_N == Approx(r.force_N).epsilon(1e-8));
-  CHECK(by_force.depth_mm == Approx(depth).epsilon(2e-3));
+  CHECK(by_force.depth_mm == Approx(depth).epsilon(2e-4));
+  CHECK(deepest_by_force > -1e-6);
 }
 
 TEST_CASE("force control finds the depth whose press carries its force: sharp and rounded punch, frictionless and Coulomb", "[sim][nonlinear][friction][slow]") {
   // The block of the test above. Frictionless, a press by force and the press by depth to
   // the depth it finds are one problem; with friction they differ by their paths (a slip
-  // counts from its load step's start: a rounded punch presses by depth until its face
+  // counts from where its load step found the node: a rounded punch presses by depth until its face
   // touches before the force leads, and a press by force sizes the stick of its friction
   // by the depth its first solve reaches; measured 2e-5 sharp, 1e-5 rounded, whose rim makes
   // friction path-dependent: both press in 20 load steps), while friction itself stiffens
