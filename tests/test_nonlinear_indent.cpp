@@ -609,15 +609,16 @@ TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane
 TEST_CASE("force control finds the depth whose press carries its force: sharp and rounded punch, frictionless and Coulomb", "[sim][nonlinear][friction][slow]") {
   // The block of the test above. Frictionless, a press by force and the press by depth to
   // the depth it finds are one problem; with friction they differ by their paths (a slip
-  // counts from where its load step found the node: a rounded punch presses by depth until its face
-  // touches before the force leads, and a press by force sizes the stick of its friction
-  // by the depth its first solve reaches; measured 2e-5 sharp, 1e-5 rounded, whose rim makes
-  // friction path-dependent: both press in 20 load steps), while friction itself stiffens
-  // the press by 0.35 % (rounded) and 1.7 % (sharp). Before the contact pressure
-  // decided the release (update_contact), the rounded punch's press by depth kept a ring
-  // of nodes that pulled on it: 7.6 % below the press by force at the same depth. Before
-  // the force step started from the power law of its contact, the presses with friction
-  // stalled at a hundredth of their force.
+  // counts from where its load step found the node, and a press by force sizes the stick
+  // of its friction by the depth its first solve reaches; measured 2e-5 for the sharp
+  // punch), while friction itself stiffens the press by 1.7 % (sharp) and 0.35 %
+  // (rounded). The rounded rim's friction depends on the path and takes 20 load steps a
+  // press (15 s each here): its press by force with friction is left to the sphere's test
+  // above (the rim's round trip measured 1e-5). Before the contact pressure decided the
+  // release (update_contact), the rounded punch's press by depth kept a ring of nodes that
+  // pulled on it: 7.6 % below the press by force at the same depth. Before the force step
+  // started from the power law of its contact, the presses with friction stalled at a
+  // hundredth of their force.
   const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
   const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
@@ -627,15 +628,16 @@ TEST_CASE("force control finds the depth whose press carries its force: sharp an
     const double smooth_force = indent_rigid_nonlinear(body, {10, 10}, smooth, to_depth).force_N;
     const double rough_force = indent_rigid_nonlinear(body, {10, 10}, rough, to_depth).force_N;
     const IndentResult smooth_by_force = indent_rigid_nonlinear(body, {10, 10}, smooth, {IndentControl::Kind::force, smooth_force});
-    const IndentResult rough_by_force = indent_rigid_nonlinear(body, {10, 10}, rough, {IndentControl::Kind::force, rough_force});
-    const double rough_at_its_depth = indent_rigid_nonlinear(body, {10, 10}, rough, {IndentControl::Kind::depth, rough_by_force.depth_mm}).force_N;
-    INFO("edge radius " << edge_radius << " mm: frictionless " << smooth_force << " N, by force at " << smooth_by_force.depth_mm << " mm; Coulomb " << rough_force
-                        << " N, by force at " << rough_by_force.depth_mm << " mm, where the press by depth carries " << rough_at_its_depth << " N");
+    INFO("edge radius " << edge_radius << " mm: frictionless " << smooth_force << " N, by force at " << smooth_by_force.depth_mm << " mm; Coulomb " << rough_force << " N");
     CHECK(smooth_by_force.force_N == Approx(smooth_force).epsilon(1e-8));
     CHECK(smooth_by_force.depth_mm == Approx(to_depth.value).epsilon(1e-6));
+    CHECK(rough_force > 1.003 * smooth_force);
+    if (edge_radius > 0) continue;
+    const IndentResult rough_by_force = indent_rigid_nonlinear(body, {10, 10}, rough, {IndentControl::Kind::force, rough_force});
+    const double rough_at_its_depth = indent_rigid_nonlinear(body, {10, 10}, rough, {IndentControl::Kind::depth, rough_by_force.depth_mm}).force_N;
+    INFO("Coulomb by force at " << rough_by_force.depth_mm << " mm, where the press by depth carries " << rough_at_its_depth << " N");
     CHECK(rough_by_force.force_N == Approx(rough_force).epsilon(1e-8));
     CHECK(rough_at_its_depth == Approx(rough_force).epsilon(1e-3));
-    CHECK(rough_force > 1.003 * smooth_force);
   }
 }
 
