@@ -848,18 +848,18 @@ class PunchSolver {
     bool changed = false;
     for (int v : state.contact) {
       if (is_bottom_[3 * v + 2]) continue;
-      LaggedFriction now;
-      now.normal_N = std::max(0.0, normal_reaction_N(v, state));
-      if (!indenter_.sharp()) now.tangent_basis = nearest_surface_point(v, state).frame.leftCols<2>();
+      const double normal_N = std::max(0.0, normal_reaction_N(v, state));
+      const Eigen::Matrix<double, 3, 2> basis =
+          indenter_.sharp() ? Eigen::Matrix<double, 3, 2>(Eigen::Matrix<double, 3, 2>::Identity()) : Eigen::Matrix<double, 3, 2>(nearest_surface_point(v, state).frame.leftCols<2>());
       const bool joined = state.friction.count(v) == 0;
       LaggedFriction& lagged = state.friction[v];
       if (joined) count_slip_from(lagged, on_indenter_at_step_start(v) ? *committed_ : state, v);
       // The potential depends on the plane, not on its basis (which turns with the radial
       // direction, undefined on the axis): compared as projectors.
-      const Eigen::Matrix3d plane_moved = now.tangent_basis * now.tangent_basis.transpose() - lagged.tangent_basis * lagged.tangent_basis.transpose();
-      if (std::abs(now.normal_N - lagged.normal_N) > tolerance || now.normal_N * plane_moved.cwiseAbs().maxCoeff() > tolerance) changed = true;
-      lagged.normal_N = now.normal_N;
-      lagged.tangent_basis = now.tangent_basis;
+      const Eigen::Matrix3d plane_moved = basis * basis.transpose() - lagged.tangent_basis * lagged.tangent_basis.transpose();
+      if (std::abs(normal_N - lagged.normal_N) > tolerance || normal_N * plane_moved.cwiseAbs().maxCoeff() > tolerance) changed = true;
+      lagged.normal_N = normal_N;
+      lagged.tangent_basis = basis;
     }
     return changed;
   }
@@ -1009,7 +1009,9 @@ class PunchSolver {
     if (!keep_factor) solver_->retire_preconditioner();
     // Friction's stick-slip transitions leave Newton in its linear phase for longer (up to
     // 24 iterations in a solve of the Coulomb sphere press of tests/test_nonlinear_indent.cpp).
-    const int iteration_limit = indenter_.friction > 0 ? std::max(settings_.max_iterations, 60) : settings_.max_iterations;
+    const bool frictional = indenter_.friction > 0;
+    const int iteration_limit = frictional ? std::max(settings_.max_iterations, 60) : settings_.max_iterations;
+    const int iterations_to_gain_two_digits = frictional ? 40 : 10;
     for (int it = 0; it < iteration_limit; ++it) {
       if (settings_.max_total_iterations > 0 && iterations >= settings_.max_total_iterations) {
         char text[200];
@@ -1097,10 +1099,10 @@ class PunchSolver {
       const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
       if (converged) return true;
-      // A step that has not gained two digits after ten iterations is outside Newton's
+      // A step that has not gained two digits after ten iterations (forty with friction) is outside Newton's
       // basin: a shorter load step is cheaper than iterating on.
       if (it == 1) first_residual = before;
-      if (it >= (indenter_.friction > 0 ? 40 : 10) && before > 1e-2 * first_residual) return false;
+      if (it >= iterations_to_gain_two_digits && before > 1e-2 * first_residual) return false;
     }
     return false;
   }
