@@ -159,11 +159,14 @@ class FixedPatternSolver {
 // cost a failed factorisation each; 9.42 N: 24 -> 18 factorisations, 18.0 -> 17.0 s),
 // then the positive semi-definite approximation that `project` writes into `tangent` (a
 // descent direction for the potential however indefinite the exact tangent), plain and
-// shifted. False when nothing factorises.
+// shifted. `regularisation`, when given, is the attempt to start from (0: the exact
+// tangent, as above) and returns the one that solved (see TangentRegularisation). False
+// when nothing factorises.
 bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const std::function<void(SparseMatrix&)>& project, const Eigen::MatrixXd& rhs,
                        const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained, bool reuse, Eigen::MatrixXd& solution,
-                       const char** how = nullptr) {
-  if (reuse && solver.solve_preconditioned(tangent, constrained, rhs, prescribed, solution)) {
+                       const char** how = nullptr, int* regularisation = nullptr) {
+  const int start = regularisation ? *regularisation : 0;
+  if (start == 0 && reuse && solver.solve_preconditioned(tangent, constrained, rhs, prescribed, solution)) {
     if (how) *how = "preconditioned CG";
     return true;
   }
@@ -177,8 +180,10 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
                               {true, 0.0, "factorised the projected tangent (indefinite)"},
                               {true, 1e-6, "factorised the projected tangent with shift 1e-6 (indefinite)"},
                               {true, 1e-2, "factorised the projected tangent with shift 1e-2 (indefinite)"}};
+  const int count = static_cast<int>(std::size(attempts));
   bool projected = false;
-  for (const Attempt& attempt : attempts) {
+  for (int a = std::clamp(start, 0, count - 1); a < count; ++a) {
+    const Attempt& attempt = attempts[a];
     try {
       if (attempt.use_projection && !projected) {
         project(tangent);
@@ -187,12 +192,33 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
       solver.factorize(tangent, constrained, attempt.shift, !projected);
       solution = solver.solve(rhs, prescribed);
       if (how) *how = attempt.name;
+      if (regularisation) *regularisation = a;
       return true;
     } catch (const NumericalError&) {
     }
   }
   return false;
 }
+
+// A Newton solve's regularisation of indefinite tangents, across its iterations. An
+// iteration that lowers the residual brings the exact tangent back; one that does not, on a
+// regularised tangent, leaves the next solve to start from the regularisation that worked
+// (the failed factorisations before it, two of them, would fail again: a collapsing press
+// of tests/test_cli.cpp 75 -> 56 s, the pad's neo-Hookean 9.42 N press 59 -> 37 s, with
+// the same iterations and answer). On a tangent that is not positive definite (past a
+// limit point, or a cavity snapping through) the regularised steps descend the potential
+// away from the equilibrium sought, the residual growing at every iteration: four such
+// iterations in a row end the solve, which then cuts its load step back.
+struct TangentRegularisation {
+  int start = 0;   // the attempt of solve_regularised the next solve starts from
+  int rising = 0;  // iterations in a row that raised the residual on a regularised tangent
+  // After an accepted iteration; true when the solve should stop.
+  bool leaving_equilibrium(bool residual_fell) {
+    if (residual_fell) start = 0;
+    rising = start > 0 ? rising + 1 : 0;
+    return rising >= 4;
+  }
+};
 
 // Per contact node of a curved indenter, the orthonormal frame [t1 t2 n] of the indenter
 // surface at the node (n the normal, into the indenter): the node's third DOF in that
@@ -561,7 +587,8 @@ class PunchSolver {
     solver_->retire_preconditioner();
     Eigen::MatrixXd solution;
     const Eigen::MatrixXd prescribed = c.depth_direction;
-    if (!solve_tangent(from_here, c.frames, friction_depth_load(from_here), prescribed, c.constrained, solution))
+    int regularisation = 0;
+    if (!solve_tangent(from_here, c.frames, friction_depth_load(from_here), prescribed, c.constrained, solution, regularisation))
       throw NumericalError("nonlinear indent: the tangent at the converged press does not factorise");
     const Eigen::MatrixXd k_du = body_stiffness_times(from_here, solution);
     double stiffness = 0;
@@ -1012,6 +1039,7 @@ class PunchSolver {
     const bool frictional = indenter_.friction > 0;
     const int iteration_limit = frictional ? std::max(settings_.max_iterations, 60) : settings_.max_iterations;
     const int iterations_to_gain_two_digits = frictional ? 40 : 10;
+    TangentRegularisation regularisation;
     for (int it = 0; it < iteration_limit; ++it) {
       if (settings_.max_total_iterations > 0 && iterations >= settings_.max_total_iterations) {
         char text[200];
@@ -1032,7 +1060,7 @@ class PunchSolver {
         rhs.col(1) = friction_depth_load(state);
       }
       Eigen::MatrixXd solution;
-      if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution)) return false;
+      if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution, regularisation.start)) return false;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
       if (force_controlled) {
@@ -1095,6 +1123,7 @@ class PunchSolver {
       if (!accepted) return false;
       state.u = trial;
       residual = trial_residual;
+      if (regularisation.leaving_equilibrium(std::hypot(trial_residual, force_mismatch()) < before)) return false;
       const double scale = reaction_scale(c.frames, constrained);
       const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
@@ -1110,19 +1139,20 @@ class PunchSolver {
   // Solves the tangent system. The rows of rhs and prescribed and the constraints of the
   // nodes in `frames` are in those frames; the solution is returned in global axes.
   bool solve_tangent(const PunchState& state, const NodeFrames& frames, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed,
-                     const std::vector<bool>& constrained, Eigen::MatrixXd& solution) {
+                     const std::vector<bool>& constrained, Eigen::MatrixXd& solution, int& regularisation) {
     const auto project = [&](SparseMatrix& k) {
       Eigen::VectorXd unused;
       body_.evaluate(state.u, unused, &k, nullptr, true);
       add_contact_potentials(state, state.u, nullptr, unused, &k);
       rotate_node_blocks(k, frames);
     };
-    if (frames.empty()) return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_);
+    if (frames.empty()) return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_, &regularisation);
     rotated_tangent_ = tangent_;
     rotate_node_blocks(rotated_tangent_, frames);
     Eigen::MatrixXd rhs_in_frames = rhs;
     rotate_node_rows(rhs_in_frames, frames, true);
-    if (!solve_regularised(*solver_, rotated_tangent_, project, rhs_in_frames, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_))
+    if (!solve_regularised(*solver_, rotated_tangent_, project, rhs_in_frames, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_,
+                           &regularisation))
       return false;
     rotate_node_rows(solution, frames, false);
     return true;
@@ -1320,6 +1350,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
     double volume = cavity_volume_mm3(mesh, wall, u), first_residual = 0;
     solver.retire_preconditioner();
     const double scale = std::max(free_norm(load), 1e-300);
+    TangentRegularisation regularisation;
     for (int it = 0; it < settings.max_iterations; ++it) {
       ++result.newton_iterations;
       ++used;
@@ -1332,7 +1363,9 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
         body.evaluate(u, unused, &target, nullptr, true);
       };
       Eigen::MatrixXd solution;
-      if (!solve_regularised(solver, k, project, -residual, Eigen::MatrixXd::Zero(n, 1), fixed, settings.reuse_factorization, solution)) return false;
+      if (!solve_regularised(solver, k, project, -residual, Eigen::MatrixXd::Zero(n, 1), fixed, settings.reuse_factorization, solution, nullptr,
+                             &regularisation.start))
+        return false;
       const Eigen::VectorXd du = solution.col(0);
       const double before = residual.norm(), potential_before = energy - p * volume, slope = residual.dot(du);
       // Backtracking as for the punch: Armijo on the potential, or a lower residual.
@@ -1357,6 +1390,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       u = trial;
       result.residual_N = free_norm(force - load);
       if (result.residual_N <= settings.residual_tolerance * scale && alpha * du.cwiseAbs().maxCoeff() <= settings.increment_tolerance * size_mm) return true;
+      if (regularisation.leaving_equilibrium(result.residual_N < before)) return false;
       if (it == 1) first_residual = before;
       if (it >= 10 && before > 1e-2 * first_residual) return false;
     }

@@ -718,24 +718,30 @@ TEST_CASE("calibrated level depths make the finite-strain press carry the linear
   }
 }
 
-TEST_CASE("a finite-strain sweep that keeps going: a failed calibration keeps the depth ratio of the level below, a collapsing press is listed, both cached", "[sim][nonlinear][slow]") {
+TEST_CASE("a finite-strain sweep that keeps going: a failed calibration keeps the depth ratio of the level below, a failed press is listed, both cached", "[sim][nonlinear][slow]") {
   // The centre of a block whose sphere lies 2 mm under the surface, at 1 N and 10 N: the
-  // corotational press folds the sphere shut before 10 N, so the force-controlled
-  // calibration cannot reach it, and the second level's press, at the first level's depth
-  // ratio, fails too. (One test for both: each failing press costs minutes.)
+  // corotational press folds the sphere shut before 10 N (after 6.95 N by force, 1.24 mm
+  // by depth), so neither the force-controlled calibration nor the second level's press,
+  // at the first level's depth ratio, reaches its level. With a budget of 40 Newton
+  // iterations a position, which the first level stays within, both fail on the budget
+  // on their way (at 3.25 of 10 N and 0.97 of 1.76 mm), as a sweep's presses do that would
+  // grind on: 28 s. (With the default budget they end at the collapse, 60 to 75 s each;
+  // tests/test_cli.cpp and the 30 % press above test that message.)
   const Layout layout = test::shallow_cavity_block(0.5, 0.45, 2.0, 1.5);
   SweepSettings settings = small_sweep_settings(true);
   settings.keep_going = true;
+  settings.newton_budget_per_position = 40;
   const SweepData linear = linear_sweep_of(layout, {"centre", {{"grid", 1, 1, {1.0, 10.0}}}}, settings);
   REQUIRE(linear.points.size() == 2);
   const SweepData pressed = run_nonlinear_sweep(layout, Model::corotational, linear, settings, true);
   REQUIRE(pressed.calibration_notes.size() == 1);
-  CHECK_THAT(pressed.calibration_notes[0], Catch::Contains("calibrating the level depths of grid 1") && Catch::Contains("keep the depth ratio"));
+  CHECK_THAT(pressed.calibration_notes[0], Catch::Contains("calibrating the level depths of grid 1") && Catch::Contains("keep the depth ratio") &&
+                                                Catch::Contains("within the budget of 40 Newton iterations"));
   const double ratio = pressed.levels[0].depth_mm / linear.levels[0].depth_mm;
   CHECK(ratio != Approx(1).epsilon(1e-3));  // level 1 was calibrated
   CHECK(pressed.levels[1].depth_mm == Approx(ratio * linear.levels[1].depth_mm).epsilon(1e-12));
   REQUIRE(pressed.failures.size() == 1);
-  CHECK_THAT(pressed.failures[0], Catch::Contains("level 2 of grid 1") && Catch::Contains("self-contact is not modelled"));
+  CHECK_THAT(pressed.failures[0], Catch::Contains("level 2 of grid 1") && Catch::Contains("within the budget of 40 Newton iterations"));
   REQUIRE(pressed.points.size() == 1);
   CHECK(pressed.points[0].level == 0);
   CHECK(pressed.points[0].force_N == Approx(linear.points[0].force_N).epsilon(1e-6));  // level 1 carries its linear force
