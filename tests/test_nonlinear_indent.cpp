@@ -176,17 +176,20 @@ TEST_CASE("a press that needs more Newton iterations than its budget fails, nami
   CHECK(indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.9}, budget).force_N == Approx(r.force_N).epsilon(1e-12));
 }
 
-TEST_CASE("a corotational press to 30 % of the thickness fails naming the cavity whose walls meet", "[sim][nonlinear][slow]") {
-  const Layout layout = punch_block();
+TEST_CASE("a corotational press that flattens a cavity fails naming the cavity whose walls meet", "[sim][nonlinear][slow]") {
+  // The test block with a capsule of radius 1 mm along x, its roof 1.5 mm under the
+  // surface, pressed 1.2 mm (15 % of the thickness) by the 6 mm punch: the roof comes down
+  // on the floor in the second load step (42 s). The sphere of punch_block() meets its
+  // walls at 2.1 mm, 26 % of the thickness, in 12 load steps (100 s; without the punch's
+  // side wall that press met a limit point at 1.398 mm, the surface beside the rim folding
+  // into the punch). The limit-point message is tested by the CLI's collapsing press.
+  Layout layout = punch_block();
+  layout.cavities[0] = {"tube", Cavity::Shape::cylinder, {4, 10, 5.5}, {16, 10, 5.5}, 1.0};
+  validate_layout(layout);
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  // Without the side wall the corotational press met a limit point at 1.398 mm (5.30 N):
-  // the surface beside the rim folded into the punch. With it the press goes on until the
-  // cavity collapses. (The neo-Hookean press of this block ends at a limit point under the
-  // sharp rim, near 16 % of the thickness: README, Validation; it took 248 s to find, and
-  // the limit-point message is tested by the CLI's collapsing press.)
   CHECK_THROWS_WITH(indent_flat_punch_nonlinear(NonlinearBody(mesh, layout.material, Volumetric::mean, Model::corotational), {10, 10}, 3,
-                                                {IndentControl::Kind::depth, 2.4}),
-                    Catch::Contains("the walls of cavity sphere meet") && Catch::Contains("self-contact is not modelled"));
+                                                {IndentControl::Kind::depth, 1.2}),
+                    Catch::Contains("the walls of cavity tube meet") && Catch::Contains("self-contact is not modelled"));
 }
 
 TEST_CASE("the volume rate per force of a press path matches central differences along it", "[sim][nonlinear][derivative]") {
@@ -334,17 +337,18 @@ TEST_CASE("frictionless contact on a sphere: the touching nodes lie on it and th
   CHECK(r.contact_area_mm2 > 0.5 * test::kPi * press.radius_mm * press.depth_mm);
 }
 
-TEST_CASE("bonded contact on a sphere: load steps converge, and every touching node stays where it stuck", "[sim][nonlinear][slow]") {
+TEST_CASE("bonded contact on a sphere: load steps converge, and every touching node stays where it stuck", "[sim][nonlinear]") {
   // Bonded contact depends on the path (a node sticks where it touched), so the press is
   // loaded in steps of at most a twentieth of the depth. Halving the steps (a path of 40
-  // steps of a fortieth) changes the force by about half the error of 20 steps (measured
-  // on this block: 20 steps 0.07 to 0.08 % above 80; one step 13 to 15 % below).
+  // steps of a fortieth) changes the force by 0.04 % on this block of linear tets
+  // (3.43527 N in 20 steps, 3.43394 N in 40; on the quadratic block at ν = 0.45, 0.07 to
+  // 0.08 %, one step 13 to 15 % below, at 15 times the cost).
   // Each step is predicted from the last, which moves a node off the x, y where it stuck:
   // it must still be held at the sphere's height there (until 2026-12-18 its height was
   // taken where the predictor put it).
-  const Layout layout = punch_block();
+  const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::linear);
+  const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
   const double radius = 6, depth = 1.2;
   const RigidIndenter bonded = RigidIndenter::sphere(radius, true);
   const IndentResult r = indent_rigid_nonlinear(body, {10, 10}, bonded, {IndentControl::Kind::depth, depth});
