@@ -138,7 +138,7 @@ TEST_CASE("force control recovers the depth of a press at 11 % of the thickness,
 }
 
 TEST_CASE("preconditioning with the last factorisation gives the press of a factorisation per tangent, with fewer factorisations", "[sim][nonlinear]") {
-  const Layout layout = punch_block();
+  const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
   // Both converge to a residual of 1e-10 of the reaction, so that they agree to about the
   // conditioning times that, whatever their paths.
@@ -148,7 +148,7 @@ TEST_CASE("preconditioning with the last factorisation gives the press of a fact
   every_tangent.reuse_factorization = false;
   for (Model model : {Model::corotational, Model::neohookean})
     for (IndentControl control : {IndentControl{IndentControl::Kind::depth, 0.9}, IndentControl{IndentControl::Kind::force, 2.0}}) {
-      const NonlinearBody body(mesh, layout.material, Volumetric::mean, model);
+      const NonlinearBody body(mesh, layout.material, Volumetric::full, model);
       const IndentResult slow = indent_flat_punch_nonlinear(body, {10, 10}, 3, control, every_tangent);
       const IndentResult fast = indent_flat_punch_nonlinear(body, {10, 10}, 3, control, reused);
       INFO(model_name(model) << (control.kind == IndentControl::Kind::depth ? ", depth" : ", force") << ": factorisations " << fast.factorizations << " (reused) vs "
@@ -163,9 +163,9 @@ TEST_CASE("preconditioning with the last factorisation gives the press of a fact
 }
 
 TEST_CASE("a press that needs more Newton iterations than its budget fails, naming the budget and the state reached", "[sim][nonlinear]") {
-  const Layout layout = punch_block();
+  const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::neohookean);
+  const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::neohookean);
   NewtonSettings unlimited;
   const IndentResult r = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.9}, unlimited);
   NewtonSettings budget;
@@ -193,9 +193,9 @@ TEST_CASE("a corotational press that flattens a cavity fails naming the cavity w
 }
 
 TEST_CASE("the volume rate per force of a press path matches central differences along it", "[sim][nonlinear][derivative]") {
-  const Layout layout = punch_block();
+  const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::corotational);
+  const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::corotational);
   PressPath path(body, {10, 10}, RigidIndenter::flat(3));
   const double force = path.press_to({IndentControl::Kind::depth, 0.6}).force_N;
   const double rate = path.volume_rate_uL_per_N()[0];
@@ -206,19 +206,21 @@ TEST_CASE("the volume rate per force of a press path matches central differences
   INFO("F = " << force << " N, dV/dF = " << rate << " uL/N, central difference " << central);
   CHECK(rate == Approx(central).epsilon(1e-5));
   // The finite-strain rate differs from the linear one at this depth (7.5 % of the thickness).
-  const LinearBody linear = make_linear_body(mesh, layout.material, Volumetric::mean);
+  const LinearBody linear = make_linear_body(mesh, layout.material, Volumetric::full);
   const IndentResult small = indent_flat_punch(linear, {10, 10}, 3, {IndentControl::Kind::force, 1.0});
   CHECK(std::abs(rate / small.volume_change_uL[0] - 1) > 1e-3);
 }
 
 TEST_CASE("nonlinear force inversion recovers the force of a finite-strain press from its volumes", "[sim][nonlinear][inverse]") {
-  const Layout layout = punch_block();
+  // On the block of linear tets (1.4 s; 55 s on the quadratic block): the corotational
+  // press to 0.8 mm carries 3.811 N, the linear model reads its volume as 4.578 N.
+  const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
-  const NonlinearBody body(mesh, layout.material, Volumetric::mean, Model::corotational);
+  const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::corotational);
   const IndentResult truth = indent_flat_punch_nonlinear(body, {10, 10}, 3, {IndentControl::Kind::depth, 0.8});
   const Eigen::VectorXd measured = Eigen::Map<const Eigen::VectorXd>(truth.volume_change_uL.data(), 1);
   // Start from the linear model's answer, as the command does.
-  const LinearBody linear = make_linear_body(mesh, layout.material, Volumetric::mean);
+  const LinearBody linear = make_linear_body(mesh, layout.material, Volumetric::full);
   const IndentResult unit = indent_flat_punch(linear, {10, 10}, 3, {IndentControl::Kind::force, 1.0});
   const double linear_force = measured[0] / unit.volume_change_uL[0];
   INFO("true force " << truth.force_N << " N, linear estimate " << linear_force << " N");
