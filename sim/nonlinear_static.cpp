@@ -203,12 +203,12 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
 // A Newton solve's regularisation of indefinite tangents, across its iterations. An
 // iteration that lowers the residual brings the exact tangent back; one that does not, on a
 // regularised tangent, leaves the next solve to start from the regularisation that worked
-// (the failed factorisations before it, two of them, would fail again: a collapsing press
-// of tests/test_cli.cpp 75 -> 56 s, the pad's neo-Hookean 9.42 N press 59 -> 37 s, with
-// the same iterations and answer). On a tangent that is not positive definite (past a
+// (the failed factorisations before it, two of them, would fail again; the pad's 9.42 N
+// presses of the README keep their iterations and answers). On a tangent that is not positive definite (past a
 // limit point, or a cavity snapping through) the regularised steps descend the potential
 // away from the equilibrium sought, the residual growing at every iteration: four such
-// iterations in a row end the solve, which then cuts its load step back.
+// iterations in a row end the solve, which then cuts its load step back (the collapsing
+// press of tests/test_cli.cpp: 63 -> 50 s, the same limit point).
 struct TangentRegularisation {
   int start = 0;   // the attempt of solve_regularised the next solve starts from
   int rising = 0;  // iterations in a row that raised the residual on a regularised tangent
@@ -1123,11 +1123,11 @@ class PunchSolver {
       if (!accepted) return false;
       state.u = trial;
       residual = trial_residual;
-      if (regularisation.leaving_equilibrium(std::hypot(trial_residual, force_mismatch()) < before)) return false;
       const double scale = reaction_scale(c.frames, constrained);
       const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
       if (converged) return true;
+      if (regularisation.leaving_equilibrium(std::hypot(trial_residual, force_mismatch()) < before)) return false;
       // A step that has not gained two digits after ten iterations (forty with friction) is outside Newton's
       // basin: a shorter load step is cheaper than iterating on.
       if (it == 1) first_residual = before;
