@@ -10,9 +10,10 @@ add_dependencies(cavsim_tests cavsim cavsim-mesh-worker)
 # against 54 s on the slower 2-core machine).
 target_compile_options(cavsim_tests PRIVATE $<$<CONFIG:Release>:-O1>)
 # Catch2's, Eigen's and the JSON library's headers parsed once for the target, not per file;
-# main.cpp includes Catch2 with its runner switched on, so it keeps its own parse.
+# main.cpp includes Catch2 with its runner switched on, so it keeps its own parse, at -O0:
+# the runner's own code is not where a test spends its time (32 -> 23 s to compile).
 target_precompile_headers(cavsim_tests PRIVATE <catch2/catch.hpp> <Eigen/Core> <Eigen/Sparse> <nlohmann/json.hpp>)
-set_source_files_properties(main.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON)
+set_source_files_properties(main.cpp PROPERTIES SKIP_PRECOMPILE_HEADERS ON COMPILE_OPTIONS -O0)
 
 # One ctest test per test case, so that `ctest -j N` keeps N cores busy to the end (three
 # large groups left one slow group running alone for half the suite). Labels: `fast` (not

@@ -700,14 +700,17 @@ TEST_CASE("cavsim calibrate recovers the modulus of recorded presses", "[cli]") 
     presses << j["x_mm"].get<double>() << ',' << j["y_mm"].get<double>() << ',' << j["force_N"].get<double>() << ',' << j["volume_change_uL"]["a"].get<double>() << '\n';
   }
   const std::string file = write_layout("presses.csv", presses.str());
-  const Run run = run_cavsim("calibrate " + guess + " --presses " + file + " --json");
+  // The calibration's tables on plain meshes at twice the layout's element sizes: a fit of
+  // ν builds one per value tried (12 here), 44 s at the layout's sizes with an empty mesh
+  // cache, 12 s at these.
+  const Run run = run_cavsim("calibrate " + guess + " --presses " + file + " --size 6 --json");
   INFO(run.err);
   REQUIRE(run.status == 0);
   const auto j = nlohmann::json::parse(run.out);
   // The presses come from rim-conforming meshes, the calibration's table from a plain one.
   CHECK(j["youngs_modulus_MPa"].get<double>() == Approx(0.5).epsilon(0.05));
   CHECK(j["readings"] == 2);
-  const Run with_nu = run_cavsim("calibrate " + guess + " --presses " + file + " --fit-nu --json");
+  const Run with_nu = run_cavsim("calibrate " + guess + " --presses " + file + " --size 6 --fit-nu --json");
   REQUIRE(with_nu.status == 0);
   const auto n = nlohmann::json::parse(with_nu.out);
   CHECK(n["poisson_ratio"].get<double>() >= 0.40);
