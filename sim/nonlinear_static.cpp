@@ -160,7 +160,7 @@ class FixedPatternSolver {
 // then the positive semi-definite approximation that `project` writes into `tangent` (a
 // descent direction for the potential however indefinite the exact tangent), plain and
 // shifted. `regularisation`, when given, is the attempt to start from (0: the exact
-// tangent, as above) and returns the one that solved (see TangentRegularisation). False
+// tangent, as above) and returns the one that solved (see NewtonProgress). False
 // when nothing factorises.
 bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const std::function<void(SparseMatrix&)>& project, const Eigen::MatrixXd& rhs,
                        const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained, bool reuse, Eigen::MatrixXd& solution,
@@ -200,23 +200,31 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
   return false;
 }
 
-// A Newton solve's regularisation of indefinite tangents, across its iterations. An
-// iteration that lowers the residual brings the exact tangent back; one that does not, on a
-// regularised tangent, leaves the next solve to start from the regularisation that worked
+// What a Newton solve remembers across its iterations to decide how to go on. An
+// iteration that lowers the residual brings the exact tangent back; one that does not, on
+// a regularised tangent, leaves the next to start from the regularisation that worked
 // (the failed factorisations before it, two of them, would fail again; the pad's 9.42 N
-// presses of the README keep their iterations and answers). On a tangent that is not positive definite (past a
-// limit point, or a cavity snapping through) the regularised steps descend the potential
-// away from the equilibrium sought, the residual growing at every iteration: four such
-// iterations in a row end the solve, which then cuts its load step back (the collapsing
-// press of tests/test_cli.cpp: 63 -> 50 s, the same limit point).
-struct TangentRegularisation {
-  int start = 0;   // the attempt of solve_regularised the next solve starts from
-  int rising = 0;  // iterations in a row that raised the residual on a regularised tangent
-  // After an accepted iteration; true when the solve should stop.
-  bool leaving_equilibrium(bool residual_fell) {
-    if (residual_fell) start = 0;
-    rising = start > 0 ? rising + 1 : 0;
-    return rising >= 4;
+// presses of the README keep their iterations and answers). On a tangent that is not
+// positive definite (past a limit point, or a cavity snapping through) the regularised
+// steps descend the potential away from the equilibrium sought, the residual growing at
+// every iteration: four such iterations in a row end the solve, which then cuts its load
+// step back (the collapsing press of tests/test_cli.cpp: 63 -> 50 s, the same limit
+// point). So does a solve that has not gained two digits after
+// iterations_to_gain_two_digits iterations: it is outside Newton's basin, and a shorter
+// load step is cheaper than iterating on.
+struct NewtonProgress {
+  int iterations_to_gain_two_digits = 10;
+  int regularisation = 0;  // the attempt of solve_regularised the next solve starts from
+  int rising = 0;          // iterations in a row that raised the residual on a regularised tangent
+  double first_residual = 0;
+  // After accepted iteration `it` (from 0) that did not converge, its residual going from
+  // before to after (N): true when the solve should stop.
+  bool stalled(int it, double before, double after) {
+    if (after < before) regularisation = 0;
+    rising = regularisation > 0 ? rising + 1 : 0;
+    if (rising >= 4) return true;
+    if (it == 1) first_residual = before;
+    return it >= iterations_to_gain_two_digits && before > 1e-2 * first_residual;
   }
 };
 
@@ -588,9 +596,10 @@ class PunchSolver {
     Eigen::MatrixXd solution;
     const Eigen::MatrixXd prescribed = c.depth_direction;
     int regularisation = 0;
-    if (!solve_tangent(from_here, c.frames, friction_depth_load(from_here), prescribed, c.constrained, solution, regularisation))
+    const FrictionHessians hessians = friction_hessians(from_here);
+    if (!solve_tangent(from_here, c.frames, friction_depth_load(hessians), prescribed, c.constrained, solution, regularisation))
       throw NumericalError("nonlinear indent: the tangent at the converged press does not factorise");
-    const Eigen::MatrixXd k_du = body_stiffness_times(from_here, solution);
+    const Eigen::MatrixXd k_du = body_stiffness_times(hessians, solution);
     double stiffness = 0;
     for (int dof : c.contact_z) stiffness -= k_du(dof, 0);
     return {solution.col(0), stiffness};
@@ -824,23 +833,30 @@ class PunchSolver {
     return {f.value, t * f.gradient, t * f.hessian * t.transpose()};
   }
 
+  // Each friction node's Hessian (global axes, N/mm) at the state's u and depth: what the
+  // force-control coupling below needs, computed once per use.
+  using FrictionHessians = std::vector<std::pair<int, Eigen::Matrix3d>>;
+  FrictionHessians friction_hessians(const PunchState& state) const {
+    FrictionHessians hessians;
+    if (indenter_.friction == 0) return hessians;
+    for (const auto& [v, lagged] : state.friction)
+      if (lagged.normal_N > 0) hessians.emplace_back(v, node_friction(v, lagged, state.u, state.depth_mm).hessian);
+    return hessians;
+  }
+
   // The load (global axes, 3n × 1) that a unit depth increment puts on the friction nodes
   // with u held: −∂(friction gradient)/∂depth. Zero under a flat face, whose motion is normal.
-  Eigen::MatrixXd friction_depth_load(const PunchState& state) const {
+  Eigen::MatrixXd friction_depth_load(const FrictionHessians& hessians) const {
     Eigen::MatrixXd load = Eigen::MatrixXd::Zero(3 * mesh_.node_count(), 1);
-    if (indenter_.friction == 0) return load;
-    for (const auto& [v, lagged] : state.friction)
-      if (lagged.normal_N > 0) load.block<3, 1>(3 * v, 0) = -node_friction(v, lagged, state.u, state.depth_mm).hessian.col(2);
+    for (const auto& [v, h] : hessians) load.block<3, 1>(3 * v, 0) = -h.col(2);
     return load;
   }
 
   // tangent_ less the friction's Hessian, times x (3n × k): the change of the body's
   // internal force, which at the contact nodes is the indenter's force on them.
-  Eigen::MatrixXd body_stiffness_times(const PunchState& state, const Eigen::MatrixXd& x) const {
+  Eigen::MatrixXd body_stiffness_times(const FrictionHessians& hessians, const Eigen::MatrixXd& x) const {
     Eigen::MatrixXd product = tangent_ * x;
-    if (indenter_.friction == 0) return product;
-    for (const auto& [v, lagged] : state.friction)
-      if (lagged.normal_N > 0) product.middleRows<3>(3 * v) -= node_friction(v, lagged, state.u, state.depth_mm).hessian * x.middleRows<3>(3 * v);
+    for (const auto& [v, h] : hessians) product.middleRows<3>(3 * v) -= h * x.middleRows<3>(3 * v);
     return product;
   }
 
@@ -1026,7 +1042,7 @@ class PunchSolver {
     const auto force_mismatch = [&] { return force_controlled ? punch_reaction(state.contact) - *force_N : 0.0; };
     // The total potential: strain and friction energy less the work of the force on the punch.
     const auto potential = [&](double energy, double depth) { return energy - (force_controlled ? *force_N * depth : 0.0); };
-    double energy = 0, first_residual = 0;
+    double energy = 0;
     try {
       body_.evaluate(state.u, force_, &tangent_, &energy);
     } catch (const NumericalError&) {
@@ -1038,8 +1054,8 @@ class PunchSolver {
     // 24 iterations in a solve of the Coulomb sphere press of tests/test_nonlinear_indent.cpp).
     const bool frictional = indenter_.friction > 0;
     const int iteration_limit = frictional ? std::max(settings_.max_iterations, 60) : settings_.max_iterations;
-    const int iterations_to_gain_two_digits = frictional ? 40 : 10;
-    TangentRegularisation regularisation;
+    NewtonProgress progress;
+    progress.iterations_to_gain_two_digits = frictional ? 40 : 10;
     for (int it = 0; it < iteration_limit; ++it) {
       if (settings_.max_total_iterations > 0 && iterations >= settings_.max_total_iterations) {
         char text[200];
@@ -1055,19 +1071,20 @@ class PunchSolver {
         if (constrained[dof]) prescribed(dof, 0) = target[dof] + state.depth_mm * depth_direction[dof] - u_in_frames[dof];
       const bool on_constraints = prescribed.col(0).cwiseAbs().maxCoeff() <= 1e-12 * size_mm_;
       rhs.col(0) = -force_;
+      const FrictionHessians hessians = force_controlled ? friction_hessians(state) : FrictionHessians{};
       if (force_controlled) {
         prescribed.col(1) = depth_direction;
-        rhs.col(1) = friction_depth_load(state);
+        rhs.col(1) = friction_depth_load(hessians);
       }
       Eigen::MatrixXd solution;
-      if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution, regularisation.start)) return false;
+      if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution, progress.regularisation)) return false;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
       if (force_controlled) {
         // Linearised reaction after the step: P − Σ_contact (K du)_z, K the body's stiffness
         // (the friction forces are the indenter's: they move with the slip and the depth
         // alike and leave the reaction's linearisation).
-        const Eigen::MatrixXd k_du = body_stiffness_times(state, solution);
+        const Eigen::MatrixXd k_du = body_stiffness_times(hessians, solution);
         double from_residual = 0, per_depth = 0;
         for (int dof : contact_z) {
           from_residual -= k_du(dof, 0);
@@ -1127,11 +1144,7 @@ class PunchSolver {
       const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
       if (converged) return true;
-      if (regularisation.leaving_equilibrium(std::hypot(trial_residual, force_mismatch()) < before)) return false;
-      // A step that has not gained two digits after ten iterations (forty with friction) is outside Newton's
-      // basin: a shorter load step is cheaper than iterating on.
-      if (it == 1) first_residual = before;
-      if (it >= iterations_to_gain_two_digits && before > 1e-2 * first_residual) return false;
+      if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()))) return false;
     }
     return false;
   }
@@ -1347,10 +1360,10 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       return false;
     }
     Eigen::VectorXd load = p * cavity_volume_gradient(mesh, wall, u);
-    double volume = cavity_volume_mm3(mesh, wall, u), first_residual = 0;
+    double volume = cavity_volume_mm3(mesh, wall, u);
     solver.retire_preconditioner();
     const double scale = std::max(free_norm(load), 1e-300);
-    TangentRegularisation regularisation;
+    NewtonProgress progress;
     for (int it = 0; it < settings.max_iterations; ++it) {
       ++result.newton_iterations;
       ++used;
@@ -1364,7 +1377,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       };
       Eigen::MatrixXd solution;
       if (!solve_regularised(solver, k, project, -residual, Eigen::MatrixXd::Zero(n, 1), fixed, settings.reuse_factorization, solution, nullptr,
-                             &regularisation.start))
+                             &progress.regularisation))
         return false;
       const Eigen::VectorXd du = solution.col(0);
       const double before = residual.norm(), potential_before = energy - p * volume, slope = residual.dot(du);
@@ -1390,9 +1403,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       u = trial;
       result.residual_N = free_norm(force - load);
       if (result.residual_N <= settings.residual_tolerance * scale && alpha * du.cwiseAbs().maxCoeff() <= settings.increment_tolerance * size_mm) return true;
-      if (regularisation.leaving_equilibrium(result.residual_N < before)) return false;
-      if (it == 1) first_residual = before;
-      if (it >= 10 && before > 1e-2 * first_residual) return false;
+      if (progress.stalled(it, before, result.residual_N)) return false;
     }
     return false;
   };
