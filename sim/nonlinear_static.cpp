@@ -211,20 +211,26 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
 // step back (the collapsing press of tests/test_cli.cpp: 63 -> 50 s, the same limit
 // point). So does a solve that has not gained two digits after
 // iterations_to_gain_two_digits iterations: it is outside Newton's basin, and a shorter
-// load step is cheaper than iterating on.
+// load step is cheaper than iterating on. Unless it has just entered the basin: a whole
+// step on the exact tangent that halved the residual or better goes on (a depth step
+// of the pad's centre press that wandered on indefinite tangents for six iterations was
+// converging when the rule cut it after eleven, 1.4e-2 -> 5.4e-3 N, and was halved).
 struct NewtonProgress {
   int iterations_to_gain_two_digits = 10;
   int regularisation = 0;  // the attempt of solve_regularised the next solve starts from
   int rising = 0;          // iterations in a row that raised the residual on a regularised tangent
   double first_residual = 0;
   // After accepted iteration `it` (from 0) that did not converge, its residual going from
-  // before to after (N): true when the solve should stop.
-  bool stalled(int it, double before, double after) {
+  // before to after (N) by a whole Newton step or a shorter one: true when the solve
+  // should stop.
+  bool stalled(int it, double before, double after, bool whole_step) {
+    const bool exact_tangent = regularisation == 0;
     if (after < before) regularisation = 0;
     rising = regularisation > 0 ? rising + 1 : 0;
     if (rising >= 4) return true;
     if (it == 1) first_residual = before;
-    return it >= iterations_to_gain_two_digits && before > 1e-2 * first_residual;
+    const bool converging = whole_step && exact_tangent && after <= 0.5 * before;
+    return !converging && it >= iterations_to_gain_two_digits && before > 1e-2 * first_residual;
   }
 };
 
@@ -1144,7 +1150,7 @@ class PunchSolver {
       const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
       if (converged) return true;
-      if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()))) return false;
+      if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()), alpha == 1)) return false;
     }
     return false;
   }
@@ -1403,7 +1409,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       u = trial;
       result.residual_N = free_norm(force - load);
       if (result.residual_N <= settings.residual_tolerance * scale && alpha * du.cwiseAbs().maxCoeff() <= settings.increment_tolerance * size_mm) return true;
-      if (progress.stalled(it, before, result.residual_N)) return false;
+      if (progress.stalled(it, before, result.residual_N, alpha == 1)) return false;
     }
     return false;
   };

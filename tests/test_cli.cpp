@@ -425,20 +425,19 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
 TEST_CASE("a press that folds a cavity shut exits 1 naming the cavity and writes nothing", "[cli][slow]") {
   // A sphere (radius 1.5 mm) 2 mm under the surface of a 6 mm block, pressed by the 6 mm
   // punch with the corotational model, which lets it fold shut (the neo-Hookean volume
-  // term holds it open longer): on this mesh the path ends at 1.56 mm with half the
-  // cavity's volume gone. A 5 mm spherical indenter on the small layout (neo-Hookean)
-  // collapsed its sphere too, in as many Newton iterations (234 against 235) on a mesh
-  // three times the size: 272 s against 79 s.
+  // term holds it open longer): on this mesh its walls meet at 2.01 mm. With the cavity's
+  // elements at 0.9 mm the path ends sooner, at a snap at 1.77 mm with 59 % of the volume
+  // gone, in 23 load steps, three times the time.
   std::string text = kSmallLayout;
   const auto edit = [&text](const std::string& from, const std::string& to) { text.replace(text.find(from), from.size(), to); };
   edit("name = \"small\"\n", "name = \"shallow\"\nmin_wall_mm = 1.0\n");
   edit("size_mm = [20, 20, 8]", "size_mm = [16, 16, 6]");
   edit("center_mm = [10, 10, 4]", "center_mm = [8, 8, 2.5]");
-  edit("[mesh]\nsize_mm = 3\nsurface_size_mm = 1.5\n", "[mesh]\nsize_mm = 4.5\nsurface_size_mm = 2.25\ncavity_size_mm = 0.9\n");
+  edit("[mesh]\nsize_mm = 3\nsurface_size_mm = 1.5\n", "[mesh]\nsize_mm = 4.5\nsurface_size_mm = 2.25\ncavity_size_mm = 1.2\n");
   const std::string layout = write_layout("collapsing.toml", text);
   const std::string deformed = scratch_dir() + "/collapsed.vtu";
   std::filesystem::remove(deformed);
-  const Run run = run_cavsim("indent " + layout + " --at 8,8 --depth 1.69 --model corotational --deformed " + deformed + " --json");
+  const Run run = run_cavsim("indent " + layout + " --at 8,8 --depth 2.3 --model corotational --deformed " + deformed + " --json");
   CHECK(run.status == 1);
   CHECK(run.out.empty());
   // Caught either as the walls meeting or as the snap of the folding wall (a limit point
