@@ -41,6 +41,9 @@ class FixedPatternSolver {
   }
 
   int factorizations = 0;  // numeric factorisations so far
+  // The residual, relative to the right-hand side's, at which conjugate gradients stop
+  // (solve_preconditioned).
+  double cg_tolerance = 1e-4;
 
   // Factorises K + shift·diag|K| with the rows and columns of constrained DOFs replaced by
   // the identity. A positive shift regularises an indefinite tangent; `exact` says that the
@@ -70,8 +73,8 @@ class FixedPatternSolver {
   Eigen::MatrixXd solve(const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed) const { return solver_.solve(constrained_rhs(*k_, rhs, prescribed)); }
 
   // Solves the system of tangent k (same constraint set as the factorisation) by conjugate
-  // gradients preconditioned with the last exact factorisation, to a residual of 1e-4 of
-  // the right-hand side per column: an inexact Newton step, which still cuts the
+  // gradients preconditioned with the last exact factorisation, to a residual of
+  // cg_tolerance of the right-hand side per column: an inexact Newton step, which still cuts the
   // residual by about that factor per iteration (measured: the same iteration counts as
   // exact steps), while the convergence test stays on the nonlinear residual. False, solution untouched, when there is no such
   // factorisation, the curvature along a search direction is not positive (k is not
@@ -96,7 +99,7 @@ class FixedPatternSolver {
         if (constrained[dof]) out.row(dof) = y.row(dof);
       return out;
     };
-    const Eigen::ArrayXd goal = 1e-4 * b.colwise().norm().array();
+    const Eigen::ArrayXd goal = cg_tolerance * b.colwise().norm().array();
     Eigen::MatrixXd x = solver_.solve(b), r = b - apply(x);
     Eigen::MatrixXd z = solver_.solve(r), p = z;
     Eigen::ArrayXd rz = (r.array() * z.array()).colwise().sum();
@@ -396,6 +399,14 @@ class PunchSolver {
     wall_stiffness_.assign(mesh_.node_count(), 0.0);
     for (int v : touch_) wall_stiffness_[v] = 1e2 * std::max(tangent_.coeff(3 * v, 3 * v), tangent_.coeff(3 * v + 1, 3 * v + 1));
     solver_ = std::make_unique<FixedPatternSolver>(tangent_);
+    // Coulomb friction's Hessian changes by orders of magnitude where a node goes from
+    // stick to slip, and steps solved to 1e-4 lose their way there: a 6 mm sphere pressed
+    // 1.2 mm into the linear-tet test block with μ = 1 dithered at 1.09 mm until its load
+    // steps fell below 1e-4 of the depth (exit 1); to 1e-6 it converges in the 693 Newton
+    // iterations and to the force (3.427055 N) of exact steps, at μ = 0.3 in the same
+    // time. Elsewhere 1e-6 costs factorisations: the pad's 9.42 N corotational press at
+    // --size 9 took 10 instead of 7.
+    if (indenter_.friction > 0) solver_->cg_tolerance = 1e-6;
   }
 
   int iterations = 0, steps = 0;

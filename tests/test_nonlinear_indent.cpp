@@ -552,7 +552,7 @@ TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bon
 }
 
 TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane and presses between frictionless and bonded contact", "[sim][nonlinear][friction][slow]") {
-  // A 6 mm sphere pressed 1.2 mm into the block of linear tets (ν = 0.3), μ = 0.3. At
+  // A 6 mm sphere pressed 1.2 mm into the block of linear tets (ν = 0.3), μ = 0.3 and 1. At
   // every touching node the indenter's force on the body (the internal force there)
   // splits along the sphere's normal into a compressive N and a tangential part of at most
   // μN, which is μN where the node slips. The press goes in load steps of a twentieth of
@@ -560,47 +560,55 @@ TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane
   // 2026-12-21 the slip was measured and the friction applied in x and y, in one load step
   // from where the node was when the press began: on the slope (up to 0.45 here) no node
   // reached μN, and the force went 14 % of the way from frictionless (3.3644 N) to bonded
-  // contact (3.4353 N), 3.3743 N; now 82 %, 3.4229 N.
+  // contact (3.4353 N), 3.3743 N; now 82 %, 3.4229 N. μ = 1 sticks everywhere, 3.4271 N
+  // (it stalled at 1.09 mm until its Newton steps were solved to 1e-6 instead of 1e-4).
   const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
   const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
-  const double mu = 0.3, radius = 6, depth = 1.2;
+  const double radius = 6, depth = 1.2;
   const IndentControl to_depth{IndentControl::Kind::depth, depth};
-  const RigidIndenter rough = RigidIndenter::sphere(radius, false, mu);
-  const IndentResult r = indent_rigid_nonlinear(body, {10, 10}, rough, to_depth);
-  Eigen::VectorXd internal;
-  body.evaluate(r.displacement_mm, internal, nullptr);
-  const Eigen::Vector3d center(10, 10, 8 - depth + radius);
-  int compressive = 0, slipping = 0, steep_slipping = 0;
-  double worst_excess = 0, deepest = 0;
-  for (int v : touch_nodes_in_region(mesh, {0, 0}, {20, 20}, 0)) {
-    const Eigen::Vector3d x = mesh.nodes_mm.col(v) + r.displacement_mm.segment<3>(3 * v);
-    deepest = std::min(deepest, (x - center).norm() - radius);
-    const Eigen::Vector3d n = (x - center).normalized(), f = internal.segment<3>(3 * v);
-    const double normal = f.dot(n), tangential = (f - normal * n).norm();
-    if (normal < 1e-6 * r.force_N) continue;
-    ++compressive;
-    // In N, against the punch force: the normal forces are settled to 1e-6 of it over μ.
-    worst_excess = std::max(worst_excess, (tangential - mu * normal) / r.force_N);
-    if (tangential > (1 - 1e-4) * mu * normal) {
-      ++slipping;
-      if (std::hypot(n[0], n[1]) > 0.3) ++steep_slipping;
-    }
-  }
   const double frictionless = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius), to_depth).force_N;
   const double bonded = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius, true), to_depth).force_N;
-  INFO(r.force_N << " N in " << r.depth_steps << " load steps (frictionless " << frictionless << ", bonded " << bonded << "), " << r.contact_nodes << " contact nodes, "
-                 << compressive << " compressive, " << slipping << " slipping (" << steep_slipping << " where the slope exceeds 0.3), tangential − μN at most "
-                 << worst_excess << " of the force, deepest " << deepest << " mm");
-  CHECK(r.depth_steps >= 20);
-  CHECK(deepest > -1e-6);
-  CHECK(worst_excess < 2e-6);
-  CHECK(steep_slipping > 0);
-  CHECK(frictionless < r.force_N);
-  CHECK(r.force_N < bonded);
+  const Eigen::Vector3d center(10, 10, 8 - depth + radius);
+  double force_below = frictionless;
+  IndentResult r;
+  for (const double mu : {0.3, 1.0}) {
+    const IndentResult press = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius, false, mu), to_depth);
+    Eigen::VectorXd internal;
+    body.evaluate(press.displacement_mm, internal, nullptr);
+    int compressive = 0, slipping = 0, steep_slipping = 0;
+    double worst_excess = 0, deepest = 0;
+    for (int v : touch_nodes_in_region(mesh, {0, 0}, {20, 20}, 0)) {
+      const Eigen::Vector3d x = mesh.nodes_mm.col(v) + press.displacement_mm.segment<3>(3 * v);
+      deepest = std::min(deepest, (x - center).norm() - radius);
+      const Eigen::Vector3d n = (x - center).normalized(), f = internal.segment<3>(3 * v);
+      const double normal = f.dot(n), tangential = (f - normal * n).norm();
+      if (normal < 1e-6 * press.force_N) continue;
+      ++compressive;
+      // In N, against the punch force: the normal forces are settled to 1e-6 of it over μ.
+      worst_excess = std::max(worst_excess, (tangential - mu * normal) / press.force_N);
+      if (tangential > (1 - 1e-4) * mu * normal) {
+        ++slipping;
+        if (std::hypot(n[0], n[1]) > 0.3) ++steep_slipping;
+      }
+    }
+    INFO("mu " << mu << ": " << press.force_N << " N in " << press.depth_steps << " load steps (frictionless " << frictionless << ", bonded " << bonded << "), "
+               << press.contact_nodes << " contact nodes, " << compressive << " compressive, " << slipping << " slipping (" << steep_slipping
+               << " where the slope exceeds 0.3), tangential − μN at most " << worst_excess << " of the force, deepest " << deepest << " mm");
+    CHECK(press.depth_steps >= 20);
+    CHECK(deepest > -1e-6);
+    CHECK(worst_excess < 2e-6);
+    // At μ = 0.3 nodes slip where the slope is steep; at μ = 1, above the largest ratio
+    // of tangential to normal force that sticking needs here, none does.
+    CHECK((mu < 1 ? steep_slipping > 0 : slipping == 0));
+    CHECK(force_below < press.force_N);  // more friction, a stiffer press
+    CHECK(press.force_N < bonded);
+    force_below = press.force_N;
+    if (mu == 0.3) r = press;
+  }
   // The press by force to that force finds the depth but for its path (its load steps are
   // steps of force, and a node slips from where it touched within one).
-  const IndentResult by_force = indent_rigid_nonlinear(body, {10, 10}, rough, {IndentControl::Kind::force, r.force_N});
+  const IndentResult by_force = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius, false, 0.3), {IndentControl::Kind::force, r.force_N});
   double deepest_by_force = 0;
   for (int v : touch_nodes_in_region(mesh, {0, 0}, {20, 20}, 0)) {
     const Eigen::Vector3d x = mesh.nodes_mm.col(v) + by_force.displacement_mm.segment<3>(3 * v);
