@@ -211,13 +211,13 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
 // positive definite (past a limit point, or a cavity snapping through) the regularised
 // steps descend the potential away from the equilibrium sought, the residual growing at
 // every iteration: four such iterations in a row end the solve, which then cuts its load
-// step back (the collapsing press of tests/test_cli.cpp: 63 -> 50 s, the same limit
-// point). So does a solve that has not gained two digits after
+// step back. So does a solve that has not gained two digits after
 // iterations_to_gain_two_digits iterations: it is outside Newton's basin, and a shorter
 // load step is cheaper than iterating on. Unless it has just entered the basin: a whole
-// step on the exact tangent that halved the residual or better goes on (a depth step
-// of the pad's centre press that wandered on indefinite tangents for six iterations was
-// converging when the rule cut it after eleven, 1.4e-2 -> 5.4e-3 N, and was halved).
+// step on the exact tangent that halved the residual or better goes on. Depth steps that
+// wander on indefinite tangents for a few iterations and then converge were cut by the
+// rule and halved, again and again: that block's press to 1.69 mm ended at a false limit
+// point at 1.556 mm, and converges now (README, Model).
 struct NewtonProgress {
   int iterations_to_gain_two_digits = 10;
   int regularisation = 0;  // the attempt of solve_regularised the next solve starts from
