@@ -11,6 +11,10 @@ struct SmoothedFriction {
   double value = 0;                                      // N·mm
   Eigen::Vector2d gradient = Eigen::Vector2d::Zero();    // N: the friction force on the body is −gradient
   Eigen::Matrix2d hessian = Eigen::Matrix2d::Zero();     // N/mm, symmetric positive semi-definite
+  // N/mm: k of the quadratic k/2 |s|² + c that touches the potential at this slip and lies
+  // above it everywhere (f0'(y)/y falls with y): k·I is the Hessian of a descent that
+  // lowers the potential at every whole step (iteratively reweighted least squares).
+  double majorizer_stiffness = 0;
 };
 
 // scale = μN (N), eps = ε (mm, > 0).
@@ -27,6 +31,7 @@ inline SmoothedFriction smoothed_friction(const Eigen::Vector2d& slip_mm, double
   out.value = scale * f0;
   out.gradient = scale * f1_over_y * slip_mm;
   out.hessian = scale * (f1_prime * along + f1_over_y * (Eigen::Matrix2d::Identity() - along));
+  out.majorizer_stiffness = scale * f1_over_y;
   return out;
 }
 

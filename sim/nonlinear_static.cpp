@@ -41,9 +41,6 @@ class FixedPatternSolver {
   }
 
   int factorizations = 0;  // numeric factorisations so far
-  // The residual, relative to the right-hand side's, at which conjugate gradients stop
-  // (solve_preconditioned).
-  double cg_tolerance = 1e-4;
 
   // Factorises K + shift·diag|K| with the rows and columns of constrained DOFs replaced by
   // the identity. A positive shift regularises an indefinite tangent; `exact` says that the
@@ -73,8 +70,8 @@ class FixedPatternSolver {
   Eigen::MatrixXd solve(const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed) const { return solver_.solve(constrained_rhs(*k_, rhs, prescribed)); }
 
   // Solves the system of tangent k (same constraint set as the factorisation) by conjugate
-  // gradients preconditioned with the last exact factorisation, to a residual of
-  // cg_tolerance of the right-hand side per column: an inexact Newton step, which still cuts the
+  // gradients preconditioned with the last exact factorisation, to a residual of 1e-4 of
+  // the right-hand side per column: an inexact Newton step, which still cuts the
   // residual by about that factor per iteration (measured: the same iteration counts as
   // exact steps), while the convergence test stays on the nonlinear residual. False, solution untouched, when there is no such
   // factorisation, the curvature along a search direction is not positive (k is not
@@ -99,7 +96,7 @@ class FixedPatternSolver {
         if (constrained[dof]) out.row(dof) = y.row(dof);
       return out;
     };
-    const Eigen::ArrayXd goal = cg_tolerance * b.colwise().norm().array();
+    const Eigen::ArrayXd goal = 1e-4 * b.colwise().norm().array();
     Eigen::MatrixXd x = solver_.solve(b), r = b - apply(x);
     Eigen::MatrixXd z = solver_.solve(r), p = z;
     Eigen::ArrayXd rz = (r.array() * z.array()).colwise().sum();
@@ -216,8 +213,9 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
 // load step is cheaper than iterating on. Unless it has just entered the basin: a whole
 // step on the exact tangent that halved the residual or better goes on. Depth steps that
 // wander on indefinite tangents for a few iterations and then converge were cut by the
-// rule and halved, again and again: that block's press to 1.69 mm ended at a false limit
-// point at 1.556 mm, and converges now (README, Model).
+// rule and halved, again and again: a corotational press of the collapsing block of
+// tests/test_cli.cpp to 1.69 mm ended at a false limit point at 1.556 mm, and converges
+// now (README, Model).
 struct NewtonProgress {
   int iterations_to_gain_two_digits = 10;
   int regularisation = 0;  // the attempt of solve_regularised the next solve starts from
@@ -399,14 +397,6 @@ class PunchSolver {
     wall_stiffness_.assign(mesh_.node_count(), 0.0);
     for (int v : touch_) wall_stiffness_[v] = 1e2 * std::max(tangent_.coeff(3 * v, 3 * v), tangent_.coeff(3 * v + 1, 3 * v + 1));
     solver_ = std::make_unique<FixedPatternSolver>(tangent_);
-    // Coulomb friction's Hessian changes by orders of magnitude where a node goes from
-    // stick to slip, and steps solved to 1e-4 lose their way there: a 6 mm sphere pressed
-    // 1.2 mm into the linear-tet test block with μ = 1 dithered at 1.09 mm until its load
-    // steps fell below 1e-4 of the depth (exit 1); to 1e-6 it converges in the 693 Newton
-    // iterations and to the force (3.427055 N) of exact steps, at μ = 0.3 in the same
-    // time. Elsewhere 1e-6 costs factorisations: the pad's 9.42 N corotational press at
-    // --size 9 took 10 instead of 7.
-    if (indenter_.friction > 0) solver_->cg_tolerance = 1e-6;
   }
 
   int iterations = 0, steps = 0;
@@ -847,6 +837,7 @@ class PunchSolver {
     Eigen::Vector3d relative = u.segment<3>(3 * v) - lagged.reference_u_mm;
     relative[2] += depth_mm - lagged.reference_depth_mm;
     const SmoothedFriction f = smoothed_friction(t.transpose() * relative, indenter_.friction * lagged.normal_N, friction_slip_mm_);
+    if (friction_majorized_) return {f.value, t * f.gradient, f.majorizer_stiffness * t * t.transpose()};
     return {f.value, t * f.gradient, t * f.hessian * t.transpose()};
   }
 
@@ -1060,6 +1051,7 @@ class PunchSolver {
     // The total potential: strain and friction energy less the work of the force on the punch.
     const auto potential = [&](double energy, double depth) { return energy - (force_controlled ? *force_N * depth : 0.0); };
     double energy = 0;
+    friction_majorized_ = false;
     try {
       body_.evaluate(state.u, force_, &tangent_, &energy);
     } catch (const NumericalError&) {
@@ -1067,6 +1059,7 @@ class PunchSolver {
     }
     friction_lift_N_ = add_contact_potentials(state, state.u, &energy, force_, &tangent_);
     if (!keep_factor) solver_->retire_preconditioner();
+    int cut_steps_in_a_row = 0;
     // Friction's stick-slip transitions leave Newton in its linear phase for longer (up to
     // 24 iterations in a solve of the Coulomb sphere press of tests/test_nonlinear_indent.cpp).
     const bool frictional = indenter_.friction > 0;
@@ -1162,6 +1155,22 @@ class PunchSolver {
                              alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
       if (converged) return true;
       if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()), alpha == 1)) return false;
+      // With friction, line searches that keep cutting are a node flipping between stick,
+      // whose Hessian is 2μN/ε along the slip, and slip, where it is zero: each Newton
+      // step throws it across. The majoriser's Hessian (sim/friction.hpp) lowers the
+      // potential at every whole step instead, at a linear rate; the exact Hessians come
+      // back with the first whole step. A 6 mm sphere pressed 1.2 mm into the linear-tet
+      // test block stalled at 1.09 mm with μ = 1 and at 0.389 mm with μ = 10 (load steps
+      // below 1e-4 of the depth); now both reach it, in 592 and 566 Newton iterations,
+      // and μ = 0.3 in 622 instead of 638, to the same force.
+      cut_steps_in_a_row = alpha < 1 ? cut_steps_in_a_row + 1 : 0;
+      const bool majorize = friction_majorized_ ? alpha < 1 : cut_steps_in_a_row >= 3;
+      if (indenter_.friction > 0 && majorize != friction_majorized_) {
+        friction_majorized_ = majorize;
+        if (settings_.log) settings_.log(majorize ? "  line search cut three steps in a row: friction Hessians majorised" : "  a whole step: exact friction Hessians");
+        body_.evaluate(state.u, force_, &tangent_, &energy);
+        friction_lift_N_ = add_contact_potentials(state, state.u, &energy, force_, &tangent_);
+      }
     }
     return false;
   }
@@ -1227,6 +1236,7 @@ class PunchSolver {
   const PunchState* committed_ = nullptr;        // the state the current load step began from
   double friction_lift_N_ = 0;                   // the friction's share of the punch force in the last evaluation of force_
   double friction_slip_mm_ = 0;                  // ε of the friction mollifier in this load step
+  bool friction_majorized_ = false;              // friction Hessians replaced by their majorisers (newton)
   bool last_attempt_failed_ = false;             // the last load step attempted did not converge
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log
   SparseMatrix tangent_;

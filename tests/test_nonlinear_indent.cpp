@@ -525,6 +525,24 @@ TEST_CASE("the smoothed friction potential: gradient and Hessian match central d
   const Eigen::Vector2d in(0.999999 * eps, 0), out(1.000001 * eps, 0);
   CHECK(smoothed_friction(in, scale, eps).value == Approx(smoothed_friction(out, scale, eps).value).epsilon(1e-5));
   CHECK(smoothed_friction(in, scale, eps).gradient[0] == Approx(scale).epsilon(1e-5));
+  // The majoriser: the quadratic with the potential's value and gradient at a slip and
+  // Hessian k·I lies above the potential everywhere, so a whole step on it lowers the
+  // potential. Checked on rings of slips around stick and slip points, touching at s0.
+  for (const Eigen::Vector2d& s0 : {Eigen::Vector2d(3e-4, -2e-4), Eigen::Vector2d(-8e-4, 5e-4), Eigen::Vector2d(4e-3, 1e-3), Eigen::Vector2d(0, 0)}) {
+    const SmoothedFriction f0 = smoothed_friction(s0, scale, eps);
+    CHECK(f0.majorizer_stiffness >= f0.hessian.selfadjointView<Eigen::Lower>().eigenvalues().maxCoeff() * (1 - 1e-12));
+    double closest = 1e300;
+    for (const double radius : {1e-5, 3e-4, 1e-3, 5e-3, 2e-2})
+      for (int a = 0; a < 16; ++a) {
+        const Eigen::Vector2d d = radius * Eigen::Vector2d(std::cos(a * M_PI / 8), std::sin(a * M_PI / 8));
+        const double quadratic = f0.value + f0.gradient.dot(d) + 0.5 * f0.majorizer_stiffness * d.squaredNorm();
+        const double gap = quadratic - smoothed_friction(s0 + d, scale, eps).value;
+        CHECK(gap >= -1e-15 * scale);
+        closest = std::min(closest, gap / d.squaredNorm());
+      }
+    INFO("slip " << s0.transpose());
+    CHECK(closest < 0.51 * f0.majorizer_stiffness);  // tight: the gap is second order in the step
+  }
 }
 
 TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bonded contact and reaches both limits", "[sim][nonlinear][friction]") {
@@ -552,7 +570,7 @@ TEST_CASE("Coulomb friction under a flat punch lies between frictionless and bon
 }
 
 TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane and presses between frictionless and bonded contact", "[sim][nonlinear][friction][slow]") {
-  // A 6 mm sphere pressed 1.2 mm into the block of linear tets (ν = 0.3), μ = 0.3 and 1. At
+  // A 6 mm sphere pressed 1.2 mm into the block of linear tets (ν = 0.3), μ = 0.3 and 10. At
   // every touching node the indenter's force on the body (the internal force there)
   // splits along the sphere's normal into a compressive N and a tangential part of at most
   // μN, which is μN where the node slips. The press goes in load steps of a twentieth of
@@ -560,8 +578,9 @@ TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane
   // 2026-12-21 the slip was measured and the friction applied in x and y, in one load step
   // from where the node was when the press began: on the slope (up to 0.45 here) no node
   // reached μN, and the force went 14 % of the way from frictionless (3.3644 N) to bonded
-  // contact (3.4353 N), 3.3743 N; now 82 %, 3.4229 N. μ = 1 sticks everywhere, 3.4271 N
-  // (it stalled at 1.09 mm until its Newton steps were solved to 1e-6 instead of 1e-4).
+  // contact (3.4353 N), 3.3743 N; now 82 %, 3.4229 N. μ = 10 sticks everywhere, 3.4283 N
+  // (it stalled at 0.389 mm until the friction Hessians were majorised where line
+  // searches kept cutting).
   const Layout layout = linear_tet_punch_block();
   const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
   const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
@@ -572,7 +591,7 @@ TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane
   const Eigen::Vector3d center(10, 10, 8 - depth + radius);
   double force_below = frictionless;
   IndentResult r;
-  for (const double mu : {0.3, 1.0}) {
+  for (const double mu : {0.3, 10.0}) {
     const IndentResult press = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius, false, mu), to_depth);
     Eigen::VectorXd internal;
     body.evaluate(press.displacement_mm, internal, nullptr);
@@ -598,7 +617,7 @@ TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane
     CHECK(press.depth_steps >= 20);
     CHECK(deepest > -1e-6);
     CHECK(worst_excess < 2e-6);
-    // At μ = 0.3 nodes slip where the slope is steep; at μ = 1, above the largest ratio
+    // At μ = 0.3 nodes slip where the slope is steep; at μ = 10, above the largest ratio
     // of tangential to normal force that sticking needs here, none does.
     CHECK((mu < 1 ? steep_slipping > 0 : slipping == 0));
     CHECK(force_below < press.force_N);  // more friction, a stiffer press
