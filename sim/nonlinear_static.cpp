@@ -1165,7 +1165,7 @@ class PunchSolver {
       // and μ = 0.3 in 622 instead of 638, to the same force.
       cut_steps_in_a_row = alpha < 1 ? cut_steps_in_a_row + 1 : 0;
       const bool majorize = friction_majorized_ ? alpha < 1 : cut_steps_in_a_row >= 3;
-      if (indenter_.friction > 0 && majorize != friction_majorized_) {
+      if (frictional && majorize != friction_majorized_) {
         friction_majorized_ = majorize;
         if (settings_.log) settings_.log(majorize ? "  line search cut three steps in a row: friction Hessians majorised" : "  a whole step: exact friction Hessians");
         body_.evaluate(state.u, force_, &tangent_, &energy);

@@ -589,8 +589,7 @@ TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane
   const double frictionless = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius), to_depth).force_N;
   const double bonded = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius, true), to_depth).force_N;
   const Eigen::Vector3d center(10, 10, 8 - depth + radius);
-  double force_below = frictionless;
-  IndentResult r;
+  double force_below = frictionless, force_at_mu_03 = 0;
   for (const double mu : {0.3, 10.0}) {
     const IndentResult press = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius, false, mu), to_depth);
     Eigen::VectorXd internal;
@@ -623,18 +622,18 @@ TEST_CASE("Coulomb friction on a sphere obeys Coulomb's law in its tangent plane
     CHECK(force_below < press.force_N);  // more friction, a stiffer press
     CHECK(press.force_N < bonded);
     force_below = press.force_N;
-    if (mu == 0.3) r = press;
+    if (mu == 0.3) force_at_mu_03 = press.force_N;
   }
   // The press by force to that force finds the depth but for its path (its load steps are
   // steps of force, and a node slips from where it touched within one).
-  const IndentResult by_force = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius, false, 0.3), {IndentControl::Kind::force, r.force_N});
+  const IndentResult by_force = indent_rigid_nonlinear(body, {10, 10}, RigidIndenter::sphere(radius, false, 0.3), {IndentControl::Kind::force, force_at_mu_03});
   double deepest_by_force = 0;
   for (int v : touch_nodes_in_region(mesh, {0, 0}, {20, 20}, 0)) {
     const Eigen::Vector3d x = mesh.nodes_mm.col(v) + by_force.displacement_mm.segment<3>(3 * v);
     deepest_by_force = std::min(deepest_by_force, (x - Eigen::Vector3d(10, 10, 8 - by_force.depth_mm + radius)).norm() - radius);
   }
   INFO("by force: " << by_force.depth_mm << " mm in " << by_force.depth_steps << " load steps, deepest " << deepest_by_force << " mm");
-  CHECK(by_force.force_N == Approx(r.force_N).epsilon(1e-8));
+  CHECK(by_force.force_N == Approx(force_at_mu_03).epsilon(1e-8));
   CHECK(by_force.depth_mm == Approx(depth).epsilon(2e-4));
   CHECK(deepest_by_force > -1e-6);
 }
