@@ -702,10 +702,14 @@ class PunchSolver {
     // block: 318, 303, 318, 304, 317, 304, 317 nodes before the set repeated itself).
     constexpr int kSwingsToHold = 3;
     int swings = 0, last_change = 0;
-    bool contact_held = false, frames_moved = false;
+    // The first solve of a load step factorises afresh; later ones keep the last factor as
+    // conjugate gradients' preconditioner unless the contact set changed: a change of the
+    // lagged normal forces, of the friction's ε or of the tangent planes moves the tangent
+    // by the friction Hessians of the contact nodes alone.
+    bool contact_held = false, keep_factor = false;
     for (int update = 0; update <= updates; ++update) {
-      if (!newton(state, used, force_N, frames_moved)) return false;
-      frames_moved = false;
+      if (!newton(state, used, force_N, keep_factor)) return false;
+      keep_factor = true;
       if (update == 0 && force_N && std::abs(state.depth_mm - committed.depth_mm) > increment) {
         // Under force control the step's depth increment is known once Newton has found it
         // (a press from rest has no estimate before: its first solve is frictionless, no
@@ -732,6 +736,7 @@ class PunchSolver {
           if (settings_.log) settings_.log("  contact set cycles: holding the " + std::to_string(state.contact.size()) + " nodes of its sets");
         }
       }
+      if (contact_changed) keep_factor = false;
       if (contact_changed || update_friction_normals(state)) {
         if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": " + std::to_string(state.contact.size()) + " contact nodes");
         continue;
@@ -747,7 +752,6 @@ class PunchSolver {
       // 1 mm); the last factorisation preconditions it.
       if (!indenter_.sharp() && !indenter_.bonded && off_curved_surface(state)) {
         if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": the contact nodes' tangent planes follow them");
-        frames_moved = true;
         continue;
       }
       state.force_N = punch_reaction(state.contact);
@@ -1035,7 +1039,8 @@ class PunchSolver {
   // each iteration solves the tangent system for two right-hand sides, the residual and a
   // unit depth increment, combined so that the linearised punch force equals force_N.
   // keep_factor: the last factorisation may precondition this solve's first tangent (the
-  // contact set is the same and the state has moved little: only the contact frames did).
+  // contact set is the same and the state has moved little: only the contact frames, the
+  // lagged friction normals or the friction's ε did).
   bool newton(PunchState& state, int& used, const double* force_N, bool keep_factor) {
     const int n = 3 * mesh_.node_count();
     const Constraints c = constraints_of(state);

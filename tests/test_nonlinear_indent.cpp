@@ -160,6 +160,18 @@ TEST_CASE("preconditioning with the last factorisation gives the press of a fact
       CHECK(fast.volume_change_uL[0] == Approx(slow.volume_change_uL[0]).epsilon(1e-7));
       CHECK((fast.displacement_mm - slow.displacement_mm).cwiseAbs().maxCoeff() <= 1e-8 * slow.displacement_mm.cwiseAbs().maxCoeff());
     }
+  // Coulomb friction: after each update of the lagged normal forces the last factor
+  // preconditions the next solve (3 factorisations in 39 iterations; 14 when every update
+  // factorised afresh).
+  const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
+  const RigidIndenter rough = RigidIndenter::flat(3, 0, false, 0.3);
+  const IndentControl to_depth{IndentControl::Kind::depth, 0.05};
+  const IndentResult slow = indent_rigid_nonlinear(body, {10, 10}, rough, to_depth, every_tangent);
+  const IndentResult fast = indent_rigid_nonlinear(body, {10, 10}, rough, to_depth, reused);
+  INFO("friction: factorisations " << fast.factorizations << " (reused) vs " << slow.factorizations << ", Newton iterations " << fast.newton_iterations << " vs "
+                                   << slow.newton_iterations << ", force " << fast.force_N << " vs " << slow.force_N);
+  CHECK(4 * fast.factorizations < slow.factorizations);
+  CHECK(fast.force_N == Approx(slow.force_N).epsilon(1e-12));
 }
 
 TEST_CASE("a press that needs more Newton iterations than its budget fails, naming the budget and the state reached", "[sim][nonlinear]") {
