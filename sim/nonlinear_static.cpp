@@ -709,7 +709,6 @@ class PunchSolver {
     bool contact_held = false, keep_factor = false;
     for (int update = 0; update <= updates; ++update) {
       if (!newton(state, used, force_N, keep_factor)) return false;
-      keep_factor = true;
       if (update == 0 && force_N && std::abs(state.depth_mm - committed.depth_mm) > increment) {
         // Under force control the step's depth increment is known once Newton has found it
         // (a press from rest has no estimate before: its first solve is frictionless, no
@@ -736,7 +735,7 @@ class PunchSolver {
           if (settings_.log) settings_.log("  contact set cycles: holding the " + std::to_string(state.contact.size()) + " nodes of its sets");
         }
       }
-      if (contact_changed) keep_factor = false;
+      keep_factor = !contact_changed;
       if (contact_changed || update_friction_normals(state)) {
         if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": " + std::to_string(state.contact.size()) + " contact nodes");
         continue;
@@ -843,6 +842,12 @@ class PunchSolver {
     const SmoothedFriction f = smoothed_friction(t.transpose() * relative, indenter_.friction * lagged.normal_N, friction_slip_mm_);
     if (friction_majorized_) return {f.value, t * f.gradient, f.majorizer_stiffness * t * t.transpose()};
     return {f.value, t * f.gradient, t * f.hessian * t.transpose()};
+  }
+
+  // tangent_'s 3 × 3 block of node v += block.
+  void add_node_block(int v, const Eigen::Matrix3d& block) {
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) tangent_.coeffRef(3 * v + a, 3 * v + b) += block(a, b);
   }
 
   // Each friction node's Hessian (global axes, N/mm) at the state's u and depth: what the
@@ -1171,10 +1176,12 @@ class PunchSolver {
       cut_steps_in_a_row = alpha < 1 ? cut_steps_in_a_row + 1 : 0;
       const bool majorize = friction_majorized_ ? alpha < 1 : cut_steps_in_a_row >= 3;
       if (frictional && majorize != friction_majorized_) {
-        friction_majorized_ = majorize;
         if (settings_.log) settings_.log(majorize ? "  line search cut three steps in a row: friction Hessians majorised" : "  a whole step: exact friction Hessians");
-        body_.evaluate(state.u, force_, &tangent_, &energy);
-        friction_lift_N_ = add_contact_potentials(state, state.u, &energy, force_, &tangent_);
+        // The accepted trial was evaluated at state.u; the majoriser shares the potential's
+        // value and gradient, so only the friction Hessians in the tangent change.
+        for (const auto& [v, h] : friction_hessians(state)) add_node_block(v, -h);
+        friction_majorized_ = majorize;
+        for (const auto& [v, h] : friction_hessians(state)) add_node_block(v, h);
       }
     }
     return false;
