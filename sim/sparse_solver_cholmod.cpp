@@ -35,6 +35,37 @@ struct SparseSpdSolver::Backend {
 
 namespace {
 
+using BlasThreadsGetter = int (*)();
+using BlasThreadsSetter = void (*)(int);
+
+// The process's BLAS set to one thread for a scope (when `active`). A triangular solve
+// for a few right-hand sides is one small BLAS call per supernode, each of which wakes the
+// second thread and waits for it: on this machine's virtual CPUs the wake-ups cost more
+// than the thread saves (a Coulomb press of the CLI test's layout under a rounded rim,
+// 7 383 nodes: 62 s instead of 76 s), and on the pad's 30 406 nodes one thread solves up
+// to eight right-hand sides as fast as two.
+class OneBlasThread {
+ public:
+  explicit OneBlasThread(bool active) {
+    if (!active) return;
+    get_ = reinterpret_cast<BlasThreadsGetter>(::dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
+    set_ = reinterpret_cast<BlasThreadsSetter>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
+    if (!get_ || !set_) return;
+    threads_ = get_();
+    if (threads_ > 1) set_(1);
+  }
+  ~OneBlasThread() {
+    if (set_ && threads_ > 1) set_(threads_);
+  }
+  OneBlasThread(const OneBlasThread&) = delete;
+  OneBlasThread& operator=(const OneBlasThread&) = delete;
+
+ private:
+  BlasThreadsGetter get_ = nullptr;
+  BlasThreadsSetter set_ = nullptr;
+  int threads_ = 1;
+};
+
 // A non-owning CHOLMOD view of the lower triangle of an Eigen matrix (stype = -1).
 cholmod_sparse view_lower(const SparseMatrix& a) {
   cholmod_sparse s{};
@@ -172,6 +203,7 @@ Eigen::MatrixXd SparseSpdSolver::trailing_inverse() const {
 }
 
 Eigen::MatrixXd SparseSpdSolver::solve(const Eigen::MatrixXd& b) const {
+  const OneBlasThread one_thread(b.cols() <= 8);
   cholmod_common* common = &backend_->common;
   cholmod_dense rhs{};
   rhs.nrow = static_cast<size_t>(b.rows());
