@@ -70,17 +70,20 @@ class FixedPatternSolver {
   Eigen::MatrixXd solve(const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed) const { return solver_.solve(constrained_rhs(*k_, rhs, prescribed)); }
 
   // Solves the system of tangent k (same constraint set as the factorisation) by conjugate
-  // gradients preconditioned with the last exact factorisation, to a residual of 1e-4 of
-  // the right-hand side per column: an inexact Newton step, which still cuts the
-  // residual by about that factor per iteration (measured: the same iteration counts as
-  // exact steps), while the convergence test stays on the nonlinear residual. False, solution untouched, when there is no such
-  // factorisation, the curvature along a search direction is not positive (k is not
-  // positive definite), or kMaxIterations do not suffice; the factor is then stale, and
-  // the caller factorises k instead. A solve that needed over kRefreshAfter iterations
-  // succeeds but retires the factor too: the next tangent is factorised afresh.
+  // gradients preconditioned with the last exact factorisation, from zero, to a residual of
+  // 1e-4 of the right-hand side per column, or of first_column_floor for the first column
+  // if that is larger: an inexact Newton step, which still cuts the residual by about that
+  // factor per iteration (measured: the same iteration counts as exact steps), while the
+  // convergence test stays on the nonlinear residual. Every column not exactly zero takes
+  // one step at least, so that the step is a measure of the distance to the solution.
+  // False, solution untouched, when there is no such factorisation, the curvature along a
+  // search direction is not positive (k is not positive definite), or kMaxSteps do not
+  // suffice; the factor is then stale, and the caller factorises k instead. A solve that
+  // needed over kRefreshAfter steps succeeds but retires the factor too: the next tangent
+  // is factorised afresh.
   bool solve_preconditioned(const SparseMatrix& k, const std::vector<bool>& constrained, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed,
-                            Eigen::MatrixXd& solution) {
-    constexpr int kMaxIterations = 15, kRefreshAfter = 8;
+                            Eigen::MatrixXd& solution, double first_column_floor = 0) {
+    constexpr int kMaxSteps = 16, kRefreshAfter = 9;
     if (!preconditioner_ready_ || constrained != constrained_) return false;
     const auto give_up = [&] {
       preconditioner_ready_ = false;
@@ -96,31 +99,49 @@ class FixedPatternSolver {
         if (constrained[dof]) out.row(dof) = y.row(dof);
       return out;
     };
-    const Eigen::ArrayXd goal = 1e-4 * b.colwise().norm().array();
-    Eigen::MatrixXd x = solver_.solve(b), r = b - apply(x);
+    const Eigen::Index columns = b.cols();
+    Eigen::ArrayXd goal = 1e-4 * b.colwise().norm().array();
+    goal[0] = std::max(goal[0], first_column_floor);
+    // The constrained rows exact from the start (their residual stays zero: the
+    // preconditioner's identity rows leave them out of every search direction).
+    Eigen::MatrixXd x = Eigen::MatrixXd::Zero(b.rows(), columns), r = b;
+    for (size_t dof = 0; dof < constrained.size(); ++dof)
+      if (constrained[dof]) {
+        x.row(dof) = b.row(dof);
+        r.row(dof).setZero();
+      }
+    std::vector<bool> done(columns);
+    for (Eigen::Index j = 0; j < columns; ++j) done[j] = r.col(j).squaredNorm() == 0;
+    const auto all_done = [&] { return std::all_of(done.begin(), done.end(), [](bool d) { return d; }); };
     Eigen::MatrixXd z = solver_.solve(r), p = z;
     Eigen::ArrayXd rz = (r.array() * z.array()).colwise().sum();
-    for (int it = 0; it < kMaxIterations; ++it) {
-      if ((r.colwise().norm().array() <= goal).all()) {
+    for (int step = 0; step < kMaxSteps; ++step) {
+      if (all_done()) {
         solution = std::move(x);
-        preconditioner_ready_ = it <= kRefreshAfter;
+        preconditioner_ready_ = step <= kRefreshAfter;
         return true;
       }
       const Eigen::MatrixXd q = apply(p);
       const Eigen::ArrayXd curvature = (p.array() * q.array()).colwise().sum();
-      for (Eigen::Index j = 0; j < x.cols(); ++j) {
-        if (r.col(j).norm() <= goal[j]) continue;  // this column is done: leave it
+      for (Eigen::Index j = 0; j < columns; ++j) {
+        if (done[j]) continue;
         if (!(curvature[j] > 0)) return give_up();
         const double alpha = rz[j] / curvature[j];
         x.col(j) += alpha * p.col(j);
         r.col(j) -= alpha * q.col(j);
+        done[j] = r.col(j).norm() <= goal[j];
       }
+      if (all_done()) continue;  // the last step needs no preconditioner
       z = solver_.solve(r);
       const Eigen::ArrayXd rz_next = (r.array() * z.array()).colwise().sum();
-      for (Eigen::Index j = 0; j < x.cols(); ++j) p.col(j) = z.col(j) + (rz[j] > 0 ? rz_next[j] / rz[j] : 0.0) * p.col(j);
+      for (Eigen::Index j = 0; j < columns; ++j)
+        if (!done[j]) p.col(j) = z.col(j) + (rz[j] > 0 ? rz_next[j] / rz[j] : 0.0) * p.col(j);
       rz = rz_next;
     }
-    return give_up();
+    if (!all_done()) return give_up();
+    solution = std::move(x);
+    preconditioner_ready_ = false;
+    return true;
   }
 
   // Makes the next solve factorise: the first iteration of a load step moves the
@@ -160,13 +181,14 @@ class FixedPatternSolver {
 // then the positive semi-definite approximation that `project` writes into `tangent` (a
 // descent direction for the potential however indefinite the exact tangent), plain and
 // shifted. `regularisation`, when given, is the attempt to start from (0: the exact
-// tangent, as above) and returns the one that solved (see NewtonProgress). False
-// when nothing factorises.
+// tangent, as above) and returns the one that solved (see NewtonProgress). cg_floor: the
+// residual (N) below which conjugate gradients may stop on the first column whatever its
+// norm. False when nothing factorises.
 bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const std::function<void(SparseMatrix&)>& project, const Eigen::MatrixXd& rhs,
                        const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained, bool reuse, Eigen::MatrixXd& solution,
-                       const char** how = nullptr, int* regularisation = nullptr) {
+                       const char** how = nullptr, int* regularisation = nullptr, double cg_floor = 0) {
   const int start = regularisation ? *regularisation : 0;
-  if (start == 0 && reuse && solver.solve_preconditioned(tangent, constrained, rhs, prescribed, solution)) {
+  if (start == 0 && reuse && solver.solve_preconditioned(tangent, constrained, rhs, prescribed, solution, cg_floor)) {
     if (how) *how = "preconditioned CG";
     return true;
   }
@@ -604,7 +626,7 @@ class PunchSolver {
     const Eigen::MatrixXd prescribed = c.depth_direction;
     int regularisation = 0;
     const FrictionHessians hessians = friction_hessians(from_here);
-    if (!solve_tangent(from_here, c.frames, friction_depth_load(hessians), prescribed, c.constrained, solution, regularisation))
+    if (!solve_tangent(from_here, c.frames, friction_depth_load(hessians), prescribed, c.constrained, solution, regularisation, 0.0))
       throw NumericalError("nonlinear indent: the tangent at the converged press does not factorise");
     const Eigen::MatrixXd k_du = body_stiffness_times(hessians, solution);
     double stiffness = 0;
@@ -1097,7 +1119,12 @@ class PunchSolver {
         rhs.col(1) = friction_depth_load(hessians);
       }
       Eigen::MatrixXd solution;
-      if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution, progress.regularisation)) return false;
+      // A linear residual of a tenth of the convergence tolerance is as good as an exact
+      // step: near convergence conjugate gradients stop there, not at 1e-4 of a residual
+      // that is already below the tolerance (the last iteration, which only measures the
+      // increment, then costs one solve).
+      const double cg_floor = 0.1 * settings_.residual_tolerance * reaction_scale(c.frames, constrained);
+      if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution, progress.regularisation, cg_floor)) return false;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
       if (force_controlled) {
@@ -1190,20 +1217,21 @@ class PunchSolver {
   // Solves the tangent system. The rows of rhs and prescribed and the constraints of the
   // nodes in `frames` are in those frames; the solution is returned in global axes.
   bool solve_tangent(const PunchState& state, const NodeFrames& frames, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed,
-                     const std::vector<bool>& constrained, Eigen::MatrixXd& solution, int& regularisation) {
+                     const std::vector<bool>& constrained, Eigen::MatrixXd& solution, int& regularisation, double cg_floor) {
     const auto project = [&](SparseMatrix& k) {
       Eigen::VectorXd unused;
       body_.evaluate(state.u, unused, &k, nullptr, true);
       add_contact_potentials(state, state.u, nullptr, unused, &k);
       rotate_node_blocks(k, frames);
     };
-    if (frames.empty()) return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_, &regularisation);
+    if (frames.empty())
+      return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_, &regularisation, cg_floor);
     rotated_tangent_ = tangent_;
     rotate_node_blocks(rotated_tangent_, frames);
     Eigen::MatrixXd rhs_in_frames = rhs;
     rotate_node_rows(rhs_in_frames, frames, true);
     if (!solve_regularised(*solver_, rotated_tangent_, project, rhs_in_frames, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_,
-                           &regularisation))
+                           &regularisation, cg_floor))
       return false;
     rotate_node_rows(solution, frames, false);
     return true;
@@ -1416,7 +1444,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       };
       Eigen::MatrixXd solution;
       if (!solve_regularised(solver, k, project, -residual, Eigen::MatrixXd::Zero(n, 1), fixed, settings.reuse_factorization, solution, nullptr,
-                             &progress.regularisation))
+                             &progress.regularisation, 0.1 * settings.residual_tolerance * scale))
         return false;
       const Eigen::VectorXd du = solution.col(0);
       const double before = residual.norm(), potential_before = energy - p * volume, slope = residual.dot(du);
