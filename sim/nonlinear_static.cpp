@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstring>
 #include <functional>
 #include <map>
 #include <string>
@@ -41,6 +42,7 @@ class FixedPatternSolver {
   }
 
   int factorizations = 0;  // numeric factorisations so far
+  int cg_steps = 0;        // conjugate-gradient steps of the last solve_preconditioned
 
   // Factorises K + shift·diag|K| with the rows and columns of constrained DOFs replaced by
   // the identity. A positive shift regularises an indefinite tangent; `exact` says that the
@@ -112,6 +114,7 @@ class FixedPatternSolver {
       }
     std::vector<bool> done(columns);
     for (Eigen::Index j = 0; j < columns; ++j) done[j] = r.col(j).squaredNorm() == 0;
+    cg_steps = 0;
     const auto all_done = [&] { return std::all_of(done.begin(), done.end(), [](bool d) { return d; }); };
     Eigen::MatrixXd z = solver_.solve(r), p = z;
     Eigen::ArrayXd rz = (r.array() * z.array()).colwise().sum();
@@ -121,6 +124,7 @@ class FixedPatternSolver {
         preconditioner_ready_ = step <= kRefreshAfter;
         return true;
       }
+      ++cg_steps;
       const Eigen::MatrixXd q = apply(p);
       const Eigen::ArrayXd curvature = (p.array() * q.array()).colwise().sum();
       for (Eigen::Index j = 0; j < columns; ++j) {
@@ -1179,9 +1183,11 @@ class PunchSolver {
       }
       const double trial_residual = free_residual();
       if (settings_.log) {
-        char line[320];
-        std::snprintf(line, sizeof line, "  iteration %d: residual %.3e -> %.3e N, step %.3g x |du| %.3e mm, %s, contact nodes %zu%s", it + 1, before, std::hypot(trial_residual, force_mismatch()), accepted ? alpha : 2 * alpha,
-                      du.cwiseAbs().maxCoeff(), last_solve_, state.contact.size(), accepted ? "" : ", line search failed");
+        char line[320], steps[32] = "";
+        if (std::strcmp(last_solve_, "preconditioned CG") == 0) std::snprintf(steps, sizeof steps, " (%d steps)", solver_->cg_steps);
+        std::snprintf(line, sizeof line, "  iteration %d: residual %.3e -> %.3e N, step %.3g x |du| %.3e mm, %s%s, contact nodes %zu%s", it + 1, before,
+                      std::hypot(trial_residual, force_mismatch()), accepted ? alpha : 2 * alpha, du.cwiseAbs().maxCoeff(), last_solve_, steps, state.contact.size(),
+                      accepted ? "" : ", line search failed");
         settings_.log(line);
       }
       if (!accepted) return false;
