@@ -35,34 +35,39 @@ struct SparseSpdSolver::Backend {
 
 namespace {
 
-using BlasThreadsGetter = int (*)();
-using BlasThreadsSetter = void (*)(int);
+// OpenBLAS's thread controls, looked up at run time: the BLAS is whichever libblas.so.3
+// Debian's alternatives select (null for another BLAS: then thread counts are left alone).
+struct BlasThreadControls {
+  int (*get)() = nullptr;
+  void (*set)(int) = nullptr;
+};
+const BlasThreadControls& blas_thread_controls() {
+  static const BlasThreadControls controls{reinterpret_cast<int (*)()>(::dlsym(RTLD_DEFAULT, "openblas_get_num_threads")),
+                                           reinterpret_cast<void (*)(int)>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))};
+  return controls;
+}
 
-// The process's BLAS set to one thread for a scope (when `active`). A triangular solve
-// for a few right-hand sides is one small BLAS call per supernode, each of which wakes the
-// second thread and waits for it: on this machine's virtual CPUs the wake-ups cost more
-// than the thread saves (a Coulomb press of the CLI test's layout under a rounded rim,
-// 7 383 nodes: 62 s instead of 76 s), and on the pad's 30 406 nodes one thread solves up
-// to eight right-hand sides as fast as two.
+// The process's BLAS set to one thread for a scope (when `active`; process-wide, as
+// set_blas_threads). A triangular solve for a few right-hand sides is one small BLAS call
+// per supernode, each of which wakes the second thread and waits for it: on this
+// machine's virtual CPUs the wake-ups cost more than the thread saves (a Coulomb press of
+// the CLI test's layout under a rounded rim, 7 383 nodes: 62 s instead of 76 s), and on
+// the pad's 30 406 nodes one thread solves up to eight right-hand sides as fast as two.
 class OneBlasThread {
  public:
   explicit OneBlasThread(bool active) {
-    if (!active) return;
-    get_ = reinterpret_cast<BlasThreadsGetter>(::dlsym(RTLD_DEFAULT, "openblas_get_num_threads"));
-    set_ = reinterpret_cast<BlasThreadsSetter>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"));
-    if (!get_ || !set_) return;
-    threads_ = get_();
-    if (threads_ > 1) set_(1);
+    const BlasThreadControls& blas = blas_thread_controls();
+    if (!active || !blas.get || !blas.set) return;
+    threads_ = blas.get();
+    if (threads_ > 1) blas.set(1);
   }
   ~OneBlasThread() {
-    if (set_ && threads_ > 1) set_(threads_);
+    if (threads_ > 1) blas_thread_controls().set(threads_);
   }
   OneBlasThread(const OneBlasThread&) = delete;
   OneBlasThread& operator=(const OneBlasThread&) = delete;
 
  private:
-  BlasThreadsGetter get_ = nullptr;
-  BlasThreadsSetter set_ = nullptr;
   int threads_ = 1;
 };
 
@@ -222,9 +227,7 @@ Eigen::MatrixXd SparseSpdSolver::solve(const Eigen::MatrixXd& b) const {
 }
 
 void set_blas_threads(int threads) {
-  // Looked up at run time: the BLAS is whichever libblas.so.3 Debian's alternatives select.
-  using Setter = void (*)(int);
-  if (const auto set = reinterpret_cast<Setter>(::dlsym(RTLD_DEFAULT, "openblas_set_num_threads"))) set(threads < 1 ? 1 : threads);
+  if (const auto set = blas_thread_controls().set) set(threads < 1 ? 1 : threads);
 }
 
 }  // namespace cavsim
