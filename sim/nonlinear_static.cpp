@@ -733,7 +733,16 @@ class PunchSolver {
     // lagged normal forces, of the friction's ε or of the tangent planes moves the tangent
     // by the friction Hessians of the contact nodes alone.
     bool contact_held = false, keep_factor = false;
+    // Solves at an ε above the final one are loose (residual_tolerance, and the normal
+    // forces' settling in update_friction_normals): they only lead into the next ε's basin,
+    // and the final ε checks every update again at the strict tolerances (the CLI test
+    // layout's mu = 0.5 press: 41 -> 22 Newton iterations, the same force within 1e-12).
+    const struct StageReset {
+      bool& stage;
+      ~StageReset() { stage = false; }
+    } stage_reset{homotopy_stage_};
     for (int update = 0; update <= updates; ++update) {
+      homotopy_stage_ = indenter_.friction > 0 && friction_slip_mm_ > 0.02 * increment;
       if (!newton(state, used, force_N, keep_factor)) return false;
       if (update == 0 && force_N && std::abs(state.depth_mm - committed.depth_mm) > increment) {
         // Under force control the step's depth increment is known once Newton has found it
@@ -930,7 +939,7 @@ class PunchSolver {
   // friction force by more than 1e-6 of the punch force.
   bool update_friction_normals(PunchState& state) {
     if (indenter_.friction == 0) return false;
-    const double tolerance = 1e-6 * std::max(std::abs(punch_reaction(state.contact)), 1e-12 * body_scale_force()) / indenter_.friction;
+    const double tolerance = (homotopy_stage_ ? 1e-4 : 1e-6) * std::max(std::abs(punch_reaction(state.contact)), 1e-12 * body_scale_force()) / indenter_.friction;
     bool changed = false;
     for (int v : state.contact) {
       if (is_bottom_[3 * v + 2]) continue;
@@ -1127,7 +1136,7 @@ class PunchSolver {
       // step: near convergence conjugate gradients stop there, not at 1e-4 of a residual
       // that is already below the tolerance (the last iteration, which only measures the
       // increment, then costs one solve).
-      const double cg_floor = 0.1 * settings_.residual_tolerance * reaction_scale(c.frames, constrained);
+      const double cg_floor = 0.1 * residual_tolerance() * reaction_scale(c.frames, constrained);
       if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution, progress.regularisation, cg_floor)) return false;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
@@ -1174,7 +1183,7 @@ class PunchSolver {
         if (evaluated) {
           const double after = std::hypot(free_residual(), force_mismatch());
           const bool descent = on_constraints && slope < 0 && potential(energy, state.depth_mm) <= potential_before + 1e-4 * alpha * slope;
-          if (!on_constraints || descent || after < before || after <= settings_.residual_tolerance * reaction_scale(c.frames, constrained)) {
+          if (!on_constraints || descent || after < before || after <= residual_tolerance() * reaction_scale(c.frames, constrained)) {
             accepted = true;
             break;
           }
@@ -1194,8 +1203,8 @@ class PunchSolver {
       state.u = trial;
       residual = trial_residual;
       const double scale = reaction_scale(c.frames, constrained);
-      const bool converged = residual <= settings_.residual_tolerance * scale && std::abs(force_mismatch()) <= settings_.residual_tolerance * scale &&
-                             alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_;
+      const bool converged = residual <= residual_tolerance() * scale && std::abs(force_mismatch()) <= residual_tolerance() * scale &&
+                             (homotopy_stage_ || alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_);
       if (converged) return true;
       if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()), alpha == 1)) return false;
       // With friction, line searches that keep cutting are a node flipping between stick,
@@ -1262,6 +1271,10 @@ class PunchSolver {
 
   double body_scale_force() const { return tangent_.diagonal().cwiseAbs().maxCoeff() * size_mm_; }
 
+  // Newton's residual tolerance (of the punch reaction): looser on the friction's way to
+  // its final ε, whose solves only lead into the next one's basin.
+  double residual_tolerance() const { return homotopy_stage_ ? 1e-4 : settings_.residual_tolerance; }
+
   const NonlinearBody& body_;
   const TetMesh& mesh_;
   Vec2 center_;
@@ -1282,6 +1295,7 @@ class PunchSolver {
   const PunchState* committed_ = nullptr;        // the state the current load step began from
   double friction_lift_N_ = 0;                   // the friction's share of the punch force in the last evaluation of force_
   double friction_slip_mm_ = 0;                  // ε of the friction mollifier in this load step
+  bool homotopy_stage_ = false;                  // solving at an ε above the load step's final one
   bool friction_majorized_ = false;              // friction Hessians replaced by their majorisers (newton)
   bool last_attempt_failed_ = false;             // the last load step attempted did not converge
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log

@@ -161,8 +161,9 @@ TEST_CASE("preconditioning with the last factorisation gives the press of a fact
       CHECK((fast.displacement_mm - slow.displacement_mm).cwiseAbs().maxCoeff() <= 1e-8 * slow.displacement_mm.cwiseAbs().maxCoeff());
     }
   // Coulomb friction: after each update of the lagged normal forces the last factor
-  // preconditions the next solve (3 factorisations in 39 iterations; 14 when every update
-  // factorised afresh).
+  // preconditions the next solve (3 factorisations in 24 iterations, against one per
+  // iteration; 14 in 39 iterations when every update factorised afresh, before the loose
+  // solves at the larger ε of the friction's homotopy).
   const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
   const RigidIndenter rough = RigidIndenter::flat(3, 0, false, 0.3);
   const IndentControl to_depth{IndentControl::Kind::depth, 0.05};
