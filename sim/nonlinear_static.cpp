@@ -733,16 +733,20 @@ class PunchSolver {
     // lagged normal forces, of the friction's ε or of the tangent planes moves the tangent
     // by the friction Hessians of the contact nodes alone.
     bool contact_held = false, keep_factor = false;
-    // Solves at an ε above the final one are loose (residual_tolerance, and the normal
-    // forces' settling in update_friction_normals): they only lead into the next ε's basin,
-    // and the final ε checks every update again at the strict tolerances (the CLI test
-    // layout's mu = 0.5 press: 41 -> 22 Newton iterations, the same force within 1e-12).
-    const struct StageReset {
-      bool& stage;
-      ~StageReset() { stage = false; }
-    } stage_reset{homotopy_stage_};
+    // With friction the solves are loose (residual_tolerance, and the normal forces'
+    // settling in update_friction_normals) until the contact set, the normal forces and ε
+    // have settled at those tolerances: solves at an ε above the final one only lead into
+    // the next one's basin, and those between updates are undone by the next update. Then
+    // the solves are strict, and every update is checked again at the strict tolerances
+    // (the CLI test layout's mu = 0.5 press: 41 -> 18 Newton iterations, the force 1.3e-9
+    // apart, within what the normal forces' settling to 1e-6 allows).
+    bool rough = indenter_.friction > 0;
+    const struct LooseReset {
+      bool& loose;
+      ~LooseReset() { loose = false; }
+    } loose_reset{loose_solve_};
     for (int update = 0; update <= updates; ++update) {
-      homotopy_stage_ = indenter_.friction > 0 && friction_slip_mm_ > 0.02 * increment;
+      loose_solve_ = rough;
       if (!newton(state, used, force_N, keep_factor)) return false;
       if (update == 0 && force_N && std::abs(state.depth_mm - committed.depth_mm) > increment) {
         // Under force control the step's depth increment is known once Newton has found it
@@ -777,6 +781,12 @@ class PunchSolver {
       }
       if (indenter_.friction > 0 && friction_slip_mm_ > 0.02 * increment) {
         friction_slip_mm_ *= 0.25;
+        continue;
+      }
+      if (rough) {
+        rough = false;
+        keep_factor = true;
+        if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": settled at the loose tolerances, solved again strictly");
         continue;
       }
       // The nodes slid along tangent planes of a curved indenter: solve again about where
@@ -939,7 +949,7 @@ class PunchSolver {
   // friction force by more than 1e-6 of the punch force.
   bool update_friction_normals(PunchState& state) {
     if (indenter_.friction == 0) return false;
-    const double tolerance = (homotopy_stage_ ? 1e-4 : 1e-6) * std::max(std::abs(punch_reaction(state.contact)), 1e-12 * body_scale_force()) / indenter_.friction;
+    const double tolerance = (loose_solve_ ? 1e-4 : 1e-6) * std::max(std::abs(punch_reaction(state.contact)), 1e-12 * body_scale_force()) / indenter_.friction;
     bool changed = false;
     for (int v : state.contact) {
       if (is_bottom_[3 * v + 2]) continue;
@@ -1204,7 +1214,7 @@ class PunchSolver {
       residual = trial_residual;
       const double scale = reaction_scale(c.frames, constrained);
       const bool converged = residual <= residual_tolerance() * scale && std::abs(force_mismatch()) <= residual_tolerance() * scale &&
-                             (homotopy_stage_ || alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_);
+                             (loose_solve_ || alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_);
       if (converged) return true;
       if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()), alpha == 1)) return false;
       // With friction, line searches that keep cutting are a node flipping between stick,
@@ -1271,9 +1281,10 @@ class PunchSolver {
 
   double body_scale_force() const { return tangent_.diagonal().cwiseAbs().maxCoeff() * size_mm_; }
 
-  // Newton's residual tolerance (of the punch reaction): looser on the friction's way to
-  // its final ε, whose solves only lead into the next one's basin.
-  double residual_tolerance() const { return homotopy_stage_ ? 1e-4 : settings_.residual_tolerance; }
+  // Newton's residual tolerance (of the punch reaction): 1e4 times looser (1e-4 by
+  // default) for friction's solves before its updates have settled
+  // (equilibrate_with_contact).
+  double residual_tolerance() const { return loose_solve_ ? 1e4 * settings_.residual_tolerance : settings_.residual_tolerance; }
 
   const NonlinearBody& body_;
   const TetMesh& mesh_;
@@ -1295,7 +1306,7 @@ class PunchSolver {
   const PunchState* committed_ = nullptr;        // the state the current load step began from
   double friction_lift_N_ = 0;                   // the friction's share of the punch force in the last evaluation of force_
   double friction_slip_mm_ = 0;                  // ε of the friction mollifier in this load step
-  bool homotopy_stage_ = false;                  // solving at an ε above the load step's final one
+  bool loose_solve_ = false;                     // friction: a solve before the updates have settled
   bool friction_majorized_ = false;              // friction Hessians replaced by their majorisers (newton)
   bool last_attempt_failed_ = false;             // the last load step attempted did not converge
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log

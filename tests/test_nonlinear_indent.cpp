@@ -161,16 +161,16 @@ TEST_CASE("preconditioning with the last factorisation gives the press of a fact
       CHECK((fast.displacement_mm - slow.displacement_mm).cwiseAbs().maxCoeff() <= 1e-8 * slow.displacement_mm.cwiseAbs().maxCoeff());
     }
   // Coulomb friction: after each update of the lagged normal forces the last factor
-  // preconditions the next solve (3 factorisations in 24 iterations, against one per
+  // preconditions the next solve (3 factorisations in 22 iterations, against one per
   // iteration; 14 in 39 iterations when every update factorised afresh, before the loose
-  // solves at the larger ε of the friction's homotopy).
+  // solves until the updates settle).
   const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
   const RigidIndenter rough = RigidIndenter::flat(3, 0, false, 0.3);
   const IndentControl to_depth{IndentControl::Kind::depth, 0.05};
   const IndentResult slow = indent_rigid_nonlinear(body, {10, 10}, rough, to_depth, every_tangent);
   const IndentResult fast = indent_rigid_nonlinear(body, {10, 10}, rough, to_depth, reused);
   INFO("friction: factorisations " << fast.factorizations << " (reused) vs " << slow.factorizations << ", Newton iterations " << fast.newton_iterations << " vs "
-                                   << slow.newton_iterations << ", force " << fast.force_N << " vs " << slow.force_N);
+                                   << slow.newton_iterations << ", force " << std::setprecision(15) << fast.force_N << " vs " << slow.force_N);
   CHECK(4 * fast.factorizations < slow.factorizations);
   CHECK(fast.force_N == Approx(slow.force_N).epsilon(1e-12));
 }
