@@ -946,7 +946,7 @@ class PunchSolver {
 
   // Sets each contact node's lagged normal force to its compressive reaction and its tangent
   // plane to the indenter's at its nearest surface point; true when either moved the
-  // friction force by more than 1e-6 of the punch force.
+  // friction force by more than 1e-6 of the punch force (1e-4 in a loose solve).
   bool update_friction_normals(PunchState& state) {
     if (indenter_.friction == 0) return false;
     const double tolerance = (loose_solve_ ? 1e-4 : 1e-6) * std::max(std::abs(punch_reaction(state.contact)), 1e-12 * body_scale_force()) / indenter_.friction;
