@@ -84,7 +84,7 @@ class FixedPatternSolver {
   // needed over kRefreshAfter steps succeeds but retires the factor too: the next tangent
   // is factorised afresh.
   bool solve_preconditioned(const SparseMatrix& k, const std::vector<bool>& constrained, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed,
-                            Eigen::MatrixXd& solution, double first_column_floor = 0) {
+                            Eigen::MatrixXd& solution, double first_column_floor) {
     constexpr int kMaxSteps = 16, kRefreshAfter = 9;
     if (!preconditioner_ready_ || constrained != constrained_) return false;
     const auto give_up = [&] {
@@ -116,6 +116,10 @@ class FixedPatternSolver {
     for (Eigen::Index j = 0; j < columns; ++j) done[j] = r.col(j).squaredNorm() == 0;
     cg_steps = 0;
     const auto all_done = [&] { return std::all_of(done.begin(), done.end(), [](bool d) { return d; }); };
+    if (all_done()) {
+      solution = std::move(x);
+      return true;
+    }
     Eigen::MatrixXd z = solver_.solve(r), p = z;
     Eigen::ArrayXd rz = (r.array() * z.array()).colwise().sum();
     for (int step = 0; step < kMaxSteps; ++step) {
@@ -190,7 +194,7 @@ class FixedPatternSolver {
 // norm. False when nothing factorises.
 bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const std::function<void(SparseMatrix&)>& project, const Eigen::MatrixXd& rhs,
                        const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained, bool reuse, Eigen::MatrixXd& solution,
-                       const char** how = nullptr, int* regularisation = nullptr, double cg_floor = 0) {
+                       const char** how, int* regularisation, double cg_floor) {
   const int start = regularisation ? *regularisation : 0;
   if (start == 0 && reuse && solver.solve_preconditioned(tangent, constrained, rhs, prescribed, solution, cg_floor)) {
     if (how) *how = "preconditioned CG";
@@ -737,9 +741,10 @@ class PunchSolver {
     // settling in update_friction_normals) until the contact set, the normal forces and ε
     // have settled at those tolerances: solves at an ε above the final one only lead into
     // the next one's basin, and those between updates are undone by the next update. Then
-    // the solves are strict, and every update is checked again at the strict tolerances
-    // (the CLI test layout's mu = 0.5 press: 41 -> 18 Newton iterations, the force 1.3e-9
-    // apart, within what the normal forces' settling to 1e-6 allows).
+    // the solves are strict, and every update is checked again at the strict tolerances,
+    // but for a contact set held as cycling, which stays held. The CLI test layout's
+    // mu = 0.5 press: 41 -> 18 Newton iterations, the force 1.3e-9 apart, within what the
+    // normal forces' settling to 1e-6 allows.
     bool rough = indenter_.friction > 0;
     const struct LooseReset {
       bool& loose;
@@ -784,8 +789,10 @@ class PunchSolver {
         continue;
       }
       if (rough) {
+        // A contact set held during the loose solves stays held: judging its cycles afresh
+        // at the strict tolerance took the rounded-rim press of the README's friction
+        // paragraph from 496 to 897 Newton iterations.
         rough = false;
-        keep_factor = true;
         if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": settled at the loose tolerances, solved again strictly");
         continue;
       }

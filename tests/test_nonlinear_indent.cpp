@@ -163,7 +163,9 @@ TEST_CASE("preconditioning with the last factorisation gives the press of a fact
   // Coulomb friction: after each update of the lagged normal forces the last factor
   // preconditions the next solve (3 factorisations in 22 iterations, against one per
   // iteration; 14 in 39 iterations when every update factorised afresh, before the loose
-  // solves until the updates settle).
+  // solves until the updates settle). The loose solves, at 1e4 × the residual tolerance
+  // asked here, make the same contact and normal-force decisions on both paths: with an
+  // absolute 1e-4 they did not, and the forces ended 6e-12 apart.
   const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::linear);
   const RigidIndenter rough = RigidIndenter::flat(3, 0, false, 0.3);
   const IndentControl to_depth{IndentControl::Kind::depth, 0.05};
