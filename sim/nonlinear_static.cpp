@@ -4,7 +4,6 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <cstring>
 #include <functional>
 #include <map>
 #include <string>
@@ -73,10 +72,13 @@ class FixedPatternSolver {
 
   // Solves the system of tangent k (same constraint set as the factorisation) by conjugate
   // gradients preconditioned with the last exact factorisation, from zero, to a residual of
-  // 1e-4 of the right-hand side per column, or of first_column_floor for the first column
-  // if that is larger: an inexact Newton step, which still cuts the residual by about that
-  // factor per iteration (measured: the same iteration counts as exact steps), while the
-  // convergence test stays on the nonlinear residual. Every column not exactly zero takes
+  // 1e-4 of the right-hand side per column: an inexact Newton step, which still cuts the
+  // residual by about that factor per iteration (measured: the same iteration counts as
+  // exact steps), while the convergence test stays on the nonlinear residual. The first
+  // column (the residual's) may stop at a tenth of newton_target (N, the residual Newton
+  // converges at; 0: none) instead: a linear residual that small is as good as an exact
+  // step, and the last iteration, which only measures the increment of a residual already
+  // below the target, then costs one solve. Every column not exactly zero takes
   // one step at least, so that the step is a measure of the distance to the solution.
   // False, solution untouched, when there is no such factorisation, the curvature along a
   // search direction is not positive (k is not positive definite), or kMaxSteps do not
@@ -84,7 +86,7 @@ class FixedPatternSolver {
   // needed over kRefreshAfter steps succeeds but retires the factor too: the next tangent
   // is factorised afresh.
   bool solve_preconditioned(const SparseMatrix& k, const std::vector<bool>& constrained, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed,
-                            Eigen::MatrixXd& solution, double first_column_floor) {
+                            Eigen::MatrixXd& solution, double newton_target) {
     constexpr int kMaxSteps = 16, kRefreshAfter = 9;
     if (!preconditioner_ready_ || constrained != constrained_) return false;
     const auto give_up = [&] {
@@ -103,7 +105,7 @@ class FixedPatternSolver {
     };
     const Eigen::Index columns = b.cols();
     Eigen::ArrayXd goal = 1e-4 * b.colwise().norm().array();
-    goal[0] = std::max(goal[0], first_column_floor);
+    goal[0] = std::max(goal[0], 0.1 * newton_target);
     // The constrained rows exact from the start (their residual stays zero: the
     // preconditioner's identity rows leave them out of every search direction).
     Eigen::MatrixXd x = Eigen::MatrixXd::Zero(b.rows(), columns), r = b;
@@ -180,6 +182,9 @@ class FixedPatternSolver {
   bool preconditioner_ready_ = false;  // the factor is of an exact tangent with constrained_
 };
 
+// How solve_regularised names a solve by conjugate gradients (compared by address).
+constexpr const char* kPreconditionedCg = "preconditioned CG";
+
 // Solves the tangent system for the columns of rhs. With reuse, conjugate gradients
 // preconditioned by the last factorisation come first. When `tangent` is not positive
 // definite, a diagonal shift of 1e-2 is tried first (the direction stays close to Newton's;
@@ -189,15 +194,15 @@ class FixedPatternSolver {
 // then the positive semi-definite approximation that `project` writes into `tangent` (a
 // descent direction for the potential however indefinite the exact tangent), plain and
 // shifted. `regularisation`, when given, is the attempt to start from (0: the exact
-// tangent, as above) and returns the one that solved (see NewtonProgress). cg_floor: the
-// residual (N) below which conjugate gradients may stop on the first column whatever its
-// norm. False when nothing factorises.
+// tangent, as above) and returns the one that solved (see NewtonProgress). newton_target:
+// the residual (N) Newton converges at, for conjugate gradients' stop
+// (FixedPatternSolver::solve_preconditioned). False when nothing factorises.
 bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const std::function<void(SparseMatrix&)>& project, const Eigen::MatrixXd& rhs,
                        const Eigen::MatrixXd& prescribed, const std::vector<bool>& constrained, bool reuse, Eigen::MatrixXd& solution,
-                       const char** how, int* regularisation, double cg_floor) {
+                       const char** how, int* regularisation, double newton_target) {
   const int start = regularisation ? *regularisation : 0;
-  if (start == 0 && reuse && solver.solve_preconditioned(tangent, constrained, rhs, prescribed, solution, cg_floor)) {
-    if (how) *how = "preconditioned CG";
+  if (start == 0 && reuse && solver.solve_preconditioned(tangent, constrained, rhs, prescribed, solution, newton_target)) {
+    if (how) *how = kPreconditionedCg;
     return true;
   }
   struct Attempt {
@@ -1149,12 +1154,8 @@ class PunchSolver {
         rhs.col(1) = friction_depth_load(hessians);
       }
       Eigen::MatrixXd solution;
-      // A linear residual of a tenth of the convergence tolerance is as good as an exact
-      // step: near convergence conjugate gradients stop there, not at 1e-4 of a residual
-      // that is already below the tolerance (the last iteration, which only measures the
-      // increment, then costs one solve).
-      const double cg_floor = 0.1 * residual_tolerance() * reaction_scale(c.frames, constrained);
-      if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution, progress.regularisation, cg_floor)) return false;
+      const double newton_target = residual_tolerance() * reaction_scale(c.frames, constrained);
+      if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution, progress.regularisation, newton_target)) return false;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
       if (force_controlled) {
@@ -1210,7 +1211,7 @@ class PunchSolver {
       const double trial_residual = free_residual();
       if (settings_.log) {
         char line[320], steps[32] = "";
-        if (std::strcmp(last_solve_, "preconditioned CG") == 0) std::snprintf(steps, sizeof steps, " (%d steps)", solver_->cg_steps);
+        if (last_solve_ == kPreconditionedCg) std::snprintf(steps, sizeof steps, " (%d steps)", solver_->cg_steps);
         std::snprintf(line, sizeof line, "  iteration %d: residual %.3e -> %.3e N, step %.3g x |du| %.3e mm, %s%s, contact nodes %zu%s", it + 1, before,
                       std::hypot(trial_residual, force_mismatch()), accepted ? alpha : 2 * alpha, du.cwiseAbs().maxCoeff(), last_solve_, steps, state.contact.size(),
                       accepted ? "" : ", line search failed");
@@ -1249,7 +1250,7 @@ class PunchSolver {
   // Solves the tangent system. The rows of rhs and prescribed and the constraints of the
   // nodes in `frames` are in those frames; the solution is returned in global axes.
   bool solve_tangent(const PunchState& state, const NodeFrames& frames, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed,
-                     const std::vector<bool>& constrained, Eigen::MatrixXd& solution, int& regularisation, double cg_floor) {
+                     const std::vector<bool>& constrained, Eigen::MatrixXd& solution, int& regularisation, double newton_target) {
     const auto project = [&](SparseMatrix& k) {
       Eigen::VectorXd unused;
       body_.evaluate(state.u, unused, &k, nullptr, true);
@@ -1257,13 +1258,13 @@ class PunchSolver {
       rotate_node_blocks(k, frames);
     };
     if (frames.empty())
-      return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_, &regularisation, cg_floor);
+      return solve_regularised(*solver_, tangent_, project, rhs, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_, &regularisation, newton_target);
     rotated_tangent_ = tangent_;
     rotate_node_blocks(rotated_tangent_, frames);
     Eigen::MatrixXd rhs_in_frames = rhs;
     rotate_node_rows(rhs_in_frames, frames, true);
     if (!solve_regularised(*solver_, rotated_tangent_, project, rhs_in_frames, prescribed, constrained, settings_.reuse_factorization, solution, &last_solve_,
-                           &regularisation, cg_floor))
+                           &regularisation, newton_target))
       return false;
     rotate_node_rows(solution, frames, false);
     return true;
@@ -1482,7 +1483,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       };
       Eigen::MatrixXd solution;
       if (!solve_regularised(solver, k, project, -residual, Eigen::MatrixXd::Zero(n, 1), fixed, settings.reuse_factorization, solution, nullptr,
-                             &progress.regularisation, 0.1 * settings.residual_tolerance * scale))
+                             &progress.regularisation, settings.residual_tolerance * scale))
         return false;
       const Eigen::VectorXd du = solution.col(0);
       const double before = residual.norm(), potential_before = energy - p * volume, slope = residual.dot(du);
