@@ -310,6 +310,9 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   settings.calibrate_level_depths = command.level_depths == "calibrated";
   if (settings.calibrate_level_depths && model == Model::linear)
     throw InputError("--level-depths calibrated: only with --model corotational or neohookean (the linear sweep's depths are its own)");
+  if (command.keep_going && model == Model::linear)
+    throw InputError("--keep-going: only with --model corotational or neohookean (the linear fast path does not fail per press)");
+  settings.keep_going = command.keep_going;
   validate_sweep(protocol, settings);
   if (command.progress) settings.progress = print_line_to_stderr;
 
@@ -323,6 +326,11 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   // and keeps its maps; it is cached, and a stopped one resumes from its journal.
   const CachedSweep finite = model == Model::linear ? CachedSweep{} : finite_strain_sweep_for(layout, model, linear, settings, command.mesh.use_cache);
   const SweepData& data = model == Model::linear ? linear : finite.data;
+  if (model != Model::linear && data.points.empty()) {
+    std::string first = data.failures.empty() ? "none recorded" : data.failures.front();
+    if (first.rfind("sweep: ", 0) == 0) first.erase(0, 7);
+    throw NumericalError("sweep: no press converged with the " + model_name(model) + " model (the first failure: " + first + ")");
+  }
 
   const auto report_start = Clock::now();
   nlohmann::json out;
@@ -342,6 +350,8 @@ nlohmann::json run_sweep(const SweepCommand& command) {
     out["finite_strain_from_cache"] = finite.from_cache;
     if (settings.calibrate_level_depths) out["calibration_notes"] = data.calibration_notes;
     out["resumed_positions"] = data.resumed_positions;
+    out["keep_going"] = settings.keep_going;
+    out["failed_presses"] = data.failures;
   }
   out["indentations"] = data.points.size();
   out["grids"] = nlohmann::json::array();
@@ -352,8 +362,11 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   out["levels"] = nlohmann::json::array();
   for (const SweepLevel& l : data.levels) {
     const SweepGrid& g = protocol.grids[l.grid];
+    // A level whose every press failed (--keep-going) has no force statistics: null.
+    const auto statistic = [&](double value) { return l.points > 0 ? nlohmann::json(value) : nlohmann::json(nullptr); };
     out["levels"].push_back({{"set", g.set}, {"grid", std::to_string(g.nx) + "x" + std::to_string(g.ny)}, {"level", l.level}, {"nominal_force_N", l.nominal_N},
-                             {"depth_mm", l.depth_mm}, {"mean_force_N", l.mean_force_N}, {"min_force_N", l.min_force_N}, {"max_force_N", l.max_force_N}, {"points", l.points}});
+                             {"depth_mm", l.depth_mm}, {"mean_force_N", statistic(l.mean_force_N)}, {"min_force_N", statistic(l.min_force_N)},
+                             {"max_force_N", statistic(l.max_force_N)}, {"points", l.points}});
   }
   const std::vector<MapLayer> layers = sensing_layers(layout, data.map);
   out["maps"] = nlohmann::json::object();

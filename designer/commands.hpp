@@ -89,6 +89,10 @@ struct SweepCommand {
   // limit); a position over it fails (SweepSettings::newton_budget_per_position).
   int newton_budget = SweepSettings{}.newton_budget_per_position;
   std::string level_depths = "linear";  // finite-strain models: "linear" or "calibrated" (SweepSettings::calibrate_level_depths)
+  // Finite-strain models: a position whose press fails is left out and named under
+  // "failed_presses" (SweepSettings::keep_going) instead of stopping the sweep with exit 1;
+  // the sweep still fails when no position converges.
+  bool keep_going = false;
   bool progress = true;             // progress lines on stderr
 };
 // Runs the sweep and writes its report files into out_dir (each atomically, after every

@@ -98,6 +98,8 @@ int main(int argc, char** argv) {
                         "finite-strain models: linear (default; the linear sweep's level depths) or calibrated (depths at which the finite-strain mean force is near the nominal one)");
   sweep_cmd->add_option("--jobs", sweep.jobs, "finite-strain models: worker processes pressing positions at once (default: one per core)");
   sweep_cmd->add_option("--newton-budget", sweep.newton_budget, cavsim::newton_budget_help("fails"));
+  sweep_cmd->add_flag("--keep-going", sweep.keep_going,
+                      "finite-strain models: leave out a position whose press fails (listed under failed_presses) instead of stopping the sweep");
   add_mesh_options(sweep_cmd, sweep.mesh);
 
   cavsim::InvertCommand invert;

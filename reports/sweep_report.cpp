@@ -195,6 +195,11 @@ std::string sweep_index_html(const Layout& layout, const nlohmann::json& summary
   if (summary.contains("maps_model"))
     html << "<p>The points were pressed with the " << xml_escape(summary.value("model", "")) << " model at level depths from "
          << xml_escape(summary.value("level_depths_from", "")) << "; the maps below are the " << xml_escape(summary.value("maps_model", "")) << " model's.</p>\n";
+  if (summary.contains("failed_presses") && !summary["failed_presses"].empty()) {
+    html << "<p>Left out: " << summary["failed_presses"].size() << " position(s) whose press failed:</p>\n<ul>\n";
+    for (const auto& failure : summary["failed_presses"]) html << "<li>" << xml_escape(failure.get<std::string>()) << "</li>\n";
+    html << "</ul>\n";
+  }
   if (summary.contains("calibration_notes"))
     for (const auto& note : summary["calibration_notes"]) html << "<p>" << xml_escape(note.get<std::string>()) << "</p>\n";
   html << "<h2>Layout</h2>\n<table><tr><th>parameter</th><th>value</th></tr>\n";
@@ -216,13 +221,14 @@ std::string sweep_index_html(const Layout& layout, const nlohmann::json& summary
   row("contact threshold", number(layout.sensor.detection.threshold_uL_per_s) + " µL/s, response time " + number(layout.sensor.detection.response_time_s) + " s");
   if (summary.contains("mesh")) row("mesh", summary["mesh"].dump());
   html << "</table>\n<h2>Protocol</h2>\n<table><tr><th>set</th><th>grid</th><th>nominal N</th><th>depth mm</th><th>mean N</th><th>min N</th><th>max N</th><th>points</th></tr>\n";
+  // null: no statistic (a level whose every press failed, a map without valid points).
+  const auto cell = [&](const nlohmann::json& v) { return v.is_null() ? std::string("–") : number(v.get<double>(), "%.4g"); };
   for (const auto& level : summary["levels"])
     html << "<tr><td>" << xml_escape(level["set"].get<std::string>()) << "</td><td>" << xml_escape(level["grid"].get<std::string>()) << "</td><td>"
          << number(level["nominal_force_N"].get<double>()) << "</td><td>" << number(level["depth_mm"].get<double>(), "%.4f") << "</td><td>"
-         << number(level["mean_force_N"].get<double>(), "%.4g") << "</td><td>" << number(level["min_force_N"].get<double>(), "%.4g") << "</td><td>"
-         << number(level["max_force_N"].get<double>(), "%.4g") << "</td><td>" << level["points"].get<int>() << "</td></tr>\n";
+         << cell(level["mean_force_N"]) << "</td><td>" << cell(level["min_force_N"]) << "</td><td>" << cell(level["max_force_N"]) << "</td><td>"
+         << level["points"].get<int>() << "</td></tr>\n";
   html << "</table>\n<h2>Maps</h2>\n<table><tr><th>map</th><th>unit</th><th>mean</th><th>worst</th><th>best</th><th>valid points</th></tr>\n";
-  const auto cell = [&](const nlohmann::json& v) { return v.is_null() ? std::string("–") : number(v.get<double>(), "%.4g"); };
   for (const MapLayer& layer : layers) {
     const nlohmann::json& s = summary["maps"][layer.key];
     html << "<tr><td style=\"text-align:left\">" << xml_escape(layer.title) << "</td><td>" << xml_escape(layer.unit) << "</td><td>" << cell(s["mean"]) << "</td><td>"

@@ -420,6 +420,55 @@ TEST_CASE("cavsim sweep --model corotational: each point is the single press at 
   CHECK(starved.status == 1);
   CHECK(starved.err.find("budget of 2 Newton iterations") != std::string::npos);
   CHECK(!std::filesystem::exists(starved_dir));
+  // With --keep-going the same budget leaves nothing to report: still exit 1, nothing written.
+  const Run starved_all = run_cavsim("sweep " + layout + " --grid 2x1 --levels 0.5,1 --map-grid 6x5 --model corotational --jobs 1 --newton-budget 2 --keep-going --no-cache --out " +
+                                     starved_dir + " --json");
+  CHECK(starved_all.status == 1);
+  CHECK(starved_all.err.find("no press converged with the corotational model") != std::string::npos);
+  CHECK(!std::filesystem::exists(starved_dir));
+}
+
+TEST_CASE("cavsim sweep --keep-going leaves a failed press out and names it", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const std::string dir = scratch_dir() + "/sweep-keep-going";
+  std::filesystem::remove_all(dir);
+  // Three positions along y = 10 mm: the one over the cavity, (10, 10), needs more Newton
+  // iterations for its two levels than a budget of 8 allows, the two at the sides do not.
+  const Run run = run_cavsim("sweep " + layout + " --grid 3x1 --levels 0.5,1 --map-grid 6x5 --model corotational --jobs 1 --newton-budget 8 --keep-going --no-cache --out " +
+                             dir + " --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  CHECK(j["keep_going"] == true);
+  REQUIRE(j["failed_presses"].size() == 1);
+  const std::string failure = j["failed_presses"][0];
+  CHECK(failure.find("(10.000, 10.000) mm, level 2") != std::string::npos);
+  CHECK(failure.find("budget of 8 Newton iterations") != std::string::npos);
+  // The failed position keeps its first level; its second is left out of points.csv and
+  // of the level's statistics, which are those of the rows written.
+  CHECK(j["indentations"] == 5);
+  const auto& second = j["levels"][1];
+  CHECK(second["points"] == 2);
+  std::ifstream csv(dir + "/points.csv");
+  std::string line;
+  std::vector<double> second_forces;
+  std::getline(csv, line);
+  while (std::getline(csv, line)) {
+    const std::vector<std::string> cells = csv_cells(line);
+    CHECK(std::isfinite(std::stod(cells[9])));
+    if (cells[2] == "1") second_forces.push_back(std::stod(cells[9]));
+  }
+  REQUIRE(second_forces.size() == 2);
+  CHECK(second["mean_force_N"].get<double>() == Approx((second_forces[0] + second_forces[1]) / 2).epsilon(1e-8));
+  CHECK(second["min_force_N"].get<double>() == Approx(std::min(second_forces[0], second_forces[1])).epsilon(1e-8));
+  std::ifstream html(dir + "/index.html");
+  const std::string page((std::istreambuf_iterator<char>(html)), {});
+  CHECK(page.find("Left out: 1 position(s)") != std::string::npos);
+  // The linear fast path has nothing to leave out.
+  const Run linear = run_cavsim("sweep " + layout + " --grid 3x1 --keep-going --out " + dir + "-linear");
+  CHECK(linear.status == 2);
+  CHECK(linear.err.find("--keep-going: only with --model corotational or neohookean") != std::string::npos);
+  CHECK(!std::filesystem::exists(dir + "-linear"));
 }
 
 TEST_CASE("a press that folds a cavity shut exits 1 naming the cavity and writes nothing", "[cli][slow]") {
