@@ -742,15 +742,17 @@ class PunchSolver {
     // lagged normal forces, of the friction's ε or of the tangent planes moves the tangent
     // by the friction Hessians of the contact nodes alone.
     bool contact_held = false, keep_factor = false;
-    // With friction the solves are loose (residual_tolerance, and the normal forces'
+    // The solves are loose (residual_tolerance, and with friction the normal forces'
     // settling in update_friction_normals) until the contact set, the normal forces and ε
-    // have settled at those tolerances: solves at an ε above the final one only lead into
-    // the next one's basin, and those between updates are undone by the next update. Then
-    // the solves are strict, and every update is checked again at the strict tolerances,
-    // but for a contact set held as cycling, which stays held. The CLI test layout's
-    // mu = 0.5 press: 41 -> 18 Newton iterations, the force 1.3e-9 apart, within what the
-    // normal forces' settling to 1e-6 allows.
-    bool rough = indenter_.friction > 0;
+    // have settled at those tolerances: solves between updates are undone by the next
+    // update, and those at an ε above the final one only lead into the next one's basin.
+    // Then the solves are strict, and every update is checked again at the strict
+    // tolerances, but for a contact set held as cycling, which stays held. The CLI test
+    // layout's mu = 0.5 press: 41 -> 18 Newton iterations, the force 1.3e-9 apart, within
+    // what the normal forces' settling to 1e-6 allows; frictionless, the pad's corotational
+    // press over its bottom cavity to 1.824 mm 26 -> 20 (two contact updates), and its
+    // 3 x 3 sweep at 3 N 86 -> 78, the same points to nine digits.
+    bool rough = true;
     const struct LooseReset {
       bool& loose;
       ~LooseReset() { loose = false; }
@@ -1154,7 +1156,11 @@ class PunchSolver {
         rhs.col(1) = friction_depth_load(hessians);
       }
       Eigen::MatrixXd solution;
-      const double newton_target = residual_tolerance() * reaction_scale(c.frames, constrained);
+      // Conjugate gradients aim at the strict target in a loose solve too: a loose solve
+      // that needs no update is followed by a strict one, which then starts where a strict
+      // solve would have been (a tenth of the loose target cost the pad's corotational
+      // 3 N press at its centre one more iteration, 5 -> 6).
+      const double newton_target = settings_.residual_tolerance * reaction_scale(c.frames, constrained);
       if (!solve_tangent(state, c.frames, rhs, prescribed, constrained, solution, progress.regularisation, newton_target)) return false;
       Eigen::VectorXd du = solution.col(0);
       double depth_step = 0;
@@ -1290,7 +1296,7 @@ class PunchSolver {
   double body_scale_force() const { return tangent_.diagonal().cwiseAbs().maxCoeff() * size_mm_; }
 
   // Newton's residual tolerance (of the punch reaction): 1e4 times looser (1e-4 by
-  // default) for friction's solves before its updates have settled
+  // default) for the solves before the contact updates have settled
   // (equilibrate_with_contact).
   double residual_tolerance() const { return loose_solve_ ? 1e4 * settings_.residual_tolerance : settings_.residual_tolerance; }
 
@@ -1314,7 +1320,7 @@ class PunchSolver {
   const PunchState* committed_ = nullptr;        // the state the current load step began from
   double friction_lift_N_ = 0;                   // the friction's share of the punch force in the last evaluation of force_
   double friction_slip_mm_ = 0;                  // ε of the friction mollifier in this load step
-  bool loose_solve_ = false;                     // friction: a solve before the updates have settled
+  bool loose_solve_ = false;                     // a solve before the contact updates have settled
   bool friction_majorized_ = false;              // friction Hessians replaced by their majorisers (newton)
   bool last_attempt_failed_ = false;             // the last load step attempted did not converge
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log
