@@ -213,7 +213,8 @@ class PunchSolver {
     // What update_contact judges a release on (bonded nodes are never released).
     if (!indenter_.bonded && indenter_.sharp()) ring_ = touch_surface_rings(mesh_);
     if (!indenter_.bonded && !indenter_.sharp()) surface_mass_ = touch_surface_mass(mesh_);
-    body_.evaluate(Eigen::VectorXd::Zero(n), force_, &tangent_);
+    body_.evaluate(Eigen::VectorXd::Zero(n), force_, &tangent_, &rest_energy_);
+    tangent_at_rest_ = true;
     wall_stiffness_.assign(mesh_.node_count(), 0.0);
     for (int v : touch_) wall_stiffness_[v] = 1e2 * std::max(tangent_.coeff(3 * v, 3 * v), tangent_.coeff(3 * v + 1, 3 * v + 1));
     solver_ = std::make_unique<FixedPatternSolver>(tangent_);
@@ -413,6 +414,7 @@ class PunchSolver {
   std::pair<Eigen::VectorXd, double> depth_rate(const PunchState& state) {
     const Constraints c = constraints_of(state);
     body_.evaluate(state.u, force_, &tangent_);
+    tangent_at_rest_ = false;
     // No slip yet: friction holds the contact nodes to the indenter (stiff stick).
     PunchState from_here = state;
     for (auto& [v, lagged] : from_here.friction) count_slip_from(lagged, state, v);
@@ -906,10 +908,19 @@ class PunchSolver {
     const auto potential = [&](double energy, double depth) { return energy - (force_controlled ? *force_N * depth : 0.0); };
     double energy = 0;
     friction_majorized_ = false;
-    try {
-      body_.evaluate(state.u, force_, &tangent_, &energy);
-    } catch (const NumericalError&) {
-      return false;
+    // The first solve of a press from rest starts where the constructor evaluated the body:
+    // its force, tangent and energy are still in place (one assembly of the tangent less per
+    // press path: 0.14 s of the 5.7 s corotational 0.5 N press at the pad's centre).
+    const bool at_rest = tangent_at_rest_ && state.u.isZero(0);
+    tangent_at_rest_ = false;
+    if (at_rest) {
+      energy = rest_energy_;
+    } else {
+      try {
+        body_.evaluate(state.u, force_, &tangent_, &energy);
+      } catch (const NumericalError&) {
+        return false;
+      }
     }
     friction_lift_N_ = add_contact_potentials(state, state.u, &energy, force_, &tangent_);
     if (!keep_factor) solver_->retire_preconditioner();
@@ -1110,6 +1121,8 @@ class PunchSolver {
   bool last_attempt_failed_ = false;             // the last load step attempted did not converge
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log
   SparseMatrix tangent_;
+  bool tangent_at_rest_ = false;                 // force_ and tangent_ are the body's at u = 0, as the constructor left them
+  double rest_energy_ = 0;                       // the body's strain energy at u = 0
   SparseMatrix rotated_tangent_;                 // tangent_ in the contact frames (the factor refers to it)
   std::unique_ptr<FixedPatternSolver> solver_;
 };
