@@ -10,14 +10,15 @@ namespace cavsim {
 
 FixedPatternSolver::FixedPatternSolver(const SparseMatrix& pattern) {
   const int n = static_cast<int>(pattern.rows());
-  std::vector<int> outer(n + 1, 0), group(n);
+  std::vector<int> outer(n + 1, 0), group(n), inner;
+  inner.reserve(pattern.nonZeros() / 2 + n);
   for (int col = 0; col < n; ++col) {
     group[col] = col / 3;
     for (SparseMatrix::InnerIterator it(pattern, col); it; ++it)
-      if (it.row() >= col) inner_.push_back(it.row());
-    outer[col + 1] = static_cast<int>(inner_.size());
+      if (it.row() >= col) inner.push_back(it.row());
+    outer[col + 1] = static_cast<int>(inner.size());
   }
-  lower_ = Eigen::Map<const SparseMatrix>(n, n, static_cast<int>(inner_.size()), outer.data(), inner_.data(), std::vector<double>(inner_.size(), 1.0).data());
+  lower_ = Eigen::Map<const SparseMatrix>(n, n, static_cast<int>(inner.size()), outer.data(), inner.data(), std::vector<double>(inner.size(), 1.0).data());
   solver_.analyze_pattern(lower_, group);
 }
 

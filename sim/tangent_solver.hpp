@@ -65,8 +65,7 @@ class FixedPatternSolver {
   // to the free rows (rhs − K_fc p_c) and set on the constrained ones.
   Eigen::MatrixXd constrained_rhs(const SparseMatrix& k, Eigen::MatrixXd rhs, const Eigen::MatrixXd& prescribed) const;
 
-  std::vector<int> inner_;
-  SparseMatrix lower_;
+  SparseMatrix lower_;  // the lower triangle of the pattern: the matrix factorised
   SparseSpdSolver solver_;
   const SparseMatrix* k_ = nullptr;
   std::vector<bool> constrained_;
