@@ -104,20 +104,34 @@ void write_deformed(const std::string& deformed_path, const TetMesh& mesh, const
 // Progress and log lines of the commands go to stderr, one per call.
 void print_line_to_stderr(const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); }
 
-// One press of `model`, and its deformed mesh when deformed_path is not empty.
-IndentResult press_and_write(const TetMesh& mesh, const Layout& layout, const Vec2& at, const RigidIndenter& indenter, const IndentControl& control,
-                             Model model, const std::string& deformed_path, const NewtonSettings& newton) {
+// The presses of `model` to each control in turn along one press path, and the deformed
+// mesh of the last when deformed_path is not empty.
+std::vector<IndentResult> press_and_write(const TetMesh& mesh, const Layout& layout, const Vec2& at, const RigidIndenter& indenter,
+                                          const std::vector<IndentControl>& controls, Model model, const std::string& deformed_path, const NewtonSettings& newton) {
   const Volumetric volumetric = parse_volumetric(layout.mesh.volumetric);
+  std::vector<IndentResult> results;
   if (model == Model::linear && indenter.sharp() && indenter.frictionless()) {
-    // The sharp flat punch on the linear model: its contact set is the footprint, one solve.
-    IndentResult result = indent_flat_punch(make_linear_body(mesh, layout.material, volumetric), at, indenter.radius_mm, control);
-    if (!deformed_path.empty()) write_deformed(deformed_path, mesh, result.displacement_mm, linear_element_stress(mesh, layout.material, volumetric, result.displacement_mm));
-    return result;
+    // The sharp flat punch on the linear model: its contact set is the footprint, and one
+    // solve for a unit depth serves every level, scaled.
+    const IndentResult unit = indent_flat_punch(make_linear_body(mesh, layout.material, volumetric), at, indenter.radius_mm, {IndentControl::Kind::depth, 1.0});
+    for (const IndentControl& control : controls) {
+      IndentResult r = unit;
+      const double depth = control.kind == IndentControl::Kind::depth ? control.value : control.value / unit.force_N;
+      r.depth_mm = depth;
+      r.force_N = depth * unit.force_N;
+      r.displacement_mm = depth * unit.displacement_mm;
+      for (double& v : r.volume_change_uL) v *= depth;
+      results.push_back(std::move(r));
+    }
+    if (!deformed_path.empty())
+      write_deformed(deformed_path, mesh, results.back().displacement_mm, linear_element_stress(mesh, layout.material, volumetric, results.back().displacement_mm));
+    return results;
   }
   const NonlinearBody body(mesh, layout.material, volumetric, model);
-  IndentResult result = indent_rigid_nonlinear(body, at, indenter, control, newton);
-  if (!deformed_path.empty()) write_deformed(deformed_path, mesh, result.displacement_mm, body.element_stress(result.displacement_mm));
-  return result;
+  PressPath path(body, at, indenter, newton);
+  for (const IndentControl& control : controls) results.push_back(path.press_to(control));
+  if (!deformed_path.empty()) write_deformed(deformed_path, mesh, results.back().displacement_mm, body.element_stress(results.back().displacement_mm));
+  return results;
 }
 
 }  // namespace
@@ -240,31 +254,46 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const auto start = Clock::now();
   Layout layout = load_layout_with(command.layout_path, command.mesh);
   check_indent_point(layout, command.at_mm, "--at");
-  if (command.depth_mm.has_value() == command.force_N.has_value()) throw InputError("indent: give exactly one of --depth and --force");
-  const double value = command.depth_mm ? *command.depth_mm : *command.force_N;
-  if (!(value >= 0) || !std::isfinite(value)) throw InputError(std::string(command.depth_mm ? "--depth" : "--force") + ": must be a finite number >= 0");
+  if (command.depths_mm.empty() == command.forces_N.empty()) throw InputError("indent: give exactly one of --depth and --force");
+  const bool by_depth = !command.depths_mm.empty();
+  const std::vector<double>& values = by_depth ? command.depths_mm : command.forces_N;
+  for (double value : values)
+    if (!(value >= 0) || !std::isfinite(value)) throw InputError(std::string(by_depth ? "--depth" : "--force") + ": every value must be a finite number >= 0");
   const Model model = parse_model(command.model);
   check_deformed_path(command.deformed_path);
   const RigidIndenter indenter = indenter_of(layout);
-  const IndentControl control{command.depth_mm ? IndentControl::Kind::depth : IndentControl::Kind::force, value};
-  const MeshResult meshed = mesh_for_press(layout, command.at_mm, indenter, control, command.mesh.use_cache);
+  std::vector<IndentControl> controls;
+  for (double value : values) controls.push_back({by_depth ? IndentControl::Kind::depth : IndentControl::Kind::force, value});
+  // The mesh is refined for the largest load (a sphere's contact grows with it).
+  const IndentControl largest{controls.front().kind, *std::max_element(values.begin(), values.end())};
+  const MeshResult meshed = mesh_for_press(layout, command.at_mm, indenter, largest, command.mesh.use_cache);
   const auto solve_start = Clock::now();
   NewtonSettings newton;
   if (command.newton_log) newton.log = print_line_to_stderr;
-  const IndentResult result = press_and_write(meshed.mesh, layout, command.at_mm, indenter, control, model, command.deformed_path, newton);
+  const std::vector<IndentResult> results = press_and_write(meshed.mesh, layout, command.at_mm, indenter, controls, model, command.deformed_path, newton);
+  // Newton's counters are totals along the path, up to each level.
+  const auto level = [&](const IndentResult& result) {
+    nlohmann::json out;
+    out["depth_mm"] = result.depth_mm;
+    out["force_N"] = result.force_N;
+    out["volume_change_uL"] = per_cavity(layout, result.volume_change_uL);
+    out["contact_area_mm2"] = result.contact_area_mm2;
+    out["newton_iterations"] = result.newton_iterations;
+    out["factorizations"] = result.factorizations;
+    out["depth_steps"] = result.depth_steps;
+    out["residual"] = result.residual_N;
+    return out;
+  };
   nlohmann::json out = mesh_summary(meshed);
   out["layout"] = layout.name;
   out["model"] = model_name(model);
   out["x_mm"] = command.at_mm[0];
   out["y_mm"] = command.at_mm[1];
-  out["depth_mm"] = result.depth_mm;
-  out["force_N"] = result.force_N;
-  out["volume_change_uL"] = per_cavity(layout, result.volume_change_uL);
-  out["contact_area_mm2"] = result.contact_area_mm2;
-  out["newton_iterations"] = result.newton_iterations;
-  out["factorizations"] = result.factorizations;
-  out["depth_steps"] = result.depth_steps;
-  out["residual"] = result.residual_N;
+  out.update(level(results.back()));
+  if (results.size() > 1) {
+    out["levels"] = nlohmann::json::array();
+    for (const IndentResult& result : results) out["levels"].push_back(level(result));
+  }
   if (!command.deformed_path.empty()) out["deformed"] = command.deformed_path;
   out["seconds"] = {{"mesh", meshed.seconds}, {"solve", seconds_since(solve_start)}, {"total", seconds_since(start)}};
   return out;
@@ -446,7 +475,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
     const MeshResult meshed = mesh_for_press(layout, result.at_mm, indenter, linear_force, command.mesh.use_cache);
     IndentResult press;
     if (model == Model::linear) {
-      press = press_and_write(meshed.mesh, layout, result.at_mm, indenter, linear_force, model, command.deformed_path, {});
+      press = press_and_write(meshed.mesh, layout, result.at_mm, indenter, {linear_force}, model, command.deformed_path, {}).back();
     } else {
       const NonlinearBody body(meshed.mesh, layout.material, parse_volumetric(layout.mesh.volumetric), model);
       PressPath path(body, result.at_mm, indenter);

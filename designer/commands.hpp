@@ -57,13 +57,17 @@ struct IndentCommand {
   std::string layout_path;
   MeshOverrides mesh;
   Vec2 at_mm{0, 0};
-  std::optional<double> depth_mm, force_N;  // exactly one
+  // Exactly one of the two, one value or several: several are pressed in the order given
+  // along one press path (a finite-strain model continues each from the last; the linear
+  // flat punch scales one solve).
+  std::vector<double> depths_mm, forces_N;
   std::string model = "linear";             // linear | corotational | neohookean
   std::string deformed_path;                // .vtu or .msh: write the deformed mesh and fields
   bool newton_log = false;                  // finite-strain models: each load step and Newton iteration on stderr
 };
 // JSON: model, x_mm, y_mm, depth_mm, force_N, volume_change_uL {name: value},
-// contact_area_mm2, newton_iterations, depth_steps, residual (N), ...
+// contact_area_mm2, newton_iterations, depth_steps, residual (N), ... of the last value;
+// with several values also `levels`, the same keys for each value in order.
 nlohmann::json run_indent(const IndentCommand& command);
 
 // The --newton-budget of sweep and evaluate: returns it, or throws InputError when negative.

@@ -75,8 +75,10 @@ int main(int argc, char** argv) {
   CLI::App* indent_cmd = app.add_subcommand("indent", "press the layout's indenter (flat, rounded rim or sphere) at X,Y -> force, contact area and cavity volume changes");
   indent_cmd->add_option("layout", indent.layout_path, "layout TOML file")->required();
   indent_cmd->add_option("--at", at_text, "indentation point X,Y in the layout frame (mm)")->required();
-  auto* depth = indent_cmd->add_option("--depth", indent.depth_mm, "indentation depth (mm), depth-controlled");
-  auto* force = indent_cmd->add_option("--force", indent.force_N, "indentation force (N), force-controlled");
+  auto* depth = indent_cmd->add_option("--depth", indent.depths_mm, "indentation depth (mm), depth-controlled; several, comma separated, are pressed in turn along one path")
+                    ->delimiter(',');
+  auto* force = indent_cmd->add_option("--force", indent.forces_N, "indentation force (N), force-controlled; several, comma separated, are pressed in turn along one path")
+                    ->delimiter(',');
   depth->excludes(force);
   indent_cmd->add_option("--model", indent.model, "linear (default), corotational or neohookean");
   indent_cmd->add_flag("--newton-log", indent.newton_log, "finite-strain models: print each load step and Newton iteration on stderr");

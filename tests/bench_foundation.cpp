@@ -105,7 +105,7 @@ void indent_end_to_end() {
   IndentCommand command;
   command.layout_path = std::string(CAVSIM_SOURCE_DIR) + "/layouts/pad.toml";
   command.at_mm = {8, 26.5};
-  command.depth_mm = 1.0;
+  command.depths_mm = {1.0};
   command.mesh.use_cache = false;
   for (const char* label : {"fresh (no cache)", "cached"}) {
     const auto t = Clock::now();

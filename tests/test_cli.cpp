@@ -170,6 +170,40 @@ TEST_CASE("cavsim indent and pressurize give signed volume changes", "[cli]") {
   CHECK(nlohmann::json::parse(inflate.out)["volume_change_uL"]["a"].get<double>() > 0);
 }
 
+TEST_CASE("cavsim indent presses several values along one path, each as its own press", "[cli]") {
+  const std::string layout = write_layout("small.toml", kSmallLayout);
+  const auto press = [&](const std::string& args) {
+    const Run run = run_cavsim("indent " + layout + " --at 10,10 " + args + " --json");
+    INFO(run.err);
+    REQUIRE(run.status == 0);
+    return nlohmann::json::parse(run.out);
+  };
+  // Linear: one solve scaled to each force; the depth doubles with the force (to round-off)
+  // and each level is the single press to its force.
+  const auto linear = press("--force 1,2");
+  REQUIRE(linear["levels"].size() == 2);
+  CHECK(linear["levels"][1]["depth_mm"].get<double>() == Approx(2 * linear["levels"][0]["depth_mm"].get<double>()).epsilon(1e-13));
+  const auto linear_single = press("--force 2");
+  CHECK(!linear_single.contains("levels"));
+  CHECK(linear["depth_mm"].get<double>() == Approx(linear_single["depth_mm"].get<double>()).epsilon(1e-13));
+  CHECK(linear["volume_change_uL"]["a"].get<double>() == Approx(linear_single["volume_change_uL"]["a"].get<double>()).epsilon(1e-13));
+  // Corotational: the path continues from the first depth; its second level is the press
+  // from rest to that depth within Newton's tolerance, and the top-level keys are the last
+  // level's, its counters the totals along the path.
+  const auto path = press("--depth 0.2,0.4 --model corotational");
+  REQUIRE(path["levels"].size() == 2);
+  const auto first = press("--depth 0.2 --model corotational"), second = press("--depth 0.4 --model corotational");
+  for (const auto& [level, single] : {std::pair{path["levels"][0], first}, std::pair{path["levels"][1], second}}) {
+    CHECK(level["depth_mm"].get<double>() == single["depth_mm"].get<double>());
+    CHECK(level["force_N"].get<double>() == Approx(single["force_N"].get<double>()).epsilon(1e-8));
+    CHECK(level["volume_change_uL"]["a"].get<double>() == Approx(single["volume_change_uL"]["a"].get<double>()).epsilon(1e-7));
+    CHECK(level["contact_area_mm2"].get<double>() == Approx(single["contact_area_mm2"].get<double>()).epsilon(1e-9));
+  }
+  CHECK(path["force_N"] == path["levels"][1]["force_N"]);
+  CHECK(path["newton_iterations"] == path["levels"][1]["newton_iterations"]);
+  CHECK(path["levels"][0]["newton_iterations"].get<int>() < path["levels"][1]["newton_iterations"].get<int>());
+}
+
 TEST_CASE("bad input exits 2 with a message naming file, key and reason, and writes nothing", "[cli]") {
   const std::string good = write_layout("small.toml", kSmallLayout);
   // Its response is computed over x, y in [4, 16] only: (2, 10) is on the surface, outside.
@@ -201,6 +235,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"indent " + good + " --at 30,10 --depth 1", "off the touch surface"},
       {"indent " + good + " --at 10,10", "--depth"},
       {"indent " + good + " --at 10,10 --depth -1", "--depth"},
+      {"indent " + good + " --at 10,10 --depth 0.1,nan", "--depth: every value must be a finite number >= 0"},
       {"indent " + good + " --at ten,10 --depth 1", "--at"},
       {"mesh " + good + " --order 3", "--order"},
       {"indent " + good + " --at 10,10 --depth 0.1 --model plastic", "--model"},
