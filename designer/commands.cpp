@@ -114,15 +114,7 @@ std::vector<IndentResult> press_and_write(const TetMesh& mesh, const Layout& lay
     // The sharp flat punch on the linear model: its contact set is the footprint, and one
     // solve for a unit depth serves every level, scaled.
     const IndentResult unit = indent_flat_punch(make_linear_body(mesh, layout.material, volumetric), at, indenter.radius_mm, {IndentControl::Kind::depth, 1.0});
-    for (const IndentControl& control : controls) {
-      IndentResult r = unit;
-      const double depth = control.kind == IndentControl::Kind::depth ? control.value : control.value / unit.force_N;
-      r.depth_mm = depth;
-      r.force_N = depth * unit.force_N;
-      r.displacement_mm = depth * unit.displacement_mm;
-      for (double& v : r.volume_change_uL) v *= depth;
-      results.push_back(std::move(r));
-    }
+    for (const IndentControl& control : controls) results.push_back(scaled_linear_press(unit, control));
     if (!deformed_path.empty())
       write_deformed(deformed_path, mesh, results.back().displacement_mm, linear_element_stress(mesh, layout.material, volumetric, results.back().displacement_mm));
     return results;
@@ -358,7 +350,7 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   if (model != Model::linear && data.points.empty()) {
     std::string first = data.failures.empty() ? "none recorded" : data.failures.front();
     if (first.rfind("sweep: ", 0) == 0) first.erase(0, 7);
-    throw NumericalError("sweep: no press converged with the " + model_name(model) + " model (the first failure: " + first + ")");
+    throw NumericalError("sweep: no press converged with the " + model_name(model) + " model (one of the failures: " + first + ")");
   }
 
   const auto report_start = Clock::now();

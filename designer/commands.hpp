@@ -58,8 +58,8 @@ struct IndentCommand {
   MeshOverrides mesh;
   Vec2 at_mm{0, 0};
   // Exactly one of the two, one value or several: several are pressed in the order given
-  // along one press path (a finite-strain model continues each from the last; the linear
-  // flat punch scales one solve).
+  // along one press path (each level continued from the last; the linear model's sharp
+  // frictionless flat punch scales one solve).
   std::vector<double> depths_mm, forces_N;
   std::string model = "linear";             // linear | corotational | neohookean
   std::string deformed_path;                // .vtu or .msh: write the deformed mesh and fields
@@ -93,9 +93,9 @@ struct SweepCommand {
   // limit); a position over it fails (SweepSettings::newton_budget_per_position).
   int newton_budget = SweepSettings{}.newton_budget_per_position;
   std::string level_depths = "linear";  // finite-strain models: "linear" or "calibrated" (SweepSettings::calibrate_level_depths)
-  // Finite-strain models: a position whose press fails is left out and named under
-  // "failed_presses" (SweepSettings::keep_going) instead of stopping the sweep with exit 1;
-  // the sweep still fails when no position converges.
+  // Finite-strain models: a press that fails is left out with the levels above it at its
+  // position, and named under "failed_presses" (SweepSettings::keep_going), instead of
+  // stopping the sweep with exit 1; the sweep still fails when no press converged.
   bool keep_going = false;
   bool progress = true;             // progress lines on stderr
 };

@@ -245,7 +245,10 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   out["measured_failed_presses"] = measured.sweep.failures;
   nlohmann::json measured_levels = nlohmann::json::array();
   for (const SweepLevel& l : measured.sweep.levels)
-    measured_levels.push_back({{"nominal_force_N", l.nominal_N}, {"depth_mm", l.depth_mm}, {"mean_force_N", l.mean_force_N}, {"points", l.points}});
+    measured_levels.push_back({{"nominal_force_N", l.nominal_N},
+                               {"depth_mm", l.depth_mm},
+                               {"mean_force_N", l.points > 0 ? nlohmann::json(l.mean_force_N) : nlohmann::json(nullptr)},  // null: every press of the level failed
+                               {"points", l.points}});
   out["models"]["measured"]["levels"] = measured_levels;
   out["models"]["measured"]["calibration_notes"] = measured.sweep.calibration_notes;
   out["model_inconsistent_points"] = inconsistent;

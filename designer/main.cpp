@@ -101,7 +101,7 @@ int main(int argc, char** argv) {
   sweep_cmd->add_option("--jobs", sweep.jobs, "finite-strain models: worker processes pressing positions at once (default: one per core)");
   sweep_cmd->add_option("--newton-budget", sweep.newton_budget, cavsim::newton_budget_help("fails"));
   sweep_cmd->add_flag("--keep-going", sweep.keep_going,
-                      "finite-strain models: leave out a position whose press fails (listed under failed_presses) instead of stopping the sweep");
+                      "finite-strain models: leave out a press that fails and the levels above it at its position (listed under failed_presses) instead of stopping the sweep");
   add_mesh_options(sweep_cmd, sweep.mesh);
 
   cavsim::InvertCommand invert;

@@ -196,7 +196,7 @@ std::string sweep_index_html(const Layout& layout, const nlohmann::json& summary
     html << "<p>The points were pressed with the " << xml_escape(summary.value("model", "")) << " model at level depths from "
          << xml_escape(summary.value("level_depths_from", "")) << "; the maps below are the " << xml_escape(summary.value("maps_model", "")) << " model's.</p>\n";
   if (summary.contains("failed_presses") && !summary["failed_presses"].empty()) {
-    html << "<p>Left out: " << summary["failed_presses"].size() << " position(s) whose press failed:</p>\n<ul>\n";
+    html << "<p>Left out: " << summary["failed_presses"].size() << " failed press(es), each with the levels above it at its position:</p>\n<ul>\n";
     for (const auto& failure : summary["failed_presses"]) html << "<li>" << xml_escape(failure.get<std::string>()) << "</li>\n";
     html << "</ul>\n";
   }

@@ -174,14 +174,23 @@ IndentResult indent_flat_punch(const LinearBody& body, const Vec2& center, doubl
   double force_per_mm = 0;
   for (int v : contact) force_per_mm -= ku[3 * v + 2];
   if (!(force_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + std::to_string(force_per_mm) + " N/mm)");
-  const double depth = control.kind == IndentControl::Kind::depth ? control.value : control.value / force_per_mm;
-  IndentResult result;
+  IndentResult unit;
+  unit.depth_mm = 1;
+  unit.force_N = force_per_mm;
+  unit.displacement_mm = u1;
+  unit.volume_change_uL = cavity_volume_changes(body, u1);
+  unit.contact_nodes = static_cast<int>(contact.size());
+  unit.contact_area_mm2 = contact_area_mm2(mesh, contact);
+  return scaled_linear_press(unit, control);
+}
+
+IndentResult scaled_linear_press(const IndentResult& unit, const IndentControl& control) {
+  const double depth = control.kind == IndentControl::Kind::depth ? control.value : control.value / unit.force_N;
+  IndentResult result = unit;
   result.depth_mm = depth;
-  result.force_N = depth * force_per_mm;
-  result.displacement_mm = depth * u1;
-  result.volume_change_uL = cavity_volume_changes(body, result.displacement_mm);
-  result.contact_nodes = static_cast<int>(contact.size());
-  result.contact_area_mm2 = contact_area_mm2(mesh, contact);
+  result.force_N = depth * unit.force_N;
+  result.displacement_mm = depth * unit.displacement_mm;
+  for (double& v : result.volume_change_uL) v *= depth;
   return result;
 }
 

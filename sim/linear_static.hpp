@@ -100,6 +100,9 @@ struct IndentResult {
 // (linear model: the contact set is the footprint, the surface under it moves down by
 // the depth, tangential motion is free), bottom fixed. Refactorises K: one solve per call.
 IndentResult indent_flat_punch(const LinearBody& body, const Vec2& center_mm, double radius_mm, const IndentControl& control);
+// A linear press to `control`, scaled from the press `unit` to a depth of 1 mm (its force
+// N/mm, displacement and volume changes per mm): the depth and everything with it scale.
+IndentResult scaled_linear_press(const IndentResult& unit, const IndentControl& control);
 
 // The same punch coupled to the surface in the weak sense over its exact disk
 // (sim/footprint_coupling.hpp), for meshes that do not follow the rim: one factorisation

@@ -511,7 +511,8 @@ class PunchSolver {
     double increment = std::max({std::abs(state.depth_mm - committed.depth_mm), 1e-3 * state.depth_mm, 1e-6 * size_mm_});
     const auto first_slip_mm = [&] { return committed.friction.empty() || last_attempt_failed_ ? increment : 0.02 * increment; };
     friction_slip_mm_ = first_slip_mm();
-    const int updates = settings_.max_contact_updates + (indenter_.friction > 0 ? 30 : 0);
+    // One more for the strict solve that follows the loose ones (equilibrate's loop below).
+    const int updates = settings_.max_contact_updates + 1 + (indenter_.friction > 0 ? 30 : 0);
     // Contact sets this load step has solved, to catch a set that comes back: on a sharp
     // rim a node can be released under tension and re-added as penetrating by turns, for
     // ever: the release and penetration rules have no common fixed point there. The cycle

@@ -8,6 +8,8 @@
 
 namespace cavsim {
 
+const char* const kPreconditionedCg = "preconditioned CG";
+
 FixedPatternSolver::FixedPatternSolver(const SparseMatrix& pattern) {
   const int n = static_cast<int>(pattern.rows());
   std::vector<int> outer(n + 1, 0), group(n), inner;

@@ -72,8 +72,9 @@ class FixedPatternSolver {
   bool preconditioner_ready_ = false;  // the factor is of an exact tangent with constrained_
 };
 
-// How solve_regularised names a solve by conjugate gradients (compared by address).
-inline constexpr const char* kPreconditionedCg = "preconditioned CG";
+// How solve_regularised names a solve by conjugate gradients (compared by address: one
+// definition, in tangent_solver.cpp, so that every file sees the same pointer).
+extern const char* const kPreconditionedCg;
 
 // Solves the tangent system for the columns of rhs (n × m; prescribed: n × m, the values of
 // the constrained DOFs). With reuse, conjugate gradients preconditioned by the last

@@ -178,15 +178,25 @@ TEST_CASE("cavsim indent presses several values along one path, each as its own 
     REQUIRE(run.status == 0);
     return nlohmann::json::parse(run.out);
   };
-  // Linear: one solve scaled to each force; the depth doubles with the force (to round-off)
-  // and each level is the single press to its force.
+  // Linear: one solve scaled to each force. Each level meets its force, and the press by
+  // depth to the first level's depth (the other control) gives its force back; depth and
+  // volume change double with the force.
   const auto linear = press("--force 1,2");
   REQUIRE(linear["levels"].size() == 2);
-  CHECK(linear["levels"][1]["depth_mm"].get<double>() == Approx(2 * linear["levels"][0]["depth_mm"].get<double>()).epsilon(1e-13));
-  const auto linear_single = press("--force 2");
+  const auto& low = linear["levels"][0];
+  const auto& high = linear["levels"][1];
+  CHECK(low["force_N"].get<double>() == Approx(1).epsilon(1e-14));
+  CHECK(high["force_N"].get<double>() == Approx(2).epsilon(1e-14));
+  CHECK(high["depth_mm"].get<double>() == Approx(2 * low["depth_mm"].get<double>()).epsilon(1e-13));
+  CHECK(high["volume_change_uL"]["a"].get<double>() == Approx(2 * low["volume_change_uL"]["a"].get<double>()).epsilon(1e-13));
+  CHECK(low["volume_change_uL"]["a"].get<double>() < 0);
+  std::ostringstream by_depth;
+  by_depth.precision(17);
+  by_depth << "--depth " << low["depth_mm"].get<double>();
+  const auto linear_single = press(by_depth.str());
   CHECK(!linear_single.contains("levels"));
-  CHECK(linear["depth_mm"].get<double>() == Approx(linear_single["depth_mm"].get<double>()).epsilon(1e-13));
-  CHECK(linear["volume_change_uL"]["a"].get<double>() == Approx(linear_single["volume_change_uL"]["a"].get<double>()).epsilon(1e-13));
+  CHECK(linear_single["force_N"].get<double>() == Approx(1).epsilon(1e-12));
+  CHECK(linear_single["volume_change_uL"]["a"].get<double>() == Approx(low["volume_change_uL"]["a"].get<double>()).epsilon(1e-12));
   // Corotational: the path continues from the first depth; its second level is the press
   // from rest to that depth within Newton's tolerance, and the top-level keys are the last
   // level's, its counters the totals along the path.
@@ -498,7 +508,22 @@ TEST_CASE("cavsim sweep --keep-going leaves a failed press out and names it", "[
   CHECK(second["min_force_N"].get<double>() == Approx(std::min(second_forces[0], second_forces[1])).epsilon(1e-8));
   std::ifstream html(dir + "/index.html");
   const std::string page((std::istreambuf_iterator<char>(html)), {});
-  CHECK(page.find("Left out: 1 position(s)") != std::string::npos);
+  CHECK(page.find("Left out: 1 failed press(es)") != std::string::npos);
+  // A budget of 6 fails every position at its second level: that level has no press and
+  // no force statistics (null, a dash in index.html), the first keeps all three.
+  const Run short_budget = run_cavsim("sweep " + layout + " --grid 3x1 --levels 0.5,1 --map-grid 6x5 --model corotational --jobs 1 --newton-budget 6 --keep-going --no-cache --out " +
+                                      dir + "-short --json");
+  REQUIRE(short_budget.status == 0);
+  const auto s = nlohmann::json::parse(short_budget.out);
+  CHECK(s["failed_presses"].size() == 3);
+  CHECK(s["indentations"] == 3);
+  CHECK(s["levels"][0]["points"] == 3);
+  CHECK(s["levels"][0]["mean_force_N"].is_number());
+  CHECK(s["levels"][1]["points"] == 0);
+  for (const char* key : {"mean_force_N", "min_force_N", "max_force_N"}) CHECK(s["levels"][1][key].is_null());
+  std::ifstream short_html(dir + "-short/index.html");
+  const std::string short_page((std::istreambuf_iterator<char>(short_html)), {});
+  CHECK(short_page.find("<td>–</td><td>–</td><td>–</td><td>0</td>") != std::string::npos);
   // The linear fast path has nothing to leave out.
   const Run linear = run_cavsim("sweep " + layout + " --grid 3x1 --keep-going --out " + dir + "-linear");
   CHECK(linear.status == 2);

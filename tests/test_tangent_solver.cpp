@@ -3,7 +3,6 @@
 #include <catch2/catch.hpp>
 #include <random>
 
-#include "layouts/errors.hpp"
 #include "sim/tangent_solver.hpp"
 
 using namespace cavsim;
@@ -70,14 +69,15 @@ TEST_CASE("tangent solver: CG preconditioned with an earlier factor solves the l
     // The slow path's exact solution: the same answer to that accuracy.
     CHECK((fast.col(j) - slow.col(j)).norm() <= 1e-3 * slow.col(j).norm());
   }
-  // The factor's constraint set is part of what it preconditions: another set is refused,
-  // and so is a tangent that is not positive definite (CG meets negative curvature), each
-  // retiring the factor so that the caller factorises.
+  // The factor's constraint set is part of what it preconditions: another set is refused.
+  // So is a tangent that is not positive definite (CG meets negative curvature), which
+  // also retires the factor, so that the caller factorises.
   std::vector<bool> other = constrained;
   other[60] = true;
   Eigen::MatrixXd untouched;
   CHECK_FALSE(solver.solve_preconditioned(k1, other, rhs, prescribed, untouched, 0));
-  solver.factorize(k0, constrained, 0, true);
+  Eigen::MatrixXd again;
+  CHECK(solver.solve_preconditioned(k1, constrained, rhs, prescribed, again, 0));  // still the preconditioner
   SparseMatrix indefinite = k1;
   for (int col = 0; col < n; ++col)
     for (SparseMatrix::InnerIterator it(indefinite, col); it; ++it)
@@ -85,7 +85,7 @@ TEST_CASE("tangent solver: CG preconditioned with an earlier factor solves the l
   CHECK_FALSE(solver.solve_preconditioned(indefinite, constrained, rhs, prescribed, untouched, 0));
   CHECK(untouched.size() == 0);
   CHECK_FALSE(solver.solve_preconditioned(k1, constrained, rhs, prescribed, untouched, 0));  // retired
-  // A shifted or projected factorisation never preconditions.
+  // A shifted factorisation never preconditions.
   solver.factorize(k0, constrained, 1e-2, true);
   CHECK_FALSE(solver.solve_preconditioned(k1, constrained, rhs, prescribed, untouched, 0));
 }
@@ -108,7 +108,7 @@ TEST_CASE("tangent solver: an indefinite tangent is regularised, a definite one 
   for (int dof = 0; dof < 3; ++dof) residual[dof] = 0;
   CHECK(residual.norm() <= 1e-10 * rhs.norm());
   // Indefinite: the exact and the shifted factorisations fail; the projection (here the
-  // matrix made definite again) is factorised instead, and the next solve starts there.
+  // matrix made definite again) is factorised instead, and `regularisation` names it.
   SparseMatrix indefinite = k;
   for (int col = 0; col < n; ++col)
     for (SparseMatrix::InnerIterator it(indefinite, col); it; ++it)
