@@ -540,13 +540,12 @@ class PunchSolver {
     // what the normal forces' settling to 1e-6 allows; frictionless, the pad's corotational
     // press over its bottom cavity to 1.824 mm 26 -> 20 (two contact updates), and its
     // 3 x 3 sweep at 3 N 86 -> 78, the same points to nine digits.
-    bool rough = true;
+    loose_solve_ = true;
     const struct LooseReset {
       bool& loose;
       ~LooseReset() { loose = false; }
     } loose_reset{loose_solve_};
     for (int update = 0; update <= updates; ++update) {
-      loose_solve_ = rough;
       if (!newton(state, used, force_N, keep_factor)) return false;
       if (update == 0 && force_N && std::abs(state.depth_mm - committed.depth_mm) > increment) {
         // Under force control the step's depth increment is known once Newton has found it
@@ -583,11 +582,11 @@ class PunchSolver {
         friction_slip_mm_ *= 0.25;
         continue;
       }
-      if (rough) {
+      if (loose_solve_) {
         // A contact set held during the loose solves stays held: judging its cycles afresh
         // at the strict tolerance took the rounded-rim press of the README's friction
         // paragraph from 496 to 897 Newton iterations.
-        rough = false;
+        loose_solve_ = false;
         if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": settled at the loose tolerances, solved again strictly");
         continue;
       }
