@@ -15,7 +15,9 @@ LinearBody make_linear_body(const TetMesh& mesh, const Material& material, Volum
   body.mesh = &mesh;
   body.material = material;
   body.volumetric = volumetric;
-  body.stiffness = assemble_stiffness(mesh, material, volumetric);
+  // Swapped in: Eigen 3.4's sparse assignment from a returned matrix copies it (82 MB on the pad).
+  SparseMatrix stiffness = assemble_stiffness(mesh, material, volumetric);
+  body.stiffness.swap(stiffness);
   for (const SurfacePatch& wall : mesh.cavities) body.cavity_gradients.push_back(cavity_volume_gradient(mesh, wall));
   return body;
 }
@@ -33,24 +35,28 @@ ConstrainedSystem::ConstrainedSystem(const SparseMatrix& k, const std::vector<in
   // Lower triangle of K_ff by filtering K's columns: free_index_ is increasing, so the row
   // order inside each column survives and no sort is needed.
   const int n_free = static_cast<int>(free_dofs_.size());
-  std::vector<int> outer(n_free + 1, 0);
-  std::vector<int> inner;
-  std::vector<double> values;
-  inner.reserve(k.nonZeros() / 2 + n);
-  values.reserve(k.nonZeros() / 2 + n);
+  // Written in place, counted first: a copy would add 40 MB to the pad's peak, which this
+  // machine's host hands out slowly (README, One indentation).
+  SparseMatrix reduced(n_free, n_free);
+  const auto keeps = [&](int f, int row) { return free_index_[row] >= f; };  // constrained rows are -1, upper-triangle rows < f
+  int* outer = reduced.outerIndexPtr();
+  outer[0] = 0;
+  for (int f = 0; f < n_free; ++f) {
+    int count = 0;
+    for (SparseMatrix::InnerIterator it(k, free_dofs_[f]); it; ++it) count += keeps(f, it.row());
+    outer[f + 1] = outer[f] + count;
+  }
+  reduced.resizeNonZeros(outer[n_free]);
   std::vector<int> node_of_free(n_free);
   for (int f = 0; f < n_free; ++f) {
-    const int col = free_dofs_[f];
-    node_of_free[f] = col / 3;
-    for (SparseMatrix::InnerIterator it(k, col); it; ++it) {
-      const int r = free_index_[it.row()];
-      if (r < f) continue;  // constrained rows are -1, upper-triangle rows < f
-      inner.push_back(r);
-      values.push_back(it.value());
-    }
-    outer[f + 1] = static_cast<int>(inner.size());
+    node_of_free[f] = free_dofs_[f] / 3;
+    int p = outer[f];
+    for (SparseMatrix::InnerIterator it(k, free_dofs_[f]); it; ++it)
+      if (keeps(f, it.row())) {
+        reduced.innerIndexPtr()[p] = free_index_[it.row()];
+        reduced.valuePtr()[p++] = it.value();
+      }
   }
-  const SparseMatrix reduced = Eigen::Map<const SparseMatrix>(n_free, n_free, static_cast<int>(inner.size()), outer.data(), inner.data(), values.data());
   const auto start = std::chrono::steady_clock::now();
   std::vector<int> condensed_free;
   for (int dof : condensed) {

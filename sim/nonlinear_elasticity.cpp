@@ -243,7 +243,9 @@ StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
 
 NonlinearBody::NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model)
     : mesh_(&mesh), material_(material), constants_(elastic_constants(material)), volumetric_(volumetric), model_(model), pattern_(block_pattern(mesh)) {
-  if (model == Model::linear) linear_stiffness_ = assemble_stiffness(mesh, pattern_, material, volumetric);
+  if (model != Model::linear) return;
+  SparseMatrix stiffness = assemble_stiffness(mesh, pattern_, material, volumetric);
+  linear_stiffness_.swap(stiffness);  // not assigned: Eigen 3.4 would copy the returned matrix
 }
 
 double NonlinearBody::element(int t, const Eigen::VectorXd& ue, Eigen::Ref<Eigen::VectorXd> fe, Eigen::Ref<Eigen::MatrixXd> ke) const {
