@@ -534,8 +534,18 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     }
     if (!r.failure.empty()) data.failures.push_back(r.failure);
     if (!journal.empty()) append_to_journal(journal, encode(r));
-    report(settings, "sweep: " + model_name(model) + " position " + std::to_string(++done) + "/" + std::to_string(positions.size()) + " done (" +
-                         std::to_string(r.nodes) + " nodes, " + std::to_string(since(start)) + " s so far)" + (r.failure.empty() ? "" : "; left out: " + r.failure));
+    ++done;
+    // The time to go from this run's own rate (positions read from a journal took none of it).
+    const double elapsed_s = since(start), to_go_s = elapsed_s / (done - data.resumed_positions) * (positions.size() - done);
+    char timing[96];
+    if (done == static_cast<int>(positions.size()))
+      std::snprintf(timing, sizeof timing, "%.0f s in all", elapsed_s);
+    else if (to_go_s < 120)
+      std::snprintf(timing, sizeof timing, "%.0f s so far, about %.0f s to go", elapsed_s, to_go_s);
+    else
+      std::snprintf(timing, sizeof timing, "%.0f s so far, about %.0f min to go", elapsed_s, to_go_s / 60);
+    report(settings, "sweep: " + model_name(model) + " position " + std::to_string(done) + "/" + std::to_string(positions.size()) + " done (" +
+                         std::to_string(r.nodes) + " nodes, " + timing + ")" + (r.failure.empty() ? "" : "; left out: " + r.failure));
     results[r.position] = std::move(r);
     return true;
   };
