@@ -32,31 +32,10 @@ ConstrainedSystem::ConstrainedSystem(const SparseMatrix& k, const std::vector<in
       free_index_[dof] = static_cast<int>(free_dofs_.size());
       free_dofs_.push_back(dof);
     }
-  // Lower triangle of K_ff by filtering K's columns: free_index_ is increasing, so the row
-  // order inside each column survives and no sort is needed.
-  const int n_free = static_cast<int>(free_dofs_.size());
-  // Written in place, counted first: a copy would add 40 MB to the pad's peak, which this
-  // machine's host hands out slowly (README, One indentation).
-  SparseMatrix reduced(n_free, n_free);
-  const auto keeps = [&](int f, int row) { return free_index_[row] >= f; };  // constrained rows are -1, upper-triangle rows < f
-  int* outer = reduced.outerIndexPtr();
-  outer[0] = 0;
-  for (int f = 0; f < n_free; ++f) {
-    int count = 0;
-    for (SparseMatrix::InnerIterator it(k, free_dofs_[f]); it; ++it) count += keeps(f, it.row());
-    outer[f + 1] = outer[f] + count;
-  }
-  reduced.resizeNonZeros(outer[n_free]);
-  std::vector<int> node_of_free(n_free);
-  for (int f = 0; f < n_free; ++f) {
-    node_of_free[f] = free_dofs_[f] / 3;
-    int p = outer[f];
-    for (SparseMatrix::InnerIterator it(k, free_dofs_[f]); it; ++it)
-      if (keeps(f, it.row())) {
-        reduced.innerIndexPtr()[p] = free_index_[it.row()];
-        reduced.valuePtr()[p++] = it.value();
-      }
-  }
+  // free_index_ is increasing: each column of K_ff keeps K's row order.
+  const SparseMatrix reduced = lower_triangle(k, free_index_);
+  std::vector<int> node_of_free(free_dofs_.size());
+  for (size_t f = 0; f < free_dofs_.size(); ++f) node_of_free[f] = free_dofs_[f] / 3;
   const auto start = std::chrono::steady_clock::now();
   std::vector<int> condensed_free;
   for (int dof : condensed) {

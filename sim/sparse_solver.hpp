@@ -43,6 +43,12 @@ class SparseSpdSolver {
   std::vector<int> trailing_rows_;
 };
 
+// The lower triangle of a (n × n), the matrix SparseSpdSolver reads, written in place
+// (counted first, no copy). kept_index (size n, optional) restricts it to the rows and
+// columns whose entry is not −1 and renumbers them to it; it must increase over the kept
+// rows, so that each column keeps its row order. Empty: every row, as numbered.
+SparseMatrix lower_triangle(const SparseMatrix& a, const std::vector<int>& kept_index = {});
+
 // Threads of the BLAS that the factorisations and dense condensation run on (process-wide;
 // OpenBLAS, else no effect). Callers that run solvers on several threads set 1 here so
 // that threads × BLAS threads stays within the cores.

@@ -226,6 +226,33 @@ Eigen::MatrixXd SparseSpdSolver::solve(const Eigen::MatrixXd& b) const {
   return out;
 }
 
+SparseMatrix lower_triangle(const SparseMatrix& a, const std::vector<int>& kept_index) {
+  const int n = static_cast<int>(a.rows());
+  const auto index = [&](int row) { return kept_index.empty() ? row : kept_index[row]; };
+  std::vector<int> kept_cols;
+  for (int col = 0; col < n; ++col)
+    if (index(col) >= 0) kept_cols.push_back(col);
+  const int m = static_cast<int>(kept_cols.size());
+  SparseMatrix lower(m, m);
+  int* outer = lower.outerIndexPtr();
+  outer[0] = 0;
+  for (int f = 0; f < m; ++f) {
+    int count = 0;
+    for (SparseMatrix::InnerIterator it(a, kept_cols[f]); it; ++it) count += index(it.row()) >= f;  // dropped rows are -1
+    outer[f + 1] = outer[f] + count;
+  }
+  lower.resizeNonZeros(outer[m]);
+  for (int f = 0; f < m; ++f) {
+    int p = outer[f];
+    for (SparseMatrix::InnerIterator it(a, kept_cols[f]); it; ++it)
+      if (index(it.row()) >= f) {
+        lower.innerIndexPtr()[p] = index(it.row());
+        lower.valuePtr()[p++] = it.value();
+      }
+  }
+  return lower;
+}
+
 void set_blas_threads(int threads) {
   if (const auto set = blas_thread_controls().set) set(threads < 1 ? 1 : threads);
 }

@@ -10,17 +10,9 @@ namespace cavsim {
 
 const char* const kPreconditionedCg = "preconditioned CG";
 
-FixedPatternSolver::FixedPatternSolver(const SparseMatrix& pattern) {
-  const int n = static_cast<int>(pattern.rows());
-  std::vector<int> outer(n + 1, 0), group(n), inner;
-  inner.reserve(pattern.nonZeros() / 2 + n);
-  for (int col = 0; col < n; ++col) {
-    group[col] = col / 3;
-    for (SparseMatrix::InnerIterator it(pattern, col); it; ++it)
-      if (it.row() >= col) inner.push_back(it.row());
-    outer[col + 1] = static_cast<int>(inner.size());
-  }
-  lower_ = Eigen::Map<const SparseMatrix>(n, n, static_cast<int>(inner.size()), outer.data(), inner.data(), std::vector<double>(inner.size(), 1.0).data());
+FixedPatternSolver::FixedPatternSolver(const SparseMatrix& pattern) : lower_(lower_triangle(pattern)) {
+  std::vector<int> group(lower_.rows());
+  for (size_t dof = 0; dof < group.size(); ++dof) group[dof] = static_cast<int>(dof / 3);
   solver_.analyze_pattern(lower_, group);
 }
 
@@ -117,7 +109,6 @@ bool FixedPatternSolver::solve_preconditioned(const SparseMatrix& k, const std::
 }
 
 Eigen::MatrixXd FixedPatternSolver::constrained_rhs(const SparseMatrix& k, Eigen::MatrixXd rhs, const Eigen::MatrixXd& prescribed) const {
-
   const int n = static_cast<int>(k.rows());
   for (int col = 0; col < n; ++col) {
     if (!constrained_[col]) continue;
