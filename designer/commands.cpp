@@ -494,7 +494,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
   out["chi2"] = result.chi2;
   out["degrees_of_freedom"] = result.degrees_of_freedom;
   // With no more readings than unknowns every answer fits exactly: nothing to judge.
-  out["consistent"] = result.degrees_of_freedom > 0 ? nlohmann::json(result.consistent) : nlohmann::json(nullptr);
+  out["consistent"] = result.consistent ? nlohmann::json(*result.consistent) : nlohmann::json(nullptr);
   // The Cramér–Rao bound at the answer (null where the estimator gives none or the readings
   // cannot tell the unknowns apart): the position only when the point was solved for.
   out["error_bound"] = nullptr;

@@ -5,6 +5,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <iomanip>
 #include <optional>
 #include <random>
 #include <sstream>
@@ -50,14 +51,22 @@ ModelRun run_model(const Layout& layout, const SweepProtocol& protocol, bool use
   return run;
 }
 
-std::vector<Sample> samples(const SweepData& data, const std::string& set, std::mt19937* noise_random, const VolumeNoise& noise) {
-  std::normal_distribution<double> gauss;
+// The presses of one set with sensor noise. Each press draws from a stream of its own, keyed by
+// the seed, the data source (`stream`: measured or virtual) and the press (the set, its grid
+// within the set, level, position), so a press reads the same noise whichever other presses
+// were made, failed or left out (--measured-test-only presses no training set).
+std::vector<Sample> samples(const SweepData& data, const std::string& set, unsigned seed, unsigned stream, const VolumeNoise& noise) {
   std::vector<Sample> out;
   for (const SweepPoint& p : data.points) {
     if (data.protocol.grids[p.grid].set != set) continue;
     Sample s{p.at_mm, p.force_N, Eigen::Map<const Eigen::VectorXd>(p.volume_change_uL.data(), p.volume_change_uL.size())};
-    if (noise_random)
-      for (int c = 0; c < s.volumes_uL.size(); ++c) s.volumes_uL[c] += (noise.relative * std::abs(s.volumes_uL[c]) + noise.floor_uL) * gauss(*noise_random);
+    const auto micro = [](double normalised) { return static_cast<unsigned>(std::lround(1e6 * normalised)); };
+    const auto& grids = data.protocol.grids;
+    const auto grid_in_set = static_cast<unsigned>(std::count_if(grids.begin(), grids.begin() + p.grid, [&](const SweepGrid& g) { return g.set == set; }));
+    std::seed_seq key{seed, stream, set == "test" ? 1u : 0u, grid_in_set, static_cast<unsigned>(p.level), micro(p.normalised[0]), micro(p.normalised[1])};
+    std::mt19937 random(key);
+    std::normal_distribution<double> gauss;
+    for (int c = 0; c < s.volumes_uL.size(); ++c) s.volumes_uL[c] += (noise.relative * std::abs(s.volumes_uL[c]) + noise.floor_uL) * gauss(random);
     out.push_back(s);
   }
   return out;
@@ -99,6 +108,9 @@ std::string fixed(double v, int digits = 2) {
   std::snprintf(text, sizeof text, "%.*f", digits, v);
   return text;
 }
+
+// A table cell: two decimals, or a dash where there is no value.
+std::string cell(const nlohmann::json& v) { return v.is_null() ? "–" : fixed(v.get<double>()); }
 
 // A setting as given (1.875 stays 1.875, 1.9 is not 1.90).
 std::string as_given(double v) {
@@ -162,9 +174,17 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   const bool with_r_ann = !command.measured_test_only;
 
   const VolumeNoise& noise = layout.sensor.noise;
-  std::mt19937 random(command.seed);
-  const std::vector<Sample> measured_train = samples(measured.sweep, "train", &random, noise);
-  const std::vector<Sample> measured_test = samples(measured.sweep, "test", &random, noise);
+  constexpr unsigned kMeasuredNoise = 0, kVirtualNoise = 1;
+  const std::vector<Sample> measured_train = samples(measured.sweep, "train", command.seed, kMeasuredNoise, noise);
+  const std::vector<Sample> measured_test = samples(measured.sweep, "test", command.seed, kMeasuredNoise, noise);
+  // Failed finite-strain presses are left out; with too few left there is nothing to score or train on.
+  const auto too_few = [&](const char* set, size_t have) {
+    return NumericalError("evaluate: " + std::to_string(have) + " presses of the measured model's " + set + " set succeeded, too few to " +
+                          (std::string(set) == "test" ? "score" : "train the R-ANN network") + " (" + std::to_string(measured.sweep.failures.size()) +
+                          " presses failed: measured_failed_presses)");
+  };
+  if (measured_test.empty()) throw too_few("test", 0);
+  if (with_r_ann && measured_train.size() < 2) throw too_few("training", measured_train.size());
   // The inverting model's own training data: its linear sweep's presses, or with a
   // load-dependent table that table's prediction F·r(x, y, F) at the same points and forces.
   SweepData virtual_sweep = inverting.sweep;
@@ -173,7 +193,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
       const Eigen::VectorXd predicted = p.force_N * interpolate(table, p.at_mm, p.force_N).value;
       p.volume_change_uL.assign(predicted.data(), predicted.data() + predicted.size());
     }
-  const std::vector<Sample> virtual_train = samples(virtual_sweep, "train", &random, noise);
+  const std::vector<Sample> virtual_train = samples(virtual_sweep, "train", command.seed, kVirtualNoise, noise);
   NetworkSettings net_settings;
   net_settings.epochs = command.epochs;
   net_settings.seed = command.seed;
@@ -195,7 +215,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
     const auto t0 = Clock::now();
     const Inversion m = locate(table, layout, s.volumes_uL, noise);
     model_seconds += since(t0);
-    inconsistent += m.consistent ? 0 : 1;
+    inconsistent += m.consistent == false ? 1 : 0;  // untestable answers are not counted
     est_model.push_back({m.at_mm, m.force_N, m.bound});
   }
   std::vector<std::pair<std::string, const std::vector<Estimate>*>> scored_scenarios{{"Transfer", &est_transfer}, {"Model", &est_model}};
@@ -265,6 +285,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
          << fixed(p["force_error_percent"]) << " | " << fixed(p["force_error_N"]["mean"]) << " | " << fixed(p["force_error_N"]["std"]) << " |\n";
   }
   std::ostringstream csv;
+  csv << std::fixed << std::setprecision(6);
   csv << "x_mm,y_mm,force_N";
   for (const auto& [name, estimates] : scored_scenarios) {
     std::string column = name;
@@ -296,8 +317,12 @@ nlohmann::json error_rows(const std::string& name, const std::vector<ScoredPress
   const double inf = 1e300;
   for (const auto& [subset, lo, hi] : std::vector<std::tuple<std::string, double, double>>{{"All", 0, inf}, {"< 11N", 0, 11 - 1e-12}, {"> 11N", 11 + 1e-12, inf}}) {
     const ErrorSummary e = summarize_errors(presses, lo, hi);
-    rows.push_back({{"name", name}, {"subset", subset}, {"points", e.points}, {"position_error_mm", {{"mean", e.position_mean_mm}, {"std", e.position_std_mm}}},
-                    {"force_error_percent", e.force_percent}, {"force_error_N", {{"mean", e.force_mean_N}, {"std", e.force_std_N}}}});
+    // An empty subset has no statistics, a single press no spread: null, not a perfect 0.
+    const auto mean = [&](double v) { return e.points > 0 ? nlohmann::json(v) : nlohmann::json(nullptr); };
+    const auto spread = [&](double v) { return e.points > 1 ? nlohmann::json(v) : nlohmann::json(nullptr); };
+    rows.push_back({{"name", name}, {"subset", subset}, {"points", e.points},
+                    {"position_error_mm", {{"mean", mean(e.position_mean_mm)}, {"std", spread(e.position_std_mm)}}},
+                    {"force_error_percent", mean(e.force_percent)}, {"force_error_N", {{"mean", mean(e.force_mean_N)}, {"std", spread(e.force_std_N)}}}});
     if (e.bounded_points > 0)
       rows.back()["cramer_rao"] = {{"points", e.bounded_points}, {"position_rms_mm", e.position_bound_rms_mm}, {"force_percent", e.force_bound_percent},
                                    {"position_error_rms_mm", e.position_rms_mm}};
@@ -311,8 +336,8 @@ std::string error_table_markdown(const nlohmann::json& rows) {
         "|---|---|---|---|---|---|---|---|---|---|---|\n";
   for (const auto& s : rows) {
     md << "| " << s["name"].get<std::string>() << " | " << s["subset"].get<std::string>() << " | " << s["points"].get<int>() << " | "
-       << fixed(s["position_error_mm"]["mean"]) << " | " << fixed(s["position_error_mm"]["std"]) << " | " << fixed(s["force_error_percent"]) << " | "
-       << fixed(s["force_error_N"]["mean"]) << " | " << fixed(s["force_error_N"]["std"]) << " | ";
+       << cell(s["position_error_mm"]["mean"]) << " | " << cell(s["position_error_mm"]["std"]) << " | " << cell(s["force_error_percent"]) << " | "
+       << cell(s["force_error_N"]["mean"]) << " | " << cell(s["force_error_N"]["std"]) << " | ";
     if (s.contains("cramer_rao")) {
       const auto& b = s["cramer_rao"];
       md << fixed(b["position_error_rms_mm"]) << " | " << fixed(b["position_rms_mm"]) << " | " << fixed(b["force_percent"]) << " |\n";

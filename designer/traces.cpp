@@ -5,6 +5,7 @@
 #include <filesystem>
 #include <numeric>
 #include <fstream>
+#include <iomanip>
 #include <random>
 #include <sstream>
 
@@ -89,7 +90,7 @@ nlohmann::json run_trace(const TraceCommand& command) {
       const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(p.volume_change_uL.data(), p.volume_change_uL.size());
       const Inversion e = locate(response->table, *layout, v, layout->sensor.noise);
       press["estimate"] = {{"x_mm", e.at_mm[0]}, {"y_mm", e.at_mm[1]}, {"force_N", e.force_N},
-                           {"consistent", e.degrees_of_freedom > 0 ? nlohmann::json(e.consistent) : nlohmann::json(nullptr)}};
+                           {"consistent", e.consistent ? nlohmann::json(*e.consistent) : nlohmann::json(nullptr)}};
     }
     out["presses"].push_back(press);
   }
@@ -238,7 +239,7 @@ nlohmann::json run_calibrate(const CalibrateCommand& command) {
   out["layout_youngs_modulus_MPa"] = layout.material.youngs_modulus_MPa;
   out["youngs_modulus_MPa"] = fit.youngs_modulus_MPa;
   out["standard_error_MPa"] = fit.standard_error_MPa;
-  out["interval_95_MPa"] = {fit.youngs_modulus_MPa - 1.96 * fit.standard_error_MPa, fit.youngs_modulus_MPa + 1.96 * fit.standard_error_MPa};
+  out["interval_95_MPa"] = fit.interval_95_MPa;
   out["chi2"] = fit.chi2;
   out["readings"] = fit.readings;
   out["presses"] = nlohmann::json::array();
@@ -339,11 +340,13 @@ nlohmann::json run_validate(const ValidateCommand& command) {
                             {"plot", plotted ? nlohmann::json(plot) : nlohmann::json(nullptr)}});
   }
   std::ostringstream csv;
+  csv << std::fixed << std::setprecision(6);
   csv << "file,press,x_mm,y_mm,force_N,estimated_x_mm,estimated_y_mm,estimated_force_N,position_error_mm,force_error_N,consistent\n";
   for (size_t k = 0; k < items.size(); ++k)
     csv << items[k].file << ',' << items[k].press + 1 << ',' << scored[k].true_at_mm[0] << ',' << scored[k].true_at_mm[1] << ',' << scored[k].true_force_N << ','
         << scored[k].estimated_at_mm[0] << ',' << scored[k].estimated_at_mm[1] << ',' << scored[k].estimated_force_N << ',' << position_error(k) << ','
-        << std::abs(scored[k].estimated_force_N - scored[k].true_force_N) << ',' << (items[k].estimate.consistent ? 1 : 0) << '\n';
+        << std::abs(scored[k].estimated_force_N - scored[k].true_force_N) << ','
+        << (items[k].estimate.consistent ? (*items[k].estimate.consistent ? "1" : "0") : "") << '\n';  // empty: nothing to test
   const std::string dir = command.out_dir;
   out["out_dir"] = dir;
   std::string html = "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim validate: " + layout.name +

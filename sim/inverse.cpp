@@ -18,9 +18,9 @@ Eigen::VectorXd inverse_variance(const Eigen::VectorXd& volumes, const VolumeNoi
   return sigma.square().inverse().matrix();
 }
 
-// 99.9 % quantile of χ² with k degrees of freedom (Wilson–Hilferty).
+// 99.9 % quantile of χ² with k >= 1 degrees of freedom (Wilson–Hilferty).
 double chi2_limit(int k) {
-  const double dof = std::max(k, 1), z = 3.090232;
+  const double dof = k, z = 3.090232;
   const double t = 1 - 2 / (9 * dof) + z * std::sqrt(2 / (9 * dof));
   return dof * t * t * t;
 }
@@ -31,20 +31,31 @@ double weighted_best_force(const Eigen::VectorXd& s, const Eigen::VectorXd& v, c
 }
 
 // The force >= 0 that best explains v at a point of a table: closed form for a linear table;
-// for a load-dependent one, Gauss–Newton on F with dV/dF = r + F·dr/dF from that start.
+// for a load-dependent one, Gauss–Newton on F with dV/dF = r + F·dr/dF from that start. The
+// response is piecewise linear in F between the table's levels, so a whole step can jump
+// across a level and back: steps are halved until the misfit does not grow.
 double best_force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& v, const Eigen::VectorXd& w) {
   double force = weighted_best_force(interpolate(table, at).value, v, w);
   if (!table.load_dependent()) return force;
-  for (int it = 0; it < 30 && force > 0; ++it) {
+  const auto misfit = [&](double f) { return ((v - f * interpolate(table, at, f).value).array().square() * w.array()).sum(); };
+  constexpr int kUpdates = 100;
+  for (int it = 0; it < kUpdates && force > 0; ++it) {
     const InterpolatedResponse r = interpolate(table, at, force);
     const Eigen::VectorXd slope = r.value + force * r.d_dF;
     const double curvature = (slope.array().square() * w.array()).sum();
-    if (!(curvature > 0)) break;
-    const double step = (slope.array() * (v - force * r.value).array() * w.array()).sum() / curvature;
-    force = std::max(0.0, force + step);
-    if (std::abs(step) <= 1e-12 * std::max(1.0, force)) break;
+    if (!(curvature > 0)) return force;
+    double step = (slope.array() * (v - force * r.value).array() * w.array()).sum() / curvature;
+    const double before = misfit(force);
+    int cuts = 0;
+    while (misfit(std::max(0.0, force + step)) > before && ++cuts <= 40) step *= 0.5;
+    if (cuts > 40) return force;  // no descent left: a minimum to round-off
+    const double next = std::max(0.0, force + step);
+    const bool settled = std::abs(next - force) <= 1e-12 * std::max(1.0, force);
+    force = next;
+    if (settled) return force;
   }
-  return force;
+  if (force == 0) return force;
+  throw NumericalError("force at a point: Gauss-Newton on the load-dependent response did not settle in " + std::to_string(kUpdates) + " updates");
 }
 
 Inversion finish(const Vec2& at, double force, const Eigen::VectorXd& response, const Eigen::VectorXd& v, const Eigen::VectorXd& w, int unknowns) {
@@ -56,7 +67,7 @@ Inversion finish(const Vec2& at, double force, const Eigen::VectorXd& response, 
   out.residual_uL = r.norm();
   out.chi2 = (r.array().square() * w.array()).sum();
   out.degrees_of_freedom = static_cast<int>(v.size()) - unknowns;
-  out.consistent = out.chi2 <= chi2_limit(out.degrees_of_freedom);
+  if (out.degrees_of_freedom > 0) out.consistent = out.chi2 <= chi2_limit(out.degrees_of_freedom);
   return out;
 }
 
@@ -287,7 +298,33 @@ ModulusFit fit_modulus(const ResponseTable& table, const std::vector<PressReadin
   const double a_error = std::sqrt(scatter / wmm);
   fit.youngs_modulus_MPa = table.youngs_modulus_MPa / a;
   fit.standard_error_MPa = fit.youngs_modulus_MPa * a_error / a;
+  // An error estimated from the scatter of few readings is itself uncertain: t, not z.
+  const double quantile = scatter > 1 ? student_t_quantile(0.975, fit.readings - 1) : 1.959964;
+  fit.interval_95_MPa = {fit.youngs_modulus_MPa - quantile * fit.standard_error_MPa, fit.youngs_modulus_MPa + quantile * fit.standard_error_MPa};
   return fit;
+}
+
+double student_t_quantile(double p, int degrees_of_freedom) {
+  if (!(p >= 0.5 && p < 1) || degrees_of_freedom < 1) throw InputError("student_t_quantile: needs 0.5 <= p < 1 and at least one degree of freedom");
+  const double nu = degrees_of_freedom;
+  // With t = √ν tan θ the density times dt is C cos^(ν−1) θ dθ on [0, π/2): smooth and
+  // bounded for every t, so Simpson's rule with 2 000 panels gives the distribution
+  // function to about 1e-12; the angle is then found by bisection.
+  const double scale = std::sqrt(nu) * std::exp(std::lgamma((nu + 1) / 2) - std::lgamma(nu / 2) - 0.5 * std::log(nu * M_PI));
+  const auto probability_to = [&](double angle) {
+    constexpr int panels = 2000;
+    const double h = angle / panels;
+    const auto g = [&](double theta) { return std::pow(std::cos(theta), nu - 1); };
+    double sum = g(0) + g(angle);
+    for (int k = 1; k < panels; ++k) sum += (k % 2 ? 4 : 2) * g(k * h);
+    return 0.5 + scale * sum * h / 3;
+  };
+  double lo = 0, hi = M_PI / 2;
+  for (int it = 0; it < 60; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    (probability_to(mid) < p ? lo : hi) = mid;
+  }
+  return std::sqrt(nu) * std::tan(0.5 * (lo + hi));
 }
 
 }  // namespace cavsim

@@ -4,6 +4,7 @@
 // IV-B, Eq. 5, and its stated next step: the location as an unknown), or through a
 // finite-strain press. Units: mm, N, µL.
 #include <Eigen/Core>
+#include <array>
 #include <optional>
 #include <vector>
 
@@ -28,7 +29,9 @@ struct Inversion {
   double residual_uL = 0;        // ‖measured − predicted‖₂
   double chi2 = 0;               // Σ ((measured − predicted)/σ)² with the noise model
   int degrees_of_freedom = 0;    // cavities − unknowns
-  bool consistent = false;       // chi2 within the 99.9 % quantile of its distribution
+  // chi2 within the 99.9 % quantile of its distribution; empty when no degree of freedom is
+  // left to test (as many unknowns as readings, or more).
+  std::optional<bool> consistent;
   int iterations = 0;            // force updates of an iterated (nonlinear) inversion; 0 otherwise
   // Cramér–Rao bound at the estimate under the noise model (the σ of the predicted volumes):
   // what an unbiased estimate's error would be if the model were exact. position_mm is 0 when
@@ -94,6 +97,9 @@ ErrorSummary summarize_errors(const std::vector<ScoredPress>& presses, double mi
 struct ModulusFit {
   double youngs_modulus_MPa = 0;
   double standard_error_MPa = 0;  // from the fit's residual scatter (χ²/dof) and the weights
+  // 95 % interval (MPa, lo and hi): ± 1.96 standard errors while the stated stds explain the
+  // scatter, Student's t with readings − 1 degrees of freedom once the scatter sets the error.
+  std::array<double, 2> interval_95_MPa{0, 0};
   double chi2 = 0;
   int readings = 0;
 };
@@ -103,6 +109,9 @@ struct PressReading {
   double force_N = 0;
   std::vector<double> volume_uL, volume_std_uL;
 };
+// The p-quantile (0.5 <= p < 1) of Student's t distribution with `degrees_of_freedom` >= 1.
+double student_t_quantile(double p, int degrees_of_freedom);
+
 ModulusFit fit_modulus(const ResponseTable& table, const std::vector<PressReading>& presses, const VolumeNoise& noise);
 
 }  // namespace cavsim

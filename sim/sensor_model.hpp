@@ -13,7 +13,7 @@ namespace cavsim {
 double min_detectable_force_N(const std::vector<double>& sensitivity_uL_per_N, const ContactDetection& detection);
 
 struct ErrorBound {
-  bool identifiable = false;  // false: the Fisher information is singular (fewer than 3 independent readings)
+  bool identifiable = false;  // false: the Fisher information is singular (for (x, y, F): fewer than 3 independent readings; for F alone: no responding cavity)
   double position_mm = 0;     // sqrt(var x + var y): RMS distance of an unbiased estimate from the truth
   double force_N = 0;         // standard deviation of an unbiased force estimate
 };

@@ -72,12 +72,16 @@ PunchResponse TouchCompliance::flat_punch(const Vec2& center, double radius) con
   Eigen::MatrixXd contact_compliance(c, c);
   for (int j = 0; j < c; ++j)
     for (int i = 0; i < c; ++i) contact_compliance(i, j) = compliance_(local[i], local[j]);
-  r.contact_force_N_per_mm = weak_punch_forces(coupling, contact_compliance);
+  // The factorised body's forces: under Young's modulus E they scale by E/E_body, and the
+  // volume change per mm of depth does not change at all. Scaling once here, from the
+  // factorised numbers, keeps each answer independent of the moduli set before it.
+  const Eigen::VectorXd body_forces = weak_punch_forces(coupling, contact_compliance);
+  r.contact_force_N_per_mm = body_forces / solve_scale_;
   r.force_N_per_mm = -r.contact_force_N_per_mm.sum();
   if (!(r.force_N_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + std::to_string(r.force_N_per_mm) + " N/mm)");
   r.volume_change_uL_per_mm.assign(volume_per_force_.rows(), 0.0);
   for (int i = 0; i < c; ++i)
-    for (int k = 0; k < volume_per_force_.rows(); ++k) r.volume_change_uL_per_mm[k] += volume_per_force_(k, local[i]) * r.contact_force_N_per_mm[i];
+    for (int k = 0; k < volume_per_force_.rows(); ++k) r.volume_change_uL_per_mm[k] += volume_per_force_(k, local[i]) * body_forces[i];
   r.contact_area_mm2 = coupling.area_mm2;
   return r;
 }
@@ -91,9 +95,6 @@ Eigen::VectorXd TouchCompliance::displacement_mm(const PunchResponse& response, 
 
 void TouchCompliance::set_youngs_modulus(double youngs_modulus_MPa) {
   if (!(youngs_modulus_MPa > 0) || !std::isfinite(youngs_modulus_MPa)) throw InputError("youngs_modulus_MPa: must be a positive number");
-  const double ratio = youngs_modulus_MPa_ / youngs_modulus_MPa;
-  compliance_ *= ratio;
-  volume_per_force_ *= ratio;
   solve_scale_ = body_->material.youngs_modulus_MPa / youngs_modulus_MPa;
   youngs_modulus_MPa_ = youngs_modulus_MPa;
 }

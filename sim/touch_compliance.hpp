@@ -42,11 +42,16 @@ class TouchCompliance {
   Eigen::VectorXd displacement_mm(const PunchResponse& response, double depth_mm) const;
 
   // The same body with Young's modulus E (MPa) instead of the current one, without a new
-  // factorisation: linear elasticity scales every compliance and volume change as 1/E.
+  // factorisation: linear elasticity scales every compliance and volume change as 1/E. The
+  // punch responses and displacements that follow are scaled from the factorised body's,
+  // so they do not depend on the moduli set before (a PunchResponse made before the call
+  // belongs to the old modulus).
   void set_youngs_modulus(double youngs_modulus_MPa);
   double youngs_modulus_MPa() const { return youngs_modulus_MPa_; }
 
+  // Mesh node of each condensed index 0..m−1 (the order of the matrices below).
   const std::vector<int>& nodes() const { return nodes_; }
+  // Of the factorised body (its own Young's modulus, whatever set_youngs_modulus set):
   // u_z (mm) of condensed node i under a unit +z force (N) at condensed node j; m × m.
   const Eigen::MatrixXd& compliance_mm_per_N() const { return compliance_; }
   // Volume change of cavity c (µL) per unit +z force (N) at condensed node j; n_cavities × m.

@@ -351,6 +351,7 @@ std::vector<RecordedPress> parse_recorded_presses(const std::string& text, const
       const double v = std::strtod(cells[k].c_str(), &end);
       if (cells[k].empty() || *end != '\0' || !std::isfinite(v)) throw InputError(where + header[k] + ": not a finite number: \"" + cells[k] + "\"");
       const int r = role[k];
+      if ((r == 3 || r >= 10 + n_cav) && v < 0) throw InputError(where + header[k] + ": a standard deviation cannot be negative (0: the layout's noise model)");
       if (r == 0) p.x_mm = v;
       else if (r == 1) p.y_mm = v;
       else if (r == 2) p.force_N = v;

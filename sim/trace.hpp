@@ -67,7 +67,7 @@ IngestResult ingest(const Trace& trace, const IngestSettings& settings);
 struct FlowSensorModel {
   double full_scale_uL_per_s = 1666.7;  // 0.1 L/min (data sheet)
   double accuracy_fs = 0.05;            // ±5 % FS, non-linear: bowed, larger for negative flow
-  double repeatability_fs = 0.01;       // ±1 % FS (3σ) of a reading's gain, drawn per cavity and trace
+  double repeatability_fs = 0.01;       // ±1 % (3σ) relative gain error of the readings, drawn once per cavity and trace (the data sheet's ±1 % FS taken as relative)
   double white_noise_uL_per_s = 0.5;    // ASSUMPTION: sample noise well under the 5 µL/s threshold
   double drift_max_uL_per_s = 2.5;      // paper Sec. III-E: offset drift up to 2.5 µL/s
   // Thermal response: lag_stages identical first-order stages. Six stages of 5.17 ms fit the
@@ -80,8 +80,8 @@ struct FlowSensorModel {
 };
 
 // Synthesises the recorded flows from true cavity volumes v_c(t) (µL) given at a fine time
-// step dt_s (volume_uL[c][k] at t = k·dt_s): thermal lag, non-linear accuracy, per-press
-// gain repeatability, offset drift and white noise (seeded), saturation at full scale,
+// step dt_s (volume_uL[c][k] at t = k·dt_s): thermal lag, non-linear accuracy, a gain
+// error per cavity and trace (repeatability), offset drift and white noise (seeded), saturation at full scale,
 // sampling and the mean filter. Returns samples at sampling_hz with their times.
 Trace record_flows(const std::vector<std::vector<double>>& volume_uL, double dt_s, const std::vector<std::string>& cavities,
                    const FlowSensorModel& sensor, unsigned seed);

@@ -751,6 +751,9 @@ TEST_CASE("cavsim evaluate scores the four scenarios and says which model made w
   CHECK(t["scenarios"][0]["name"] == "Transfer");
   CHECK(t["scenarios"][3]["name"] == "Model");
   CHECK_FALSE(t["data"].contains("R-ANN"));
+  // Each press draws its own noise: the test set reads the same volumes either way, so the
+  // scenarios that need no measured training data score the same to the last digit.
+  for (int row = 0; row < 6; ++row) CHECK(t["scenarios"][row] == j["scenarios"][6 + row]);
   std::ifstream predictions(test_only_dir + "/predictions.csv");
   std::string header;
   std::getline(predictions, header);
@@ -787,6 +790,10 @@ TEST_CASE("cavsim bench writes a trace that cavsim trace turns back into the pre
   const auto v = nlohmann::json::parse(validate.out);
   CHECK(v["presses"] == 2);
   CHECK(v["statistics"][0]["points"] == 2);
+  // No press above 11 N: that subset has no statistics (null), not a perfect score.
+  CHECK(v["statistics"][2]["points"] == 0);
+  CHECK(v["statistics"][2]["position_error_mm"]["mean"].is_null());
+  CHECK(v["statistics"][2]["force_error_percent"].is_null());
   CHECK(std::filesystem::exists(scratch_dir() + "/validate/worst_1.svg"));
   // Without a layout the cavities come from the header.
   const Run bare = run_cavsim("trace " + file + " --json");
@@ -955,11 +962,13 @@ TEST_CASE("cavsim explore scores a design space, records infeasible designs and 
 
 TEST_CASE("explore: three shards merged equal the unsharded run byte for byte, and a rerun too", "[cli]") {
   write_layout("small-pad.toml", kSmallPad);
+  // Moduli whose ratio is not a power of two: a shard sets them on the shared body in
+  // another order than the whole run, which must not change a digit.
   const std::string space = write_layout("space-geometry.toml", R"(name = "small-geometry"
 base = "small-pad.toml"
 [[parameter]]
 key = "material.youngs_modulus_MPa"
-values = [0.5, 1.0]
+values = [0.45, 0.7]
 [[parameter]]
 key = "generator.cavity_radius_mm"
 values = [1.2, 1.5]

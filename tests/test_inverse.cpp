@@ -127,7 +127,7 @@ TEST_CASE("inversion recovers the press that produced forward-model volumes") {
     INFO("at (" << at[0] << ", " << at[1] << ") -> (" << located.at_mm[0] << ", " << located.at_mm[1] << "), " << located.force_N << " N, chi2 " << located.chi2);
     CHECK(std::hypot(located.at_mm[0] - at[0], located.at_mm[1] - at[1]) < 0.2);
     CHECK(located.force_N == Approx(3.0).epsilon(0.02));
-    CHECK(located.consistent);
+    CHECK(located.consistent == true);
     // Paper Eq. 5 at the true point with the table's interpolated response (what the
     // inversion has, not the forward model's): the summed form, within the interpolant's error.
     CHECK(force_from_total_N(interpolate(f.table, at).value, v) == Approx(3.0).epsilon(0.02));
@@ -145,7 +145,7 @@ TEST_CASE("inversion recovers the press that produced forward-model volumes") {
   // Volumes no single press can explain are reported as inconsistent.
   Eigen::VectorXd corrupted = f.volumes({26.5, 26.5}, 3.0);
   corrupted[0] *= 3;
-  CHECK_FALSE(locate(f.table, f.layout, corrupted, noise).consistent);
+  CHECK(locate(f.table, f.layout, corrupted, noise).consistent == false);
 }
 
 namespace {
@@ -228,7 +228,7 @@ TEST_CASE("load-dependent response: reproduces a finite-strain law, derivatives 
       INFO("at (" << at[0] << ", " << at[1] << ") " << force_N << " N -> (" << located.at_mm[0] << ", " << located.at_mm[1] << "), " << located.force_N << " N");
       CHECK(std::hypot(located.at_mm[0] - at[0], located.at_mm[1] - at[1]) < 1e-4);
       CHECK(located.force_N == Approx(force_N).epsilon(1e-6));
-      CHECK(located.consistent);
+      CHECK(located.consistent == true);
       CHECK(force_at(table, at, v, noise).force_N == Approx(force_N).epsilon(1e-9));
       CHECK(force_at(f.table, at, v, noise).force_N > force_N * (1 - 0.5 * kDrift_per_N * force_N));
     }
@@ -346,4 +346,23 @@ TEST_CASE("modulus fit recovers the modulus that produced the volumes") {
   presses[0].volume_uL[0] *= 1.1;
   const ModulusFit noisy = fit_modulus(f.table, presses, VolumeNoise{});
   CHECK(noisy.standard_error_MPa > fit.standard_error_MPa);
+  // Its interval: ± z·SE while the stated stds explain the scatter, ± t(5 dof)·SE once the
+  // scatter sets the error.
+  CHECK(fit.interval_95_MPa[1] - fit.youngs_modulus_MPa == Approx(1.959964 * fit.standard_error_MPa).epsilon(1e-6));
+  CHECK(noisy.interval_95_MPa[1] - noisy.youngs_modulus_MPa == Approx(2.570582 * noisy.standard_error_MPa).epsilon(1e-6));
+  CHECK(noisy.youngs_modulus_MPa - noisy.interval_95_MPa[0] == Approx(2.570582 * noisy.standard_error_MPa).epsilon(1e-6));
+}
+
+TEST_CASE("Student's t quantiles match the closed forms and the tables") {
+  // Closed forms: ν = 1 (Cauchy) tan(π(p − 1/2)); ν = 2 (2p − 1)·sqrt(2/(1 − (2p − 1)²)).
+  for (const double p : {0.6, 0.975, 0.9995}) {
+    CHECK(student_t_quantile(p, 1) == Approx(std::tan(M_PI * (p - 0.5))).epsilon(1e-9));
+    const double a = 2 * p - 1;
+    CHECK(student_t_quantile(p, 2) == Approx(a * std::sqrt(2 / (1 - a * a))).epsilon(1e-9));
+  }
+  // Published 97.5 % points (5 and 30 degrees of freedom) and the normal limit.
+  CHECK(student_t_quantile(0.975, 5) == Approx(2.570582).epsilon(1e-6));
+  CHECK(student_t_quantile(0.975, 30) == Approx(2.042272).epsilon(1e-6));
+  CHECK(student_t_quantile(0.975, 100000) == Approx(1.959964).epsilon(1e-4));
+  CHECK(student_t_quantile(0.5, 7) == Approx(0.0).margin(1e-12));
 }
