@@ -12,6 +12,7 @@
 
 #include "designer/response_cache.hpp"
 #include "layouts/layouts.hpp"
+#include "layouts/messages.hpp"
 #include "mesher/mesher.hpp"
 #include "reports/deformed_output.hpp"
 #include "reports/output_files.hpp"
@@ -95,12 +96,6 @@ MeshResult mesh_for_press(const Layout& layout, const Vec2& at, const RigidInden
   return mesh_layout(MeshRequest{layout, {Footprint{at, refined_radius, 0}}}, use_cache);
 }
 
-// Writes the deformed mesh with its stress field to deformed_path (.vtu or .msh).
-void write_deformed(const std::string& deformed_path, const TetMesh& mesh, const Eigen::VectorXd& u_mm, const StressField& stress) {
-  if (!u_mm.allFinite() || !stress.allFinite()) throw NumericalError("the deformation field is not finite");
-  write_deformed_mesh(deformed_path, mesh, u_mm, stress);
-}
-
 // Progress and log lines of the commands go to stderr, one per call.
 void print_line_to_stderr(const std::string& line) { std::fprintf(stderr, "%s\n", line.c_str()); }
 
@@ -116,13 +111,13 @@ std::vector<IndentResult> press_and_write(const TetMesh& mesh, const Layout& lay
     const IndentResult unit = indent_flat_punch(make_linear_body(mesh, layout.material, volumetric), at, indenter.radius_mm, {IndentControl::Kind::depth, 1.0});
     for (const IndentControl& control : controls) results.push_back(scaled_linear_press(unit, control));
     if (!deformed_path.empty())
-      write_deformed(deformed_path, mesh, results.back().displacement_mm, linear_element_stress(mesh, layout.material, volumetric, results.back().displacement_mm));
+      write_deformed_mesh(deformed_path, mesh, results.back().displacement_mm, linear_element_stress(mesh, layout.material, volumetric, results.back().displacement_mm));
     return results;
   }
   const NonlinearBody body(mesh, layout.material, volumetric, model);
   PressPath path(body, at, indenter, newton);
   for (const IndentControl& control : controls) results.push_back(path.press_to(control));
-  if (!deformed_path.empty()) write_deformed(deformed_path, mesh, results.back().displacement_mm, body.element_stress(results.back().displacement_mm));
+  if (!deformed_path.empty()) write_deformed_mesh(deformed_path, mesh, results.back().displacement_mm, body.element_stress(results.back().displacement_mm));
   return results;
 }
 
@@ -221,11 +216,11 @@ nlohmann::json run_pressurize(const PressurizeCommand& command) {
   if (model == Model::linear) {
     result = pressurize(make_linear_body(meshed.mesh, layout.material, volumetric), cavity, command.pressure_kPa * 1e-3);
     if (!command.deformed_path.empty())
-      write_deformed(command.deformed_path, meshed.mesh, result.displacement_mm, linear_element_stress(meshed.mesh, layout.material, volumetric, result.displacement_mm));
+      write_deformed_mesh(command.deformed_path, meshed.mesh, result.displacement_mm, linear_element_stress(meshed.mesh, layout.material, volumetric, result.displacement_mm));
   } else {
     const NonlinearBody body(meshed.mesh, layout.material, volumetric, model);
     result = pressurize_nonlinear(body, cavity, command.pressure_kPa * 1e-3);
-    if (!command.deformed_path.empty()) write_deformed(command.deformed_path, meshed.mesh, result.displacement_mm, body.element_stress(result.displacement_mm));
+    if (!command.deformed_path.empty()) write_deformed_mesh(command.deformed_path, meshed.mesh, result.displacement_mm, body.element_stress(result.displacement_mm));
   }
   nlohmann::json out = mesh_summary(meshed);
   out["layout"] = layout.name;
@@ -251,6 +246,11 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const std::vector<double>& values = by_depth ? command.depths_mm : command.forces_N;
   for (double value : values)
     if (!(value >= 0) || !std::isfinite(value)) throw InputError(std::string(by_depth ? "--depth" : "--force") + ": every value must be a finite number >= 0");
+  const double thickness_mm = layout.body.top_z_mm();
+  if (by_depth)
+    for (double value : values)
+      if (value >= thickness_mm)
+        throw InputError("--depth: " + format_number(value) + " mm is not less than the body's thickness (" + format_number(thickness_mm) + " mm)");
   const Model model = parse_model(command.model);
   check_deformed_path(command.deformed_path);
   const RigidIndenter indenter = indenter_of(layout);
@@ -474,7 +474,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
       const Vec2 located = result.at_mm;
       out["linear_force_N"] = result.force_N;
       result = force_at_nonlinear(path, located, volumes, noise, result.force_N, &press, command.at_mm ? 1 : 3);
-      if (!command.deformed_path.empty()) write_deformed(command.deformed_path, meshed.mesh, press.displacement_mm, body.element_stress(press.displacement_mm));
+      if (!command.deformed_path.empty()) write_deformed_mesh(command.deformed_path, meshed.mesh, press.displacement_mm, body.element_stress(press.displacement_mm));
       out["force_iterations"] = result.iterations;
       out["newton_iterations"] = press.newton_iterations;
       if (!command.at_mm) out["located_by"] = command.method == "ann" ? "network" : model_name(response_model) + " response table";

@@ -200,7 +200,21 @@ int main(int argc, char** argv) {
   }
 
   try {
+    // Every output path is checked before any work: a finite-strain run may take hours.
     if (!result_path.empty()) cavsim::check_writable_file_path(result_path, "--result");
+    const auto output_file = [](const std::string& path, const char* key) {
+      if (!path.empty()) cavsim::check_writable_file_path(path, key);
+    };
+    if (*mesh_cmd) output_file(mesh.msh_out, "-o");
+    if (*pressurize_cmd) output_file(pressurize.deformed_path, "--deformed");
+    if (*indent_cmd) output_file(indent.deformed_path, "--deformed");
+    if (*invert_cmd) output_file(invert.deformed_path, "--deformed");
+    if (*bench_cmd) output_file(bench.out_path, "--out");
+    if (*sweep_cmd) cavsim::check_writable_directory(sweep.out_dir, "--out");
+    if (*evaluate_cmd) cavsim::check_writable_directory(evaluate.out_dir, "--out");
+    if (*validate_cmd) cavsim::check_writable_directory(validate.out_dir, "--out");
+    if (*explore_cmd) cavsim::check_writable_directory(explore.out_dir, "--out");
+    if (*merge_cmd && !merge.out_dir.empty()) cavsim::check_writable_directory(merge.out_dir, "--out");
     nlohmann::json result;
     if (*mesh_cmd) result = cavsim::run_mesh(mesh);
     if (*pressurize_cmd) result = cavsim::run_pressurize(pressurize);

@@ -108,9 +108,9 @@ void generate_kidney(const KidneyParams& params, Layout& layout) {
   if (params.cavity_count < 1)
     throw input_error(source, "generator.cavity_count",
                       "must be at least 1, got " + std::to_string(params.cavity_count));
-  if (params.outline_points < 8)
+  if (params.outline_points < 8 || params.outline_points > 2000)
     throw input_error(source, "generator.outline_points",
-                      "must be at least 8, got " + std::to_string(params.outline_points));
+                      "must be from 8 to 2000, got " + std::to_string(params.outline_points));
 
   // An ellipse whose upper side is pushed in around its middle (the hilum).
   const auto bean = [&](double t) -> Vec2 {

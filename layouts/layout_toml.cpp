@@ -9,6 +9,7 @@
 #include <random>
 #include <initializer_list>
 #include <limits>
+#include <optional>
 #include <sstream>
 #include <string_view>
 #include <vector>
@@ -368,7 +369,7 @@ DesignSpace load_design_space(const std::string& path) {
       parameter.high = range[1];
       parameter.continuous = true;
       const int steps = p["steps"].integer_or(3);
-      if (steps < 2) p["steps"].fail("expected an integer >= 2");
+      if (steps < 2 || steps > 1000) p["steps"].fail("expected an integer from 2 to 1000");
       for (int k = 0; k < steps; ++k) parameter.values.push_back(range[0] + (range[1] - range[0]) * k / (steps - 1));
     }
     space.parameters.push_back(parameter);
@@ -380,7 +381,7 @@ DesignSpace load_design_space(const std::string& path) {
     space.sampling = sampling["method"].choice_or({"grid", "lhs", "list"}, "grid");
     space.count = sampling["count"].integer_or(0);
     space.seed = static_cast<unsigned>(sampling["seed"].integer_or(1));
-    if (space.sampling == "lhs" && space.count < 1) sampling["count"].fail("lhs needs count >= 1");
+    if (space.sampling == "lhs" && (space.count < 1 || space.count > 100000)) sampling["count"].fail("lhs needs a count from 1 to 100000");
     if (space.sampling == "list")
       for (const DesignParameter& p : space.parameters)
         if (p.values.size() != space.parameters.front().values.size())
@@ -413,13 +414,20 @@ DesignSpace load_design_space(const std::string& path) {
       refine["evaluations"].fail("refinement needs at least one parameter given as a range");
   }
   space.digest = hex_digest(text + "\n" + read_file_text(space.base_path));
-  // The base must load, and every parameter must name a key the base can take.
-  design_layout(space, [&] {
-    std::vector<double> first;
-    for (const DesignParameter& p : space.parameters) first.push_back(p.values.front());
-    return first;
-  }());
-  return space;
+  // The base must load, and every parameter must name a key the base can take: some design
+  // of the space must be a valid layout. A design that breaks a layout rule is the
+  // exploration's to record as infeasible, so the first valid one is enough; when none is,
+  // the first design's error says why.
+  std::optional<InputError> first_error;
+  for (const std::vector<double>& values : sample_designs(space)) {
+    try {
+      design_layout(space, values);
+      return space;
+    } catch (const InputError& error) {
+      if (!first_error) first_error = error;
+    }
+  }
+  throw InputError(space.source + ": no design of the space is a valid layout; the first: " + first_error->what());
 }
 
 std::vector<std::vector<double>> sample_designs(const DesignSpace& space) {

@@ -73,6 +73,8 @@ void validate_cavity_fields(const Layout& layout) {
         });
     if (!name_ok)
       throw input_error(source, key + ".name", "must match [A-Za-z0-9_-]+, got \"" + cavity.name + "\"");
+    // The sweep's maps and files name the sum over the cavities "total".
+    if (cavity.name == "total") throw input_error(source, key + ".name", "\"total\" is reserved (the sweep's total sensitivity map)");
     if (!names.insert(cavity.name).second)
       throw input_error(source, key + ".name", "duplicate name \"" + cavity.name + "\"");
     require_positive(source, key + ".radius_mm", cavity.radius_mm);
@@ -124,6 +126,14 @@ double validate_cavity_walls(const Layout& layout, const std::vector<Vec2>& outl
 void validate_settings(const Layout& layout, const std::vector<Vec2>& outline) {
   const std::string source = message_source(layout);
   const MeshSettings& mesh = layout.mesh;
+  // The indenter first: the default surface and rim sizes derive from its size.
+  if (layout.indenter.shape == Indenter::Shape::sphere) {
+    require_positive(source, "indenter.radius_mm", layout.indenter.radius_mm);
+  } else {
+    require_positive(source, "indenter.diameter_mm", layout.indenter.diameter_mm);
+    if (!(layout.indenter.edge_radius_mm >= 0 && layout.indenter.edge_radius_mm < layout.indenter.diameter_mm / 2))
+      throw input_error(source, "indenter.edge_radius_mm", "must be >= 0 and smaller than half the diameter");
+  }
   require_positive(source, "mesh.size_mm", mesh.size_mm);
   require_positive(source, "mesh.cavity_size_mm", mesh.cavity_size_mm);
   require_positive(source, "mesh.surface_size_mm", mesh.surface_size_mm);
@@ -134,13 +144,6 @@ void validate_settings(const Layout& layout, const std::vector<Vec2>& outline) {
   if (mesh.volumetric != "mean" && mesh.volumetric != "full")
     throw input_error(source, "mesh.volumetric",
                       "must be \"mean\" or \"full\", got \"" + mesh.volumetric + "\"");
-  if (layout.indenter.shape == Indenter::Shape::sphere) {
-    require_positive(source, "indenter.radius_mm", layout.indenter.radius_mm);
-  } else {
-    require_positive(source, "indenter.diameter_mm", layout.indenter.diameter_mm);
-    if (!(layout.indenter.edge_radius_mm >= 0 && layout.indenter.edge_radius_mm < layout.indenter.diameter_mm / 2))
-      throw input_error(source, "indenter.edge_radius_mm", "must be >= 0 and smaller than half the diameter");
-  }
   if (layout.indenter.friction != 0 && !(layout.indenter.friction > 0 && layout.indenter.friction <= 10))
     throw input_error(source, "indenter.friction", "must be a friction coefficient in (0, 10]");
 

@@ -151,8 +151,9 @@ void add_physical_groups(const Layout& layout, int volume, const SurfaceClasses&
   };
   named(3, {volume}, "solid");
   for (size_t c = 0; c < layout.cavities.size(); ++c) named(2, classes.cavity[c], layout.cavities[c].name);
-  named(2, classes.top, "touch_surface");
-  named(2, classes.bottom, "bottom");
+  // Names with a space: a cavity's name cannot have one (the pad has a cavity "bottom").
+  named(2, classes.top, "touch surface");
+  named(2, classes.bottom, "fixed bottom");
 }
 
 // Key of a triangle by its sorted corner nodes.

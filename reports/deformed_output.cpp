@@ -97,6 +97,8 @@ std::string msh_text(const TetMesh& mesh, const Eigen::VectorXd& u, const Stress
 }  // namespace
 
 void write_deformed_mesh(const std::string& path, const TetMesh& mesh, const Eigen::VectorXd& u, const StressField& stress) {
+  // von Mises squares the stress: it can overflow where the stress itself is finite.
+  if (!u.allFinite() || !stress.allFinite() || !von_mises(stress).allFinite()) throw NumericalError("the deformation or stress field is not finite");
   if (ends_with(path, ".vtu"))
     write_file_atomically(path, vtu_text(mesh, u, stress));
   else if (ends_with(path, ".msh"))

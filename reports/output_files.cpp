@@ -20,6 +20,18 @@ void check_writable_file_path(const std::string& path, const std::string& key) {
     throw InputError(key + ": " + path + " cannot be written (" + ancestor.string() + " is not a writable directory)");
 }
 
+void check_writable_directory(const std::string& path, const std::string& key) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (path.empty()) throw InputError(key + ": an output directory is required");
+  if (fs::exists(path, ec)) {
+    if (!fs::is_directory(path, ec)) throw InputError(key + ": " + path + " exists and is not a directory");
+    if (::access(path.c_str(), W_OK | X_OK) != 0) throw InputError(key + ": " + path + " is not a writable directory");
+    return;
+  }
+  check_writable_file_path(path, key);  // missing: its nearest existing ancestor must be writable
+}
+
 void copy_file_atomically(const std::string& from, const std::string& to) {
   std::ifstream in(from, std::ios::binary);
   if (!in) throw InputError(from + ": cannot read file");

@@ -12,6 +12,10 @@ namespace cavsim {
 // InputError naming `key` and the path otherwise.
 void check_writable_file_path(const std::string& path, const std::string& key);
 
+// The same check for a directory that files will be written into (created when missing): an
+// existing path must be a writable directory, a missing one must have a writable ancestor.
+void check_writable_directory(const std::string& path, const std::string& key);
+
 // Throws NumericalError naming the first key whose number is NaN or infinite.
 void require_finite(const nlohmann::json& value, const std::string& where = "");
 

@@ -115,6 +115,9 @@ Trace parse_trace(const std::string& text, const std::string& path, const std::v
       v[c] = std::strtod(cells[c].c_str(), &end);
       if (cells[c].empty() || *end != '\0') throw InputError(where + header[c] + ": not a number: \"" + cells[c] + "\"");
       if (!std::isfinite(v[c])) throw InputError(where + header[c] + ": not finite: \"" + cells[c] + "\"");
+      // No bench reads 1e9 of anything (s, µL/s, V, N): such a cell is corrupt, and its
+      // integral would overflow further on.
+      if (std::abs(v[c]) > 1e9) throw InputError(where + header[c] + ": out of range (|value| > 1e9): \"" + cells[c] + "\"");
     }
     const double time = v[time_col];
     if (!trace.time_s.empty()) {

@@ -97,6 +97,11 @@ size_mm = 3
 surface_size_mm = 1.5
 )";
 
+std::string read_all(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), {});
+}
+
 }  // namespace
 
 TEST_CASE("cavsim mesh --json reports the documented keys", "[cli]") {
@@ -111,7 +116,14 @@ TEST_CASE("cavsim mesh --json reports the documented keys", "[cli]") {
   CHECK(volume == Approx(4.0 / 3.0 * cavsim::test::kPi * 1.5 * 1.5 * 1.5).epsilon(1e-3));
   CHECK(j["bounds_mm"][1][2].get<double>() == Approx(8));
   CHECK(j["sampling"]["size_mm"][0].get<double>() == Approx(20));
-  CHECK(std::filesystem::file_size(scratch_dir() + "/small.msh") > 0);
+  // Its physical groups: the solid, the cavity's wall by its name, the touch surface and the
+  // fixed bottom, under names a cavity cannot take (the pad has a cavity "bottom").
+  const std::string msh = read_all(scratch_dir() + "/small.msh");
+  for (const char* group : {"3 1 \"solid\"", "\"a\"", "\"touch surface\"", "\"fixed bottom\""}) CHECK(msh.find(group) != std::string::npos);
+  // An output path that cannot be written is refused before any work.
+  const Run unwritable = run_cavsim("mesh " + layout + " -o " + layout + "/small.msh");
+  CHECK(unwritable.status == 2);
+  CHECK(unwritable.err.find("-o: " + layout + "/small.msh cannot be written") != std::string::npos);
 }
 
 TEST_CASE("cavsim indent presses a sphere: the contact set grows with the depth", "[cli]") {
@@ -835,10 +847,6 @@ TEST_CASE("cavsim calibrate recovers the modulus of recorded presses", "[cli]") 
 }
 
 namespace {
-std::string read_all(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  return std::string((std::istreambuf_iterator<char>(in)), {});
-}
 // Every file under dir (relative path -> bytes).
 std::map<std::string, std::string> folder_files(const std::string& dir) {
   std::map<std::string, std::string> files;

@@ -357,3 +357,20 @@ TEST_CASE("a design parameter may set the sensor's read-out, also where the base
   CHECK(design.sensor.detection.threshold_uL_per_s == ContactDetection{}.threshold_uL_per_s);
   CHECK_THROWS_WITH(design_layout(space, {0.0, 0.002}), Catch::Contains("sensor.noise_floor_uL") && Catch::Contains("must be positive"));
 }
+
+TEST_CASE("a design space may start with an infeasible design, not be all infeasible", "[layouts]") {
+  const std::string dir = std::filesystem::temp_directory_path().string() + "/cavsim-space-" + std::to_string(::getpid());
+  std::filesystem::create_directories(dir);
+  const auto space_with = [&](const std::string& values) {
+    std::ofstream(dir + "/space.toml") << "name = \"s\"\nbase = \"" << CAVSIM_SOURCE_DIR << "/layouts/pad.toml\"\n"
+                                       << "[[parameter]]\nkey = \"material.poisson_ratio\"\nvalues = " << values << "\n"
+                                       << "[sweep]\ngrid = \"3x3\"\nlevels_N = [1.0]\n[[objective]]\nmetric = \"position_bound_mm.mean\"\n"
+                                       << "direction = \"minimize\"\n";
+    return dir + "/space.toml";
+  };
+  // ν = 0.5 breaks a layout rule: the exploration records that design, the space loads.
+  CHECK(load_design_space(space_with("[0.5, 0.45]")).parameters[0].values.size() == 2);
+  CHECK_THROWS_WITH(load_design_space(space_with("[0.5, 0.6]")),
+                    Catch::Contains("no design of the space is a valid layout") && Catch::Contains("poisson_ratio"));
+  std::filesystem::remove_all(dir);
+}
