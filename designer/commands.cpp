@@ -424,6 +424,10 @@ nlohmann::json run_invert(const InvertCommand& command) {
   if (command.method == "model" && command.at_mm && command.method_given)
     throw InputError("--method model: locates the press; with a known point --at use --method opti (or leave --method out)");
   if (command.at_mm) check_sampled_point(layout, *command.at_mm, "--at");
+  if (command.fit != "cavities" && command.fit != "total") throw InputError("--fit: expected cavities or total, got \"" + command.fit + "\"");
+  if (command.fit == "total" && !command.at_mm) throw InputError("--fit total: fits the force at a known point; give it with --at");
+  if (command.fit == "total" && command.model != "linear")
+    throw InputError("--fit total: the force through a finite-strain --model is fitted to every cavity; leave --fit out");
   if (command.lattice < 4 || command.lattice > 400) throw InputError("--lattice: expected 4 to 400 points per axis");
   const VolumeNoise& noise = layout.sensor.noise;
   if (volumes.cwiseAbs().maxCoeff() <= noise.floor_uL)
@@ -450,13 +454,15 @@ nlohmann::json run_invert(const InvertCommand& command) {
     out["network"] = {{"from_cache", net.from_cache}, {"seconds", net.seconds}, {"predict_seconds", seconds_since(predict_start)}};
     if (!net.from_cache) out["network"]["training_presses"] = net.samples;
   } else {
-    result = command.at_mm ? force_at(response.table, *command.at_mm, volumes, noise) : locate(response.table, layout, volumes, noise);
+    result = command.at_mm ? force_at(response.table, *command.at_mm, volumes, noise, command.fit == "total" ? ForceFit::total : ForceFit::cavities)
+                           : locate(response.table, layout, volumes, noise);
   }
   const double invert_s = seconds_since(invert_start);
   const ErrorBound located_bound = result.bound;  // a nonlinear force update below keeps the point
   out["layout"] = layout.name;
   out["model"] = model_name(model);
   out["method"] = command.at_mm ? "opti" : command.method;
+  if (command.at_mm) out["fit"] = command.fit;
   // The forward press that explains the volumes, on a mesh made for it: needed by a
   // nonlinear model (its force is iterated through it) and for the deformation output.
   if (model != Model::linear || !command.deformed_path.empty()) {

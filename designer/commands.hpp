@@ -109,6 +109,7 @@ struct InvertCommand {
   std::string volumes;              // "NAME=UL,NAME=UL,...": every cavity once, µL
   std::optional<Vec2> at_mm;        // known contact point: only the force is solved
   std::string method = "model";     // model | opti (needs at_mm); at_mm alone implies opti
+  std::string fit = "cavities";     // opti: fit every cavity's reading, or "total" (paper Eq. 5: their sum)
   bool method_given = false;        // --method was on the command line
   int lattice = 49;                 // response table points per axis
   std::string model = "linear";     // linear | corotational | neohookean (force iterated through it)
@@ -117,7 +118,7 @@ struct InvertCommand {
   bool progress = true;             // progress lines on stderr while a load-dependent table is computed
   std::string deformed_path;        // .vtu or .msh: the deformed mesh of the press found
 };
-// JSON: method, x_mm, y_mm, force_N, residual_uL, predicted_uL {name: value}, chi2,
+// JSON: method, fit (opti), x_mm, y_mm, force_N, residual_uL, predicted_uL {name: value}, chi2,
 // degrees_of_freedom, consistent, noise, response {model, from_cache, lattice, seconds}, seconds.
 nlohmann::json run_invert(const InvertCommand& command);
 

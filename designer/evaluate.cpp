@@ -208,10 +208,11 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
     if (r_ann) {
       const Eigen::VectorXd r = r_ann->predict(s.volumes_uL);
       est_r.push_back({{r[0], r[1]}, r[2], std::nullopt});
-      est_opti.push_back({{r[0], r[1]}, force_at(table, clamped_to_sampling(layout, {r[0], r[1]}), s.volumes_uL, noise).force_N, std::nullopt});
+      est_opti.push_back({{r[0], r[1]}, force_at(table, clamped_to_sampling(layout, {r[0], r[1]}), s.volumes_uL, noise, ForceFit::total).force_N, std::nullopt});
     }
     const Eigen::VectorXd t = transfer_ann.predict(s.volumes_uL);
-    est_transfer.push_back({{t[0], t[1]}, force_at(table, clamped_to_sampling(layout, {t[0], t[1]}), s.volumes_uL, noise).force_N, std::nullopt});
+    // Opti and Transfer take the force as the paper does (Eq. 5: the summed volume change).
+    est_transfer.push_back({{t[0], t[1]}, force_at(table, clamped_to_sampling(layout, {t[0], t[1]}), s.volumes_uL, noise, ForceFit::total).force_N, std::nullopt});
     const auto t0 = Clock::now();
     const Inversion m = locate(table, layout, s.volumes_uL, noise);
     model_seconds += since(t0);
@@ -250,8 +251,8 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   const std::string table_kind =
       table.load_dependent() ? "the load-dependent response table (linear, corrected by " + model_name(inverting_model) + " presses" + presses_on + ")" : "the linear response table";
   out["data"] = {{"R-ANN", "trained on the measured training set (noisy), predicts position and force"},
-                 {"Opti", "position from R-ANN, force by the inverting model at that position (" + table_kind + ")"},
-                 {"Transfer", "network trained on the inverting model's training set (noisy) for the position, force by the inverting model (" + table_kind + ")"},
+                 {"Opti", "position from R-ANN, force by the inverting model at that position from the summed volume change (paper Eq. 5; " + table_kind + ")"},
+                 {"Transfer", "network trained on the inverting model's training set (noisy) for the position, force by the inverting model from the summed volume change (paper Eq. 5; " + table_kind + ")"},
                  {"Model", "position and force by the inverting model alone (search and Gauss-Newton on " + table_kind + ")"},
                  {"test", "the measured model's test set (8x8 at 3, 10, 15 N) with sensor noise"}};
   out["scenarios_left_out"] = nlohmann::json::array();

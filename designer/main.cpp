@@ -111,6 +111,7 @@ int main(int argc, char** argv) {
   invert_cmd->add_option("--volumes", invert.volumes, "measured volume changes NAME=UL,... for every cavity (negative: shrunk)")->required();
   invert_cmd->add_option("--at", invert_at, "known contact point X,Y (mm): solve the force only");
   auto* method = invert_cmd->add_option("--method", invert.method, "model (default: locate and force from the response), ann (the paper's network, trained on the response) or opti (force at --at)");
+  invert_cmd->add_option("--fit", invert.fit, "with --at: fit the force to every cavity's reading (cavities, default) or to their sum (total: the paper's Eq. 5)");
   invert_cmd->add_option("--lattice", invert.lattice, "response table points per axis over the sampling region (default 49)");
   invert_cmd->add_option("--model", invert.model, "linear (default), corotational or neohookean: the force is iterated through a press of this model");
   invert_cmd->add_option("--response", invert.response,

@@ -34,13 +34,21 @@ double weighted_best_force(const Eigen::VectorXd& s, const Eigen::VectorXd& v, c
 // for a load-dependent one, Gauss–Newton on F with dV/dF = r + F·dr/dF from that start. The
 // response is piecewise linear in F between the table's levels, so a whole step can jump
 // across a level and back: steps are halved until the misfit does not grow.
-double best_force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& v, const Eigen::VectorXd& w) {
-  double force = weighted_best_force(interpolate(table, at).value, v, w);
+// total: fit the summed volume change instead (paper Eq. 5: v, r and w of one summed reading).
+double best_force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& readings, const Eigen::VectorXd& weights, bool total) {
+  const Eigen::VectorXd v = total ? Eigen::VectorXd::Constant(1, readings.sum()) : readings;
+  const Eigen::VectorXd w = total ? Eigen::VectorXd::Ones(1) : weights;
+  const auto response = [&](double f) {
+    InterpolatedResponse r = interpolate(table, at, f);
+    if (total) r.value = Eigen::VectorXd::Constant(1, r.value.sum()), r.d_dF = Eigen::VectorXd::Constant(1, r.d_dF.sum());
+    return r;
+  };
+  double force = weighted_best_force(response(0).value, v, w);
   if (!table.load_dependent()) return force;
-  const auto misfit = [&](double f) { return ((v - f * interpolate(table, at, f).value).array().square() * w.array()).sum(); };
+  const auto misfit = [&](double f) { return ((v - f * response(f).value).array().square() * w.array()).sum(); };
   constexpr int kUpdates = 100;
   for (int it = 0; it < kUpdates && force > 0; ++it) {
-    const InterpolatedResponse r = interpolate(table, at, force);
+    const InterpolatedResponse r = response(force);
     const Eigen::VectorXd slope = r.value + force * r.d_dF;
     const double curvature = (slope.array().square() * w.array()).sum();
     if (!(curvature > 0)) return force;
@@ -125,14 +133,9 @@ Eigen::VectorXd nonnegative_least_squares(const Eigen::MatrixXd& a, const Eigen:
   return x;
 }
 
-double force_from_total_N(const Eigen::VectorXd& s, const Eigen::VectorXd& v) {
-  const double total = s.sum();
-  return total != 0 ? std::max(0.0, v.sum() / total) : 0.0;
-}
-
-Inversion force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& v, const VolumeNoise& noise) {
+Inversion force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& v, const VolumeNoise& noise, ForceFit fit) {
   const Eigen::VectorXd w = inverse_variance(v, noise);
-  const double force = best_force_at(table, at, v, w);
+  const double force = best_force_at(table, at, v, w, fit == ForceFit::total);
   const InterpolatedResponse r = interpolate(table, at, force);
   Inversion out = finish(at, force, r.value, v, w, 1);
   out.bound = force_only_bound(r.value + force * r.d_dF, out.predicted_uL, noise);

@@ -18,10 +18,6 @@ namespace cavsim {
 // min ‖A x − b‖₂ subject to x >= 0 (Lawson–Hanson active set); A is m × n.
 Eigen::VectorXd nonnegative_least_squares(const Eigen::MatrixXd& a, const Eigen::VectorXd& b);
 
-// Paper Eq. 5: the force F >= 0 whose predicted total volume change F·Σs_i best matches
-// the measured total Σv_i. response: µL/N per cavity.
-double force_from_total_N(const Eigen::VectorXd& response_uL_per_N, const Eigen::VectorXd& volumes_uL);
-
 struct Inversion {
   Vec2 at_mm{0, 0};
   double force_N = 0;
@@ -39,10 +35,16 @@ struct Inversion {
   ErrorBound bound;
 };
 
-// Per-cavity force estimate at a known contact point (the paper's Opti scenario): the
-// noise-weighted least squares F >= 0 over every cavity's reading, predicted F·r(x, y, F)
-// (closed form for a linear table, Gauss–Newton on F for a load-dependent one).
-Inversion force_at(const ResponseTable& table, const Vec2& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
+// What a force at a known point is fitted to: every cavity's reading (noise-weighted least
+// squares), or, as the paper's Eq. 5 (its Opti and Transfer scenarios), their sum.
+enum class ForceFit { cavities, total };
+
+// The force F >= 0 at a known contact point that best explains the readings, predicted
+// F·r(x, y, F): min Σ((v_i − F r_i)/σ_i)² over the cavities, or (ForceFit::total, Eq. 5)
+// min (Σv_i − F Σr_i)²; closed form for a linear table, Gauss–Newton on F for a
+// load-dependent one. The misfit, consistency and bound are judged over every cavity.
+Inversion force_at(const ResponseTable& table, const Vec2& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise,
+                   ForceFit fit = ForceFit::cavities);
 
 // The force at a known point through a nonlinear forward model (paper Eq. 5 with the W of
 // the current state, iterated to consistency): Gauss–Newton on F >= 0 for the noise-weighted

@@ -287,6 +287,8 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"invert " + good + " --volumes a=-1 --at 30,10", "off the touch surface"},
       {"invert " + good + " --volumes a=-1 --method opti", "--at"},
       {"invert " + good + " --volumes a=-1 --method guess", "--method"},
+      {"invert " + good + " --volumes a=-1 --fit total", "--fit total: fits the force at a known point"},
+      {"invert " + good + " --volumes a=-1 --at 10,10 --fit sum", "--fit: expected cavities or total"},
       {"invert " + good + " --volumes a=-1 --model plastic", "--model"},
       {"invert " + good + " --volumes a=-1 --response plastic", "--response: expected linear, corotational or neohookean"},
       {"pressurize " + good + " --cavity a --pressure 1 --model plastic", "--model"},
@@ -343,6 +345,19 @@ TEST_CASE("an unwritable --result is refused before any work, and no output is w
   CHECK(run.status == 2);
   CHECK(run.err.find("--result: " + good + "/result.json cannot be written") != std::string::npos);
   CHECK(!std::filesystem::exists(out));
+  // So is every other output path (the check's own message: a failure after the work says
+  // "cannot write file").
+  for (const auto& [args, message] : std::vector<std::pair<std::string, std::string>>{
+           {"sweep " + good + " --grid 2x2 --out " + good, "--out: " + good + " exists and is not a directory"},
+           {"sweep " + good + " --grid 2x2 --out " + good + "/sweep", "--out: " + good + "/sweep cannot be written"},
+           {"indent " + good + " --at 10,10 --depth 0.1 --deformed " + good + "/u.vtu", "--deformed: " + good + "/u.vtu cannot be written"},
+           {"evaluate " + good + " --out " + good + "/eval", "--out: " + good + "/eval cannot be written"},
+           {"bench " + good + " --at 10,10 --levels 1 --out " + good + "/t.csv", "--out: " + good + "/t.csv cannot be written"}}) {
+    const Run refused = run_cavsim(args);
+    INFO(args << "\n" << refused.err);
+    CHECK(refused.status == 2);
+    CHECK(refused.err.find(message) != std::string::npos);
+  }
 }
 
 TEST_CASE("cavsim --help exits 0", "[cli]") {
@@ -621,6 +636,12 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   CHECK(j["force_N"].get<double>() == Approx(0.4).epsilon(0.05));
   CHECK(j["predicted_uL"]["a"].get<double>() == Approx(dv).epsilon(1e-6));
   CHECK(j["consistent"].is_null());  // one cavity, one unknown: an exact fit, nothing to judge
+  CHECK(j["fit"] == "cavities");
+  // With one cavity the summed fit (Eq. 5) is the same fit.
+  const Run total = run_cavsim("invert " + layout + " " + exact_volume_of_a(dv) + " --at 10,10 --lattice 11 --fit total --json");
+  REQUIRE(total.status == 0);
+  CHECK(nlohmann::json::parse(total.out)["fit"] == "total");
+  CHECK(nlohmann::json::parse(total.out)["force_N"].get<double>() == Approx(j["force_N"].get<double>()).epsilon(1e-12));
   // Missing cavities are an error for a layout with more than the one given.
   const std::string two = write_layout("two.toml", kSmallLayout + "[[cavity]]\nname = \"b\"\nshape = \"sphere\"\ncenter_mm = [5, 5, 4]\nradius_mm = 1\n");
   const Run missing = run_cavsim("invert " + two + " --volumes a=-1");

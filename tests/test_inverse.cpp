@@ -130,13 +130,17 @@ TEST_CASE("inversion recovers the press that produced forward-model volumes") {
     CHECK(located.consistent == true);
     // Paper Eq. 5 at the true point with the table's interpolated response (what the
     // inversion has, not the forward model's): the summed form, within the interpolant's error.
-    CHECK(force_from_total_N(interpolate(f.table, at).value, v) == Approx(3.0).epsilon(0.02));
+    CHECK(force_at(f.table, at, v, noise, ForceFit::total).force_N == Approx(3.0).epsilon(0.02));  // Eq. 5
   }
   // At a lattice point the interpolant is exact: the Opti force is the true one.
   const Vec2 node = f.table.point_mm(10, 14);
   const Inversion opti = force_at(f.table, node, f.volumes(node, 7.5), noise);
   CHECK(opti.force_N == Approx(7.5).epsilon(1e-9));
   CHECK(opti.residual_uL < 1e-9);
+  // Eq. 5 by hand there, with one reading off by 10 %: F = Σv / Σs.
+  Eigen::VectorXd off = f.volumes(node, 7.5);
+  off[1] *= 1.1;
+  CHECK(force_at(f.table, node, off, noise, ForceFit::total).force_N == Approx(off.sum() / f.table.at(10, 14).sum()).epsilon(1e-12));
   // Two simultaneous presses at lattice points (linear superposition).
   const Vec2 other = f.table.point_mm(20, 5);
   const Eigen::VectorXd forces = forces_at(f.table, {node, other}, f.volumes(node, 2.0) + f.volumes(other, 4.0), noise);
@@ -230,6 +234,7 @@ TEST_CASE("load-dependent response: reproduces a finite-strain law, derivatives 
       CHECK(located.force_N == Approx(force_N).epsilon(1e-6));
       CHECK(located.consistent == true);
       CHECK(force_at(table, at, v, noise).force_N == Approx(force_N).epsilon(1e-9));
+      CHECK(force_at(table, at, v, noise, ForceFit::total).force_N == Approx(force_N).epsilon(1e-9));
       CHECK(force_at(f.table, at, v, noise).force_N > force_N * (1 - 0.5 * kDrift_per_N * force_N));
     }
 }
