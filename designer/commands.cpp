@@ -436,6 +436,17 @@ nlohmann::json run_invert(const InvertCommand& command) {
   const Model response_model = parse_model(command.response, "--response");
   check_deformed_path(command.deformed_path);
   check_levels_size_scale(command.levels_size_scale, response_model, "--levels-size-scale", "--response");
+  if (command.contacts_mm.size() > 1) {
+    // Simultaneous contacts add up only in the linear model.
+    if (command.method_given && command.method != "opti") throw InputError("--at given more than once: simultaneous contacts at known points (--method opti)");
+    if (model != Model::linear || response_model != Model::linear)
+      throw InputError("--at given more than once: simultaneous contacts superpose in the linear model only (leave --model and --response out)");
+    if (command.fit != "cavities") throw InputError("--at given more than once: the forces are fitted to every cavity (leave --fit out)");
+    if (!command.deformed_path.empty()) throw InputError("--deformed: one contact only");
+    if (command.contacts_mm.size() >= static_cast<size_t>(volumes.size()) + 1)
+      throw InputError("--at: " + std::to_string(command.contacts_mm.size()) + " contacts but only " + std::to_string(volumes.size()) + " cavity readings");
+    for (const Vec2& at : command.contacts_mm) check_sampled_point(layout, at, "--at");
+  }
   std::optional<ResponseLevels> levels;
   if (response_model != Model::linear) {
     levels = ResponseLevels{response_model, {}, command.levels_size_scale};
@@ -444,6 +455,25 @@ nlohmann::json run_invert(const InvertCommand& command) {
   const CachedResponse response = response_for(layout, command.lattice, command.mesh.use_cache, levels);
   const auto invert_start = Clock::now();
   nlohmann::json out;
+  if (command.contacts_mm.size() > 1) {
+    const ContactForces fit = forces_at(response.table, command.contacts_mm, volumes, noise);
+    out["layout"] = layout.name;
+    out["model"] = "linear";
+    out["method"] = "opti";
+    out["fit"] = "cavities";
+    out["contacts"] = nlohmann::json::array();
+    for (size_t k = 0; k < command.contacts_mm.size(); ++k)
+      out["contacts"].push_back({{"x_mm", command.contacts_mm[k][0]}, {"y_mm", command.contacts_mm[k][1]}, {"force_N", fit.force_N[k]}});
+    out["residual_uL"] = fit.residual_uL;
+    out["predicted_uL"] = per_cavity(layout, std::vector<double>(fit.predicted_uL.data(), fit.predicted_uL.data() + fit.predicted_uL.size()));
+    out["chi2"] = fit.chi2;
+    out["degrees_of_freedom"] = fit.degrees_of_freedom;
+    out["consistent"] = fit.consistent ? nlohmann::json(*fit.consistent) : nlohmann::json(nullptr);
+    out["noise"] = {{"relative", noise.relative}, {"floor_uL", noise.floor_uL}};
+    out["response"] = {{"model", "linear"}, {"from_cache", response.from_cache}, {"lattice", command.lattice}, {"seconds", response.seconds}};
+    out["seconds"] = {{"invert", seconds_since(invert_start)}, {"total", seconds_since(start)}};
+    return out;
+  }
   Inversion result;
   if (command.method == "ann") {
     const CachedNetwork net = network_for(layout, response, NetworkSettings{}, noise, command.mesh.use_cache);

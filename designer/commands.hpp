@@ -108,6 +108,7 @@ struct InvertCommand {
   MeshOverrides mesh;
   std::string volumes;              // "NAME=UL,NAME=UL,...": every cavity once, µL
   std::optional<Vec2> at_mm;        // known contact point: only the force is solved
+  std::vector<Vec2> contacts_mm;    // every --at given; two or more: simultaneous contacts, one force each
   std::string method = "model";     // model | opti (needs at_mm); at_mm alone implies opti
   std::string fit = "cavities";     // opti: fit every cavity's reading, or "total" (paper Eq. 5: their sum)
   bool method_given = false;        // --method was on the command line
@@ -118,7 +119,7 @@ struct InvertCommand {
   bool progress = true;             // progress lines on stderr while a load-dependent table is computed
   std::string deformed_path;        // .vtu or .msh: the deformed mesh of the press found
 };
-// JSON: method, fit (opti), x_mm, y_mm, force_N, residual_uL, predicted_uL {name: value}, chi2,
+// JSON: method, fit (opti), x_mm, y_mm, force_N (with several contacts: contacts [{x_mm, y_mm, force_N}]), residual_uL, predicted_uL {name: value}, chi2,
 // degrees_of_freedom, consistent, noise, response {model, from_cache, lattice, seconds}, seconds.
 nlohmann::json run_invert(const InvertCommand& command);
 

@@ -105,11 +105,11 @@ int main(int argc, char** argv) {
   add_mesh_options(sweep_cmd, sweep.mesh);
 
   cavsim::InvertCommand invert;
-  std::string invert_at;
+  std::vector<std::string> invert_at;
   CLI::App* invert_cmd = app.add_subcommand("invert", "cavity volume changes -> contact point and force (precomputed linear response; --model iterates the force through a finite-strain press)");
   invert_cmd->add_option("layout", invert.layout_path, "layout TOML file")->required();
   invert_cmd->add_option("--volumes", invert.volumes, "measured volume changes NAME=UL,... for every cavity (negative: shrunk)")->required();
-  invert_cmd->add_option("--at", invert_at, "known contact point X,Y (mm): solve the force only");
+  invert_cmd->add_option("--at", invert_at, "known contact point X,Y (mm): solve the force only; repeated: simultaneous contacts, one force each");
   auto* method = invert_cmd->add_option("--method", invert.method, "model (default: locate and force from the response), ann (the paper's network, trained on the response) or opti (force at --at)");
   invert_cmd->add_option("--fit", invert.fit, "with --at: fit the force to every cavity's reading (cavities, default) or to their sum (total: the paper's Eq. 5)");
   invert_cmd->add_option("--lattice", invert.lattice, "response table points per axis over the sampling region (default 49)");
@@ -225,7 +225,8 @@ int main(int argc, char** argv) {
       result = cavsim::run_indent(indent);
     }
     if (*invert_cmd) {
-      if (!invert_at.empty()) invert.at_mm = parse_point(invert_at, "--at");
+      for (const std::string& at : invert_at) invert.contacts_mm.push_back(parse_point(at, "--at"));
+      if (invert.contacts_mm.size() == 1) invert.at_mm = invert.contacts_mm.front();
       invert.method_given = method->count() > 0;
       invert.progress = !json;
       result = cavsim::run_invert(invert);

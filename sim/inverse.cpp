@@ -171,11 +171,19 @@ Inversion force_at_nonlinear(PressPath& path, const Vec2& at, const Eigen::Vecto
   throw NumericalError("nonlinear inversion: the force did not settle in 30 updates (last " + std::to_string(force) + " N)");
 }
 
-Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& at, const Eigen::VectorXd& v, const VolumeNoise& noise) {
-  const Eigen::VectorXd root_w = inverse_variance(v, noise).cwiseSqrt();
-  Eigen::MatrixXd a(v.size(), at.size());
-  for (size_t k = 0; k < at.size(); ++k) a.col(k) = root_w.cwiseProduct(interpolate(table, at[k]).value);
-  return nonnegative_least_squares(a, root_w.cwiseProduct(v));
+ContactForces forces_at(const ResponseTable& table, const std::vector<Vec2>& at, const Eigen::VectorXd& v, const VolumeNoise& noise) {
+  const Eigen::VectorXd w = inverse_variance(v, noise), root_w = w.cwiseSqrt();
+  Eigen::MatrixXd s(v.size(), at.size());
+  for (size_t k = 0; k < at.size(); ++k) s.col(k) = interpolate(table, at[k]).value;
+  ContactForces out;
+  out.force_N = nonnegative_least_squares(root_w.asDiagonal() * s, root_w.cwiseProduct(v));
+  out.predicted_uL = s * out.force_N;
+  const Eigen::VectorXd r = v - out.predicted_uL;
+  out.residual_uL = r.norm();
+  out.chi2 = (r.array().square() * w.array()).sum();
+  out.degrees_of_freedom = static_cast<int>(v.size() - at.size());
+  if (out.degrees_of_freedom > 0) out.consistent = out.chi2 <= chi2_limit(out.degrees_of_freedom);
+  return out;
 }
 
 Inversion locate(const ResponseTable& table, const Layout& layout, const Eigen::VectorXd& v, const VolumeNoise& noise) {

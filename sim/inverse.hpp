@@ -63,9 +63,18 @@ Inversion force_at_nonlinear(PressPath& path, const Vec2& at_mm, const Eigen::Ve
 Inversion score_estimate(const ResponseTable& table, const Vec2& at_mm, double force_N, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise,
                          int unknowns);
 
-// Several simultaneous contacts at known points: one force each (>= 0), by weighted NNLS
-// (superposition: the table's small-load response, its first level).
-Eigen::VectorXd forces_at(const ResponseTable& table, const std::vector<Vec2>& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
+// Several simultaneous contacts at known points: one force each (>= 0), by noise-weighted
+// NNLS over every cavity's reading (superposition: the table's small-load response, its
+// first level). predicted_uL = Σ_k F_k s(x_k, y_k); misfit and consistency as Inversion's,
+// with as many unknowns as contacts.
+struct ContactForces {
+  Eigen::VectorXd force_N;       // per contact, in the order given
+  Eigen::VectorXd predicted_uL;  // per cavity
+  double residual_uL = 0, chi2 = 0;
+  int degrees_of_freedom = 0;
+  std::optional<bool> consistent;
+};
+ContactForces forces_at(const ResponseTable& table, const std::vector<Vec2>& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise);
 
 // Model-based location and force: the best lattice point of the table (with its optimal
 // force), refined by damped Gauss–Newton on the interpolated prediction F·r(x, y, F) over

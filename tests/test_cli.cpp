@@ -649,6 +649,37 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   CHECK(missing.err.find("missing cavity \"b\"") != std::string::npos);
 }
 
+TEST_CASE("cavsim invert with --at given twice finds one force per contact of two simultaneous presses", "[cli]") {
+  std::string text = std::string(kSmallLayout).replace(kSmallLayout.find("[[cavity]]"), std::string::npos, "");
+  const char* centres[] = {"6, 6", "14, 6", "6, 14", "14, 14"};
+  for (int c = 0; c < 4; ++c)
+    text += "[[cavity]]\nname = \"c" + std::to_string(c) + "\"\nshape = \"sphere\"\ncenter_mm = [" + centres[c] + ", 4]\nradius_mm = 1.5\n";
+  text += "[indenter]\ndiameter_mm = 6\n[mesh]\nsize_mm = 3\nsurface_size_mm = 1.5\n";
+  const std::string layout = write_layout("four-contacts.toml", text);
+  // The linear model superposes: the volumes of the two presses made one at a time add up.
+  double sum[4] = {0, 0, 0, 0};
+  for (const auto& [at, force] : std::vector<std::pair<std::string, double>>{{"6,6", 1.0}, {"14,14", 2.0}}) {
+    const Run press = run_cavsim("indent " + layout + " --at " + at + " --force " + std::to_string(force) + " --json");
+    REQUIRE(press.status == 0);
+    for (int c = 0; c < 4; ++c) sum[c] += nlohmann::json::parse(press.out)["volume_change_uL"]["c" + std::to_string(c)].get<double>();
+  }
+  char volumes[200];
+  std::snprintf(volumes, sizeof volumes, "--volumes c0=%.17g,c1=%.17g,c2=%.17g,c3=%.17g", sum[0], sum[1], sum[2], sum[3]);
+  const Run run = run_cavsim("invert " + layout + " " + volumes + " --at 6,6 --at 14,14 --lattice 11 --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  REQUIRE(j["contacts"].size() == 2);
+  // The presses' meshes follow the rim, the response table's does not: a few per cent apart.
+  CHECK(j["contacts"][0]["force_N"].get<double>() == Approx(1.0).epsilon(0.05));
+  CHECK(j["contacts"][1]["force_N"].get<double>() == Approx(2.0).epsilon(0.05));
+  CHECK(j["degrees_of_freedom"] == 2);
+  // Superposition is the linear model's: a finite-strain model is refused.
+  const Run nonlinear = run_cavsim("invert " + layout + " " + volumes + " --at 6,6 --at 14,14 --model neohookean");
+  CHECK(nonlinear.status == 2);
+  CHECK(nonlinear.err.find("superpose in the linear model only") != std::string::npos);
+}
+
 TEST_CASE("a layout's [sensor] scales the error bounds, the detection limit and the fit's chi2 as their closed forms say", "[cli]") {
   // Four cavities, so that (x, y, F) is identifiable. Doubling both noise terms doubles every
   // reading's sigma: the weighted fit keeps its answer, chi2 falls to a quarter and the

@@ -143,7 +143,7 @@ TEST_CASE("inversion recovers the press that produced forward-model volumes") {
   CHECK(force_at(f.table, node, off, noise, ForceFit::total).force_N == Approx(off.sum() / f.table.at(10, 14).sum()).epsilon(1e-12));
   // Two simultaneous presses at lattice points (linear superposition).
   const Vec2 other = f.table.point_mm(20, 5);
-  const Eigen::VectorXd forces = forces_at(f.table, {node, other}, f.volumes(node, 2.0) + f.volumes(other, 4.0), noise);
+  const Eigen::VectorXd forces = forces_at(f.table, {node, other}, f.volumes(node, 2.0) + f.volumes(other, 4.0), noise).force_N;
   CHECK(forces[0] == Approx(2.0).epsilon(1e-8));
   CHECK(forces[1] == Approx(4.0).epsilon(1e-8));
   // Volumes no single press can explain are reported as inconsistent.
