@@ -84,12 +84,15 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
   const MeshRequest request{layout, {}};
   std::ostringstream key;
   key.precision(17);
-  // v4: the interpolant's edge cells extrapolate quadratically (tables built before hold other values).
-  key << "cavsim-response-v4 mesh " << mesh_cache_key(request) << " nu " << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric
+  // v5: linear tables kept at 1 MPa (v4 held them at the modulus of the first build); v4:
+  // the interpolant's edge cells extrapolate quadratically.
+  key << "cavsim-response-v5 mesh " << mesh_cache_key(request) << " nu " << layout.material.poisson_ratio << " volumetric " << layout.mesh.volumetric
       << " diameter " << layout.indenter.diameter_mm << " lattice " << lattice << " sampling " << layout.sampling.origin_mm[0] << ' '
       << layout.sampling.origin_mm[1] << ' ' << layout.sampling.size_mm[0] << ' ' << layout.sampling.size_mm[1];
   if (levels) {
-    key << " levels " << model_name(levels->model) << " budget " << levels->settings.newton_budget_per_position;
+    // Young's modulus too: the level grid is pressed to mean forces, so the depths, the force
+    // range the table covers and the presses that fail all depend on it.
+    key << " levels " << model_name(levels->model) << " E " << layout.material.youngs_modulus_MPa << " budget " << levels->settings.newton_budget_per_position;
     for (const SweepGrid& g : response_levels_protocol().grids) {
       key << " grid " << g.nx << 'x' << g.ny;
       for (double f : g.levels_N) key << ' ' << f;
@@ -119,7 +122,11 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
   settings.map_nx = settings.map_ny = lattice;
   settings.linear_reference = true;  // q against the linear press of the same mesh and punch constraint
   settings.calibrate_level_depths = false;  // the table's levels are the linear depths (its key has no calibration)
-  LinearPass pass = linear_pass(layout, lattice, use_cache, levels && level_scale == 1 ? &settings : nullptr);
+  // A linear table is built at 1 MPa and scaled, fresh or cached: the same numbers whatever
+  // modulus the cache was first filled with.
+  Layout unit_modulus = layout;
+  if (!levels) unit_modulus.material.youngs_modulus_MPa = 1;
+  LinearPass pass = linear_pass(unit_modulus, lattice, use_cache, levels && level_scale == 1 ? &settings : nullptr);
   out.table = std::move(pass.table);
   if (levels) {
     Layout pressed = layout;
@@ -133,6 +140,7 @@ CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, c
     out.table = with_finite_strain_levels(out.table, corrected, 24, coarse ? &coarse->table : nullptr);
   }
   store_in_cache(out.path, key.str() + serialize(out.table));
+  out.table = scaled_to_modulus(std::move(out.table), layout.material.youngs_modulus_MPa);
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return out;
 }

@@ -1,7 +1,7 @@
 #pragma once
 // What is computed once and kept in the cache directory next to the meshes: the layout's
 // precomputed response table (sim/response_table.hpp), per geometry, mesh, Poisson ratio and
-// lattice (Young's modulus is not part of the key: the linear response scales with 1/E),
+// lattice (a linear table is kept at 1 MPa and scaled: the linear response goes as 1/E),
 // the paper's network trained on it, and finite-strain sweeps.
 #include <optional>
 #include <string>
@@ -48,9 +48,11 @@ SweepProtocol response_levels_protocol();
 
 // lattice: points per axis over the sampling region (>= 4). With `levels`, the
 // load-dependent table (a finite-strain sweep of response_levels_protocol(), minutes; its
-// key adds the model, the Newton budget, the linear reference and the mesh size scale).
-// Young's modulus stays out of both keys: the linear response scales with 1/E, the
-// finite-strain one as scaled_to_modulus says.
+// key adds the model, Young's modulus, the Newton budget, the linear reference and the mesh
+// size scale). A linear table is built and kept at 1 MPa and scaled to the layout's E, so
+// its numbers do not depend on the modulus the cache was first filled with; a
+// load-dependent one is pressed to mean forces, whose depths and covered force range
+// depend on E, so E is in its key.
 CachedResponse response_for(const Layout& layout, int lattice, bool use_cache, const std::optional<ResponseLevels>& levels = std::nullopt);
 
 struct CachedNetwork {

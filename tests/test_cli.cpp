@@ -642,6 +642,16 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   REQUIRE(total.status == 0);
   CHECK(nlohmann::json::parse(total.out)["fit"] == "total");
   CHECK(nlohmann::json::parse(total.out)["force_N"].get<double>() == Approx(j["force_N"].get<double>()).epsilon(1e-12));
+  // Another modulus reads the same cached table, scaled: the answer of a fresh table to the
+  // last digit, whichever modulus filled the cache.
+  const std::string softer = write_layout("small-softer.toml", std::string(kSmallLayout).replace(kSmallLayout.find("youngs_modulus_MPa = 0.5"), 24, "youngs_modulus_MPa = 0.7"));
+  const std::string query = "invert " + softer + " --volumes a=-0.3 --at 10,10 --lattice 11 --json";
+  REQUIRE(run_cavsim(query).status == 0);  // fills the cache where no earlier run did
+  const Run cached = run_cavsim(query), fresh = run_cavsim(query + " --no-cache");
+  REQUIRE(cached.status == 0);
+  REQUIRE(fresh.status == 0);
+  CHECK(nlohmann::json::parse(cached.out)["response"]["from_cache"] == true);
+  CHECK(nlohmann::json::parse(cached.out)["force_N"] == nlohmann::json::parse(fresh.out)["force_N"]);
   // Missing cavities are an error for a layout with more than the one given.
   const std::string two = write_layout("two.toml", kSmallLayout + "[[cavity]]\nname = \"b\"\nshape = \"sphere\"\ncenter_mm = [5, 5, 4]\nradius_mm = 1\n");
   const Run missing = run_cavsim("invert " + two + " --volumes a=-1");
