@@ -299,13 +299,21 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
     for (const auto& [name, estimates] : scored_scenarios) csv << ',' << (*estimates)[i].at_mm[0] << ',' << (*estimates)[i].at_mm[1] << ',' << (*estimates)[i].force_N;
     csv << '\n';
   }
-  const std::string html = "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim evaluate: " + layout.name +
-                           "</title></head><body style=\"font-family:sans-serif\"><h1>cavsim evaluate: " + layout.name + "</h1><pre>" + md.str() +
-                           "</pre><p>Which model produced which data: <code>" + out["data"].dump() + "</code></p><p>Models: <code>" + out["models"].dump() +
-                           "</code></p></body></html>\n";
   const std::string dir = command.out_dir;
   out["out_dir"] = dir;
-  const std::string json = json_text(out);
+  // The files hold what the inputs decide: a rerun writes them byte for byte again. The
+  // timings, where the table came from and the folder are in the command's JSON only.
+  nlohmann::json file = out;
+  file.erase("seconds");
+  file.erase("out_dir");
+  file["models"]["inverting"].erase("response_from_cache");
+  const std::string name = xml_escape(layout.name);
+  const std::string html = "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim evaluate: " + name +
+                           "</title></head><body style=\"font-family:sans-serif\"><h1>cavsim evaluate: " + name + "</h1><pre>" + xml_escape(md.str()) +
+                           "</pre><p>Which model produced which data: <code>" + xml_escape(file["data"].dump()) + "</code></p><p>Models: <code>" +
+                           xml_escape(file["models"].dump()) + "</code></p></body></html>\n";
+  const std::string json = json_text(file);
+  require_finite(out);
   write_file_atomically(dir + "/predictions.csv", csv.str());
   write_file_atomically(dir + "/table.md", md.str());
   write_file_atomically(dir + "/index.html", html);

@@ -832,6 +832,11 @@ TEST_CASE("cavsim evaluate scores the four scenarios and says which model made w
   std::string header;
   std::getline(predictions, header);
   CHECK(header == "x_mm,y_mm,force_N,transfer_x_mm,transfer_y_mm,transfer_force_N,model_x_mm,model_y_mm,model_force_N");
+  // A rerun (now from the cache) writes the same files, byte for byte.
+  const Run again = run_cavsim("evaluate " + layout + " --out " + test_only_dir + "-again --epochs 20 --measured-test-only --json");
+  REQUIRE(again.status == 0);
+  for (const char* file : {"/evaluation.json", "/predictions.csv", "/table.md", "/index.html"})
+    CHECK(read_all(test_only_dir + file) == read_all(test_only_dir + "-again" + file));
 }
 
 TEST_CASE("cavsim bench writes a trace that cavsim trace turns back into the presses", "[cli]") {
