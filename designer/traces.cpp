@@ -85,7 +85,7 @@ nlohmann::json run_trace(const TraceCommand& command) {
     nlohmann::json press = {{"start_s", p.start_s}, {"end_s", p.end_s}, {"hold_s", p.hold_s}};
     press["volume_change_uL"] = nlohmann::json::object();
     for (size_t c = 0; c < cavities.size(); ++c) press["volume_change_uL"][cavities[c]] = p.volume_change_uL[c];
-    if (p.has_force) press["force_N"] = p.force_N;
+    if (p.has_force) press["force_N"] = p.force_N, press["peak_force_N"] = p.peak_force_N;
     if (response) {
       const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(p.volume_change_uL.data(), p.volume_change_uL.size());
       const Inversion e = locate(response->table, *layout, v, layout->sensor.noise);

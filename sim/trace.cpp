@@ -253,8 +253,18 @@ IngestResult ingest(const Trace& trace, const IngestSettings& s) {
     while (end + 1 < n && !quiet[end]) ++end;
     press.end_s = trace.time_s[end];
     if (!trace.force_N.empty()) {
+      // The force of the hold where the volumes are read: the median over the quiet samples
+      // up to there. A peak over hundreds of noisy samples is biased upwards (by about 3σ
+      // of the load cell: +0.5 % at 3.3 N on the bench model); a mean is pulled down by the
+      // carriage's last small steps, whose flows may stay under the threshold, and by the
+      // start of the release, which the lagging flow sensor shows only later.
       press.has_force = true;
-      for (int j = i; j <= end; ++j) press.force_N = std::max(press.force_N, trace.force_N[j]);
+      int hold_from = quiet_k;
+      while (hold_from - 1 > i && quiet[hold_from - 1]) --hold_from;
+      std::vector<double> held(trace.force_N.begin() + hold_from, trace.force_N.begin() + quiet_k + 1);
+      std::nth_element(held.begin(), held.begin() + held.size() / 2, held.end());
+      press.force_N = held[held.size() / 2];
+      for (int j = i; j <= end; ++j) press.peak_force_N = std::max(press.peak_force_N, trace.force_N[j]);
     }
     result.presses.push_back(press);
     i = end + 1;

@@ -49,7 +49,8 @@ struct Press {
   double start_s = 0, end_s = 0;            // contact detected; release over
   double hold_s = 0;                        // where the volumes were read (before the release)
   std::vector<double> volume_change_uL;     // per cavity at the hold
-  double force_N = 0;                       // peak recorded force (when recorded)
+  double force_N = 0;                       // median recorded force over the quiet hold up to hold_s (when recorded)
+  double peak_force_N = 0;                  // largest recorded force of the press
   bool has_force = false;
 };
 struct IngestResult {

@@ -855,7 +855,10 @@ TEST_CASE("cavsim bench writes a trace that cavsim trace turns back into the pre
   for (int i = 0; i < 2; ++i) {
     const double expected = truth[i]["volume_change_uL"]["a"], got = presses[i]["volume_change_uL"]["a"];
     CHECK(std::abs(got - expected) <= 0.05 * std::abs(expected) + 0.2);  // the sensor's stated accuracy
-    CHECK(presses[i]["force_N"].get<double>() == Approx(truth[i]["force_N"].get<double>()).epsilon(0.02));
+    // The force over the hold: the load cell's 6 mN noise averaged over its samples (the peak
+    // of the press lies above it).
+    CHECK(presses[i]["force_N"].get<double>() == Approx(truth[i]["force_N"].get<double>()).margin(0.003));
+    CHECK(presses[i]["peak_force_N"].get<double>() > presses[i]["force_N"].get<double>());
     CHECK(presses[i]["estimate"]["force_N"].get<double>() > 0);
   }
   // validate: the directory of traces against their recorded point and force.

@@ -27,6 +27,7 @@ TEST_CASE("trace parsing: bad files name the line and the reason") {
   CHECK(failure(header + "0,1,2\n0.01,1,2\n0.01,1,2\n").find("t.csv:5: time_s 0.01 does not increase") != std::string::npos);
   CHECK(failure(header + "0,1,2\n0.02,1,2\n0.01,1,2\n").find("t.csv:5:") != std::string::npos);
   CHECK(failure(header + "0,1,2\n0.01,nan,2\n").find("t.csv:4: flow_a_uL_per_s: not finite") != std::string::npos);
+  CHECK(failure(header + "0,1,2\n0.01,1.7e308,2\n").find("t.csv:4: flow_a_uL_per_s: out of range") != std::string::npos);
   CHECK(failure(header + "0,1,2\n0.01,x,2\n").find("t.csv:4: flow_a_uL_per_s: not a number") != std::string::npos);
   CHECK(failure(header + "0,1,2\n0.01,1\n").find("t.csv:4: expected 3 cells") != std::string::npos);
   CHECK(failure(header + "0,1,2\n0.5,1,2\n").find("t.csv:4: gap of") != std::string::npos);
@@ -124,6 +125,7 @@ TEST_CASE("recorded presses: the shipped Table I file parses, and bad files name
   CHECK(error("x_mm,y_mm,force_N,dV_a_uL\n1,2,x,-1\n").find("p.csv:2: force_N: not a finite number") != std::string::npos);
   CHECK(error("x_mm,y_mm,force_N,dV_a_uL\n1,2,-1,-1\n").find("p.csv:2: force_N must be > 0") != std::string::npos);
   CHECK(error("x_mm,y_mm,force_N,dV_a_uL\n").find("no presses") != std::string::npos);
+  CHECK(error("x_mm,y_mm,force_N,dV_a_uL,dV_a_std_uL\n1,2,1,-1,-0.1\n").find("p.csv:2: dV_a_std_uL: a standard deviation cannot be negative") != std::string::npos);
 }
 
 TEST_CASE("sensor model: its amplitude response follows the paper's Table II") {
