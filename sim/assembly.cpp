@@ -1,6 +1,7 @@
 #include "sim/assembly.hpp"
 
 #include <algorithm>
+#include <exception>
 #include <string>
 
 #include "layouts/errors.hpp"
@@ -69,7 +70,10 @@ void assemble(const TetMesh& mesh, const BlockPattern& pattern, const ElementKer
   }
   if (vector) vector->setZero(3 * mesh.node_count());
   double* values = matrix ? matrix->valuePtr() : nullptr;
-  std::string failure;
+  // An exception must not leave the parallel region: the one of the lowest tet is kept
+  // (a message that does not depend on the threads' timing) and thrown after it.
+  std::exception_ptr failure;
+  int failed_tet = mesh.tet_count();
 #pragma omp parallel
   {
     Eigen::MatrixXd ke(matrix ? 3 * n_el : 0, matrix ? 3 * n_el : 0);
@@ -80,9 +84,9 @@ void assemble(const TetMesh& mesh, const BlockPattern& pattern, const ElementKer
         const int t = group[i];
         try {
           kernel(t, ke, fe);
-        } catch (const NumericalError& e) {
+        } catch (...) {
 #pragma omp critical
-          failure = e.what();
+          if (t < failed_tet) failure = std::current_exception(), failed_tet = t;
           continue;
         }
         // No other tet of the group shares a node with t: the writes below are disjoint.
@@ -103,7 +107,12 @@ void assemble(const TetMesh& mesh, const BlockPattern& pattern, const ElementKer
       }
     }
   }
-  if (!failure.empty()) throw NumericalError("assembly: " + failure);
+  if (!failure) return;
+  try {
+    std::rethrow_exception(failure);
+  } catch (const NumericalError& e) {
+    throw NumericalError(std::string("assembly: ") + e.what());
+  }
 }
 
 }  // namespace cavsim

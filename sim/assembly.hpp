@@ -31,7 +31,9 @@ BlockPattern block_pattern(const TetMesh& mesh);
 using ElementKernel = std::function<void(int t, Eigen::Ref<Eigen::MatrixXd> ke, Eigen::Ref<Eigen::VectorXd> fe)>;
 
 // Sums element contributions in parallel (group by group, deterministic): into *matrix (3n × 3n, pattern `pattern`, values
-// overwritten) when matrix is not null, into *vector (3n, overwritten) when not null.
+// overwritten) when matrix is not null, into *vector (3n, overwritten) when not null. A
+// kernel's exception is rethrown after the loop, that of the lowest tet that threw
+// (NumericalError with "assembly: " before its message).
 void assemble(const TetMesh& mesh, const BlockPattern& pattern, const ElementKernel& kernel, SparseMatrix* matrix, Eigen::VectorXd* vector);
 
 }  // namespace cavsim

@@ -5,6 +5,7 @@
 #include <vector>
 
 #include "layouts/errors.hpp"
+#include "sim/parallel_for.hpp"
 #include "sim/tet_element.hpp"
 #include "sim/assembly.hpp"
 
@@ -90,9 +91,9 @@ StressField linear_element_stress(const TetMesh& mesh, const Material& material,
   const ElasticConstants c = elastic_constants(material);
   const bool mean = volumetric == Volumetric::mean && mesh.order == 2;
   StressField stress(6, mesh.tet_count());
-#pragma omp parallel for
-  for (int t = 0; t < mesh.tet_count(); ++t)
+  parallel_for(mesh.tet_count(), [&](int t) {
     stress.col(t) = voigt(mesh.order == 1 ? linear_mean_stress<4>(mesh, t, c, false, u) : linear_mean_stress<10>(mesh, t, c, mean, u));
+  });
   return stress;
 }
 

@@ -13,7 +13,8 @@ namespace cavsim {
 // Volumetric treatment of the element.
 //  full: the standard displacement element (what CalculiX C3D4 / C3D10 compute);
 //  mean: the volumetric strain replaced by its element mean (one condensed pressure per
-//        element, a P2/P0 mixed element). Free of volumetric locking as ν → 0.5.
+//        element, a P2/P0 mixed element). Free of volumetric locking as ν → 0.5 on
+//        10-node tets; on 4-node tets it is the same as full (which locks).
 enum class Volumetric { full, mean };
 Volumetric parse_volumetric(const std::string& name);  // "full" | "mean"
 

@@ -81,8 +81,8 @@ struct SweepPoint {
   std::vector<double> linear_uL_per_N;
 };
 // Maps on an nx × ny lattice over the sampling region (row-major, y outer). Values at
-// points off the touch surface, and error bounds where (x, y, F) is not identifiable, are
-// absent (valid = false).
+// points off the touch surface (on_body false), and error bounds where (x, y, F) is not
+// identifiable (identifiable false), hold 0: read them with their flags.
 struct SensingMap {
   int nx = 0, ny = 0;
   Vec2 origin_mm{0, 0}, size_mm{0, 0};

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
 
 #include "layouts/errors.hpp"
 #include "sim/cavity_volume.hpp"
@@ -39,7 +40,7 @@ ConstrainedSystem::ConstrainedSystem(const SparseMatrix& k, const std::vector<in
   const auto start = std::chrono::steady_clock::now();
   std::vector<int> condensed_free;
   for (int dof : condensed) {
-    if (free_index_[dof] < 0) throw NumericalError("solver: a condensed DOF is also constrained");
+    if (free_index_[dof] < 0) throw std::logic_error("solver: a condensed DOF is also constrained");
     condensed_free.push_back(free_index_[dof]);
   }
   solver_.analyze_pattern(reduced, node_of_free, condensed_free);

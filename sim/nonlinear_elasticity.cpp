@@ -8,6 +8,7 @@
 #include <numeric>
 
 #include "layouts/errors.hpp"
+#include "sim/parallel_for.hpp"
 #include "sim/tet_element.hpp"
 
 namespace cavsim {
@@ -232,12 +233,11 @@ StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
   if (model_ == Model::linear) return linear_element_stress(*mesh_, material_, volumetric_, u);
   const bool mean = volumetric_ == Volumetric::mean && mesh_->order == 2;
   StressField stress(6, mesh_->tet_count());
-#pragma omp parallel for
-  for (int t = 0; t < mesh_->tet_count(); ++t) {
+  parallel_for(mesh_->tet_count(), [&](int t) {
     const Eigen::VectorXd ue = gather(*mesh_, t, u);
     stress.col(t) = voigt(mesh_->order == 1 ? finite_strain_mean_stress<4>(*mesh_, t, constants_, false, model_, ue)
                                             : finite_strain_mean_stress<10>(*mesh_, t, constants_, mean, model_, ue));
-  }
+  });
   return stress;
 }
 

@@ -28,7 +28,9 @@ class SparseSpdSolver {
   // Numeric factorisation of a matrix with the analysed pattern; throws NumericalError
   // when A is not positive definite (e.g. a body without enough supports).
   void factorize(const SparseMatrix& a);
-  // Solves A X = B for n × k right-hand sides B.
+  // Solves A X = B for n × k right-hand sides B. Not safe to call from two threads at once
+  // (on this solver or another): CHOLMOD's common state and the BLAS thread count it sets
+  // are shared; a many-right-hand-side solve is the parallel path.
   Eigen::MatrixXd solve(const Eigen::MatrixXd& b) const;
   // The block of A⁻¹ on the trailing rows t (m × m, in the order given to analyze_pattern),
   // from the last block L_tt of the factor: (A⁻¹)_tt = S⁻¹ = L_tt⁻ᵀ L_tt⁻¹, where S is the
@@ -45,8 +47,8 @@ class SparseSpdSolver {
 
 // The lower triangle of a (n × n), the matrix SparseSpdSolver reads, written in place
 // (counted first, no copy). kept_index (size n, optional) restricts it to the rows and
-// columns whose entry is not −1 and renumbers them to it; it must increase over the kept
-// rows, so that each column keeps its row order. Empty: every row, as numbered.
+// columns whose entry is not −1 and renumbers them to it: the kept entries must be exactly
+// 0, 1, …, m − 1 in row order (the result is m × m). Empty: every row, as numbered.
 SparseMatrix lower_triangle(const SparseMatrix& a, const std::vector<int>& kept_index = {});
 
 // Threads of the BLAS that the factorisations and dense condensation run on (process-wide;

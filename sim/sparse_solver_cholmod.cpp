@@ -168,6 +168,7 @@ void SparseSpdSolver::factorize(const SparseMatrix& a) {
 Eigen::MatrixXd SparseSpdSolver::trailing_inverse() const {
   const cholmod_factor* l = backend_->factor;
   const int m = static_cast<int>(trailing_rows_.size()), first = size_ - m;
+  if (m == 0) return Eigen::MatrixXd();  // nothing condensed (LAPACK would reject lda = 0)
   if (!l || !l->is_super || l->minor < l->n) throw NumericalError("solver: no supernodal factorisation to condense");
   // The etree postorder may have moved rows; the trailing block is usable only if the last m
   // factor positions still hold exactly the trailing rows.

@@ -3,6 +3,7 @@
 // shape-function gradients at the quadrature points and their physical counterparts.
 #include <Eigen/Dense>
 #include <array>
+#include <cstdio>
 #include <string>
 #include <vector>
 
@@ -49,7 +50,11 @@ inline ElementGeometry<N> element_geometry(const TetMesh& mesh, int t) {
   for (int p = 0; p < ReferenceElement<N>::points; ++p) {
     const Eigen::Matrix3d jac = x * ref.dn[p];  // ∂X/∂ξ
     const double det = jac.determinant();
-    if (!(det > 0)) throw NumericalError("element " + std::to_string(t) + " is inverted or degenerate (det J = " + std::to_string(det) + ")");
+    if (!(det > 0)) {
+      char value[32];
+      std::snprintf(value, sizeof value, "%.3g", det);  // a sliver's det J is far below %f's 1e-6
+      throw NumericalError("element " + std::to_string(t) + " is inverted or degenerate (det J = " + value + " mm3)");
+    }
     geo.g[p] = ref.dn[p] * jac.inverse();
     geo.w[p] = ref.quad.weights[p] * det;
     geo.volume += geo.w[p];

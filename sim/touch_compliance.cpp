@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <stdexcept>
 
 #include "layouts/errors.hpp"
 #include "sim/footprint_coupling.hpp"
@@ -67,7 +68,7 @@ PunchResponse TouchCompliance::flat_punch(const Vec2& center, double radius) con
   std::vector<int> local(c);
   for (int i = 0; i < c; ++i) {
     local[i] = local_of_node_[r.contact_nodes[i]];
-    if (local[i] < 0) throw NumericalError("touch compliance: the punch reaches a node outside the condensed region");
+    if (local[i] < 0) throw std::logic_error("touch compliance: the punch reaches a node outside the condensed region (the caller condensed too small a region)");
   }
   Eigen::MatrixXd contact_compliance(c, c);
   for (int j = 0; j < c; ++j)

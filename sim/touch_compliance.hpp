@@ -28,12 +28,13 @@ class TouchCompliance {
  public:
   // touch_nodes: mesh nodes of the touch surface whose z DOF is condensed (not on the fixed
   // bottom). Every punch later evaluated must fall on these nodes only.
+  // The body (and its mesh) must outlive this object: it keeps a pointer to them.
   TouchCompliance(const LinearBody& body, std::vector<int> touch_nodes);
   TouchCompliance(LinearBody&&, std::vector<int>) = delete;  // keeps a reference to the body
 
   // Unit-depth response of a flat punch of radius_mm centred at center_mm; throws
-  // InputError when no condensed node lies under it, NumericalError when the punch reaches
-  // nodes that were not condensed or the contact stiffness is not positive.
+  // InputError when the punch does not touch the body, std::logic_error when it reaches
+  // nodes that were not condensed, NumericalError when the contact stiffness is not positive.
   PunchResponse flat_punch(const Vec2& center_mm, double radius_mm) const;
   // The indentation of `response` driven by depth or force (as indent_flat_punch_weak),
   // without a solve unless with_displacement asks for the full field (one solve).
