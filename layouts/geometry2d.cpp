@@ -146,9 +146,9 @@ Sampling bounding_region(const std::vector<Vec2>& points) {
 std::vector<Vec2> outline_polygon(const Body& body) {
   if (body.shape == Body::Shape::box)
     return {{0, 0}, {body.size_mm[0], 0}, {body.size_mm[0], body.size_mm[1]}, {0, body.size_mm[1]}};
-  // Validation and inside tests use this sampled uniform Catmull-Rom curve; the mesher's
-  // gmsh spline through the same control points differs from it by a small fraction of the
-  // point spacing.
+  // Validation and inside tests use this sampled uniform Catmull-Rom curve; the mesher
+  // gives gmsh the same curve (one cubic Bezier segment per span), so the two differ only
+  // by the sampling's chords (a 16th of a span).
   constexpr int samples_per_span = 16;
   std::vector<Vec2> polygon = body.curve == Body::Curve::spline
                                   ? sample_closed_catmull_rom(body.points_mm, samples_per_span)

@@ -47,9 +47,18 @@ int add_body(const Body& body) {
   for (const Vec2& p : body.points_mm) points.push_back(gmsh::model::occ::addPoint(p[0], p[1], 0));
   std::vector<int> curves;
   if (body.curve == Body::Curve::spline) {
-    std::vector<int> closed = points;
-    closed.push_back(points.front());  // repeating the first point closes the spline
-    curves.push_back(gmsh::model::occ::addSpline(closed));
+    // The closed uniform Catmull-Rom curve that validation samples (layouts/geometry2d), span
+    // by span as the cubic Bezier curve it is: from p1 to p2 with inner control points
+    // p1 + (p2 - p0)/6 and p2 - (p3 - p1)/6. (gmsh's own spline through the points is another
+    // curve: 3.7 mm off on a 4-point square.)
+    const std::vector<Vec2>& p = body.points_mm;
+    const size_t n = p.size();
+    for (size_t k = 0; k < n; ++k) {
+      const Vec2 &p0 = p[(k + n - 1) % n], &p1 = p[k], &p2 = p[(k + 1) % n], &p3 = p[(k + 2) % n];
+      const int b1 = gmsh::model::occ::addPoint(p1[0] + (p2[0] - p0[0]) / 6, p1[1] + (p2[1] - p0[1]) / 6, 0);
+      const int b2 = gmsh::model::occ::addPoint(p2[0] - (p3[0] - p1[0]) / 6, p2[1] - (p3[1] - p1[1]) / 6, 0);
+      curves.push_back(gmsh::model::occ::addBezier({points[k], b1, b2, points[(k + 1) % n]}));
+    }
   } else {
     for (size_t i = 0; i < points.size(); ++i) curves.push_back(gmsh::model::occ::addLine(points[i], points[(i + 1) % points.size()]));
   }

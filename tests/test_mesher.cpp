@@ -8,6 +8,8 @@
 #include <fstream>
 #include <set>
 
+#include "layouts/geometry2d.hpp"
+#include "layouts/layouts.hpp"
 #include "sim/cavity_volume.hpp"
 #include "test_support.hpp"
 
@@ -189,4 +191,47 @@ TEST_CASE("a footprint's rim is meshed at the layout's rim size", "[mesher]") {
     CHECK(nodes > 0.9 * expected);
     CHECK(nodes < 1.15 * expected);
   }
+}
+
+TEST_CASE("a spline outline is meshed on the curve it is validated on", "[mesher]") {
+  // Four points: the closed Catmull-Rom curve through them bulges 2.5 mm beyond the square
+  // (at the middle of each side: (p1 + p2)/2 + (p1 - p0 + p2 - p3)/8), and validation,
+  // inside tests and the sampling region all use that curve.
+  const Layout layout = parse_layout(R"(name = "rounded"
+[body]
+shape = "outline"
+points_mm = [[0, 0], [20, 0], [20, 20], [0, 20]]
+thickness_mm = 8
+curve = "spline"
+[material]
+youngs_modulus_MPa = 0.3
+poisson_ratio = 0.45
+[[cavity]]
+name = "c"
+shape = "sphere"
+center_mm = [10, 10, 4]
+radius_mm = 2
+[mesh]
+size_mm = 3
+order = 1
+)", "rounded.toml");
+  const TetMesh mesh = test::mesh_of(layout);
+  const std::array<Vec2, 2> box = bounding_box(outline_polygon(layout.body));
+  CHECK(box[0][0] == Approx(-2.5).margin(1e-12));
+  for (int axis = 0; axis < 2; ++axis) {
+    CHECK(mesh.nodes_mm.row(axis).minCoeff() == Approx(box[0][axis]).margin(1e-6));
+    CHECK(mesh.nodes_mm.row(axis).maxCoeff() == Approx(box[1][axis]).margin(1e-6));
+  }
+  // No node lies outside the curve by more than the sampled polygon's chord error (a 16th
+  // of a span): the meshed body is the checked one, its walls no thinner.
+  const std::vector<Vec2> outline = outline_polygon(layout.body);
+  double farthest = 0;
+  for (int v = 0; v < mesh.node_count(); ++v) {
+    const Vec2 p{mesh.nodes_mm(0, v), mesh.nodes_mm(1, v)};
+    if (point_in_polygon(outline, p)) continue;
+    double nearest = 1e300;
+    for (size_t k = 0; k < outline.size(); ++k) nearest = std::min(nearest, segment_distance<2>(p, p, outline[k], outline[(k + 1) % outline.size()]));
+    farthest = std::max(farthest, nearest);
+  }
+  CHECK(farthest < 0.02);
 }
