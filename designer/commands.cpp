@@ -1,5 +1,6 @@
 #include "designer/commands.hpp"
 
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -409,7 +410,15 @@ nlohmann::json run_sweep(const SweepCommand& command) {
                     {"points", data.seconds.points_s}, {"maps", data.seconds.maps_s}, {"report", seconds_since(report_start)}, {"total", seconds_since(start)}};
   files.emplace_back("index.html", sweep_index_html(layout, out, layers));
   files.emplace_back("summary.json", json_text(out));
-  for (const auto& [name, text] : files) write_file_atomically(dir + "/" + name, text);
+  write_files_atomically(dir, files);
+  // Maps of cavities this layout does not have (an earlier sweep into the same folder) would
+  // sit beside this report's as if they were its own.
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
+    const std::string name = entry.path().filename().string();
+    const bool map_file = name.rfind("sensitivity_", 0) == 0 && entry.path().extension() == ".svg";
+    if (map_file && std::none_of(files.begin(), files.end(), [&](const auto& f) { return f.first == name; })) std::filesystem::remove(entry.path(), ec);
+  }
   return out;
 }
 

@@ -314,10 +314,7 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
                            xml_escape(file["models"].dump()) + "</code></p></body></html>\n";
   const std::string json = json_text(file);
   require_finite(out);
-  write_file_atomically(dir + "/predictions.csv", csv.str());
-  write_file_atomically(dir + "/table.md", md.str());
-  write_file_atomically(dir + "/index.html", html);
-  write_file_atomically(dir + "/evaluation.json", json);
+  write_files_atomically(dir, {{"predictions.csv", csv.str()}, {"table.md", md.str()}, {"index.html", html}, {"evaluation.json", json}});
   return out;
 }
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <numeric>
 #include <optional>
@@ -237,11 +238,13 @@ nlohmann::json write_exploration(const ExplorationInfo& info, const std::vector<
        << ".csv</a>, <a href=\"pareto" << suffix << ".csv\">pareto" << suffix << ".csv</a>, <a href=\"summary" << suffix << ".json\">summary" << suffix
        << ".json</a></p></body></html>\n";
 
-  write_file_atomically(dir + "/designs" + suffix + ".csv", table);
-  write_file_atomically(dir + "/pareto" + suffix + ".csv", front_table);
-  if (scatter) write_file_atomically(dir + "/pareto" + suffix + ".svg", pareto_svg(info, results, front));
-  write_file_atomically(dir + "/index" + suffix + ".html", html.str());
-  write_file_atomically(dir + "/summary" + suffix + ".json", json_text(summary));
+  std::vector<std::pair<std::string, std::string>> files = {{"designs" + suffix + ".csv", table}, {"pareto" + suffix + ".csv", front_table}};
+  if (scatter) files.emplace_back("pareto" + suffix + ".svg", pareto_svg(info, results, front));
+  files.emplace_back("index" + suffix + ".html", html.str());
+  files.emplace_back("summary" + suffix + ".json", json_text(summary));
+  write_files_atomically(dir, files);
+  std::error_code ec;
+  if (!scatter) std::filesystem::remove(dir + "/pareto" + suffix + ".svg", ec);  // an earlier run's, not this one's
   return summary;
 }
 

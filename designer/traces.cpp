@@ -349,16 +349,16 @@ nlohmann::json run_validate(const ValidateCommand& command) {
         << (items[k].estimate.consistent ? (*items[k].estimate.consistent ? "1" : "0") : "") << '\n';  // empty: nothing to test
   const std::string dir = command.out_dir;
   out["out_dir"] = dir;
-  std::string html = "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim validate: " + layout.name +
-                     "</title></head><body style=\"font-family:sans-serif\"><h1>cavsim validate: " + layout.name + "</h1><p>" + std::to_string(items.size()) +
-                     " presses in " + std::to_string(files.size()) + " traces, inverted with the linear model.</p><pre>" + error_table_markdown(out["statistics"]) +
+  std::string html = "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim validate: " + xml_escape(layout.name) +
+                     "</title></head><body style=\"font-family:sans-serif\"><h1>cavsim validate: " + xml_escape(layout.name) + "</h1><p>" + std::to_string(items.size()) +
+                     " presses in " + std::to_string(files.size()) + " traces, inverted with the linear model.</p><pre>" + xml_escape(error_table_markdown(out["statistics"])) +
                      "</pre><h2>Worst presses (position error)</h2>";
   for (const auto& [name, text] : outputs) html += "<img src=\"" + name + "\">";
   html += "<p><a href=\"presses.csv\">presses.csv</a></p></body></html>\n";
   outputs.emplace_back("presses.csv", csv.str());
   outputs.emplace_back("index.html", html);
   outputs.emplace_back("validation.json", json_text(out));
-  for (const auto& [name, text] : outputs) write_file_atomically(dir + "/" + name, text);
+  write_files_atomically(dir, outputs);
   return out;
 }
 

@@ -1,5 +1,7 @@
 #include "layouts/files.hpp"
 
+#include <cerrno>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <unistd.h>
@@ -8,26 +10,61 @@
 
 namespace cavsim {
 
+namespace {
+namespace fs = std::filesystem;
+
+// Writes text to tmp; false with errno's reason in `why` when that fails.
+bool write_plain(const std::string& tmp, const std::string& text, std::string& why) {
+  errno = 0;
+  std::ofstream out(tmp, std::ios::binary);
+  out << text;
+  out.close();  // a write error may show only when the buffer is flushed
+  if (out) return true;
+  why = errno ? std::strerror(errno) : "write failed";
+  return false;
+}
+}  // namespace
+
 void write_file_atomically(const std::string& path, const std::string& text) {
-  namespace fs = std::filesystem;
   const fs::path target(path);
   std::error_code ec;
   if (target.has_parent_path()) fs::create_directories(target.parent_path(), ec);
   const std::string tmp = path + ".tmp" + std::to_string(::getpid());
-  {
-    std::ofstream out(tmp, std::ios::binary);
-    out << text;
-    out.close();  // a write error may show only when the buffer is flushed
-    if (!out) {
-      fs::remove(tmp, ec);
-      throw InputError(path + ": cannot write file");
-    }
+  std::string why;
+  if (!write_plain(tmp, text, why)) {
+    fs::remove(tmp, ec);
+    throw InputError(path + ": cannot write file (" + why + ")");
   }
   fs::rename(tmp, target, ec);
   if (ec) {
     fs::remove(tmp, ec);
-    throw InputError(path + ": cannot write file");
+    throw InputError(path + ": cannot write file (" + ec.message() + ")");
   }
+}
+
+void write_files_atomically(const std::string& dir, const std::vector<std::pair<std::string, std::string>>& files) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  const fs::path staging = fs::path(dir) / (".cavsim-staging-" + std::to_string(::getpid()));
+  fs::remove_all(staging, ec);
+  fs::create_directories(staging, ec);
+  const auto fail = [&](const std::string& name, const std::string& why) {
+    fs::remove_all(staging, ec);
+    throw InputError((fs::path(dir) / name).string() + ": cannot write file (" + why + ")");
+  };
+  if (ec) fail(staging.filename().string(), ec.message());
+  for (const auto& [name, text] : files) {
+    if (fs::is_directory(fs::path(dir) / name, ec)) fail(name, "a directory of that name is in the way");
+    std::string why;
+    fs::create_directories((staging / name).parent_path(), ec);
+    if (!write_plain((staging / name).string(), text, why)) fail(name, why);
+  }
+  for (const auto& [name, text] : files) {
+    fs::create_directories((fs::path(dir) / name).parent_path(), ec);
+    fs::rename(staging / name, fs::path(dir) / name, ec);
+    if (ec) fail(name, ec.message());
+  }
+  fs::remove_all(staging, ec);
 }
 
 }  // namespace cavsim

@@ -360,6 +360,25 @@ TEST_CASE("an unwritable --result is refused before any work, and no output is w
   }
 }
 
+TEST_CASE("a report is written all or none, and keeps no map of an earlier layout", "[cli]") {
+  const std::string good = write_layout("small.toml", kSmallLayout);
+  const std::string dir = scratch_dir() + "/all-or-none";
+  std::filesystem::remove_all(dir);
+  std::filesystem::create_directories(dir + "/summary.json");  // a name taken by a folder
+  const Run blocked = run_cavsim("sweep " + good + " --grid 2x2 --map-grid 3x3 --out " + dir);
+  CHECK(blocked.status == 2);
+  CHECK(blocked.err.find(dir + "/summary.json: cannot write file (a directory of that name is in the way)") != std::string::npos);
+  std::vector<std::string> left;
+  for (const auto& entry : std::filesystem::directory_iterator(dir)) left.push_back(entry.path().filename().string());
+  CHECK(left == std::vector<std::string>{"summary.json"});  // nothing else, no staging folder
+  // A map of a cavity this layout does not have, left by an earlier sweep, goes.
+  std::filesystem::remove_all(dir + "/summary.json");
+  std::ofstream(dir + "/sensitivity_gone.svg") << "<svg/>";
+  REQUIRE(run_cavsim("sweep " + good + " --grid 2x2 --map-grid 3x3 --out " + dir).status == 0);
+  CHECK(std::filesystem::exists(dir + "/sensitivity_a.svg"));
+  CHECK(!std::filesystem::exists(dir + "/sensitivity_gone.svg"));
+}
+
 TEST_CASE("cavsim --help exits 0", "[cli]") {
   CHECK(run_cavsim("--help").status == 0);
   CHECK(run_cavsim("indent --help").status == 0);
