@@ -22,12 +22,6 @@ namespace cavsim {
 
 namespace {
 
-std::string read_text(const std::string& path) {
-  std::ifstream in(path, std::ios::binary);
-  if (!in) throw InputError(path + ": cannot read the trace file");
-  return std::string((std::istreambuf_iterator<char>(in)), {});
-}
-
 // Cavity names from the header's flow_<name>_uL_per_s / volt_<name> columns (no layout given).
 std::vector<std::string> cavities_in_header(const std::string& text, const std::string& path) {
   std::stringstream in(text);
@@ -55,7 +49,7 @@ std::vector<std::string> cavities_in_header(const std::string& text, const std::
 }  // namespace
 
 nlohmann::json run_trace(const TraceCommand& command) {
-  const std::string text = read_text(command.trace_path);
+  const std::string text = read_file_text(command.trace_path);
   std::optional<Layout> layout;
   std::vector<std::string> cavities;
   if (!command.layout_path.empty()) {
@@ -173,7 +167,7 @@ nlohmann::json run_calibrate(const CalibrateCommand& command) {
   const Layout layout = load_layout_with(command.layout_path, command.mesh);
   std::vector<std::string> names;
   for (const Cavity& c : layout.cavities) names.push_back(c.name);
-  const std::vector<RecordedPress> recorded = parse_recorded_presses(read_text(command.presses_path), command.presses_path, names);
+  const std::vector<RecordedPress> recorded = parse_recorded_presses(read_file_text(command.presses_path), command.presses_path, names);
   std::vector<PressReading> readings;
   for (const RecordedPress& p : recorded) {
     check_sampled_point(layout, {p.x_mm, p.y_mm}, command.presses_path + ": press point");
@@ -280,7 +274,7 @@ nlohmann::json run_validate(const ValidateCommand& command) {
   std::vector<Item> items;
   std::vector<ScoredPress> scored;
   for (const std::string& file : files) {
-    Trace trace = parse_trace(read_text(file), file, names);
+    Trace trace = parse_trace(read_file_text(file), file, names);
     const auto coordinate = [&](const char* key) {
       const auto it = trace.metadata.find(key);
       char* end = nullptr;

@@ -4,6 +4,7 @@
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <sstream>
 #include <unistd.h>
 
 #include "layouts/errors.hpp"
@@ -24,6 +25,16 @@ bool write_plain(const std::string& tmp, const std::string& text, std::string& w
   return false;
 }
 }  // namespace
+
+std::string read_file_text(const std::string& path) {
+  std::error_code ec;
+  if (fs::exists(path, ec) && !fs::is_regular_file(path, ec)) throw InputError(path + ": not a file");
+  std::ifstream file(path, std::ios::binary);
+  if (!file) throw InputError(path + ": cannot open file (" + std::strerror(errno) + ")");
+  std::ostringstream text;
+  text << file.rdbuf();
+  return text.str();
+}
 
 void write_file_atomically(const std::string& path, const std::string& text) {
   const fs::path target(path);

@@ -6,6 +6,10 @@
 
 namespace cavsim {
 
+// The whole content of the file at path (bytes as they are). Throws InputError naming the
+// path when it is not a regular file or cannot be read.
+std::string read_file_text(const std::string& path);
+
 // Writes text to path via a temporary file in the same directory and a rename, so a
 // reader never sees a half-written file. Creates missing parent directories. Throws
 // InputError naming the path when it cannot be written.

@@ -15,6 +15,7 @@
 #include <vector>
 
 #include "layouts/design_space.hpp"
+#include "layouts/files.hpp"
 #include "layouts/geometry2d.hpp"
 #include "layouts/layouts.hpp"
 #include "layouts/messages.hpp"
@@ -315,23 +316,7 @@ Layout parse_layout(const std::string& toml_text, const std::string& source) {
   return layout;
 }
 
-Layout load_layout(const std::string& path) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) throw InputError(path + ": cannot open file");
-  std::ostringstream text;
-  text << file.rdbuf();
-  return parse_layout(text.str(), path);
-}
-
-namespace {
-std::string read_file_text(const std::string& path) {
-  std::ifstream file(path, std::ios::binary);
-  if (!file) throw InputError(path + ": cannot open file");
-  std::ostringstream text;
-  text << file.rdbuf();
-  return text.str();
-}
-}  // namespace
+Layout load_layout(const std::string& path) { return parse_layout(read_file_text(path), path); }
 
 DesignSpace load_design_space(const std::string& path) {
   const std::string text = read_file_text(path);

@@ -50,11 +50,28 @@ std::vector<Vec2> validate_body(const Layout& layout) {
   for (const Vec2& p : body.points_mm)
     if (!std::isfinite(p[0]) || !std::isfinite(p[1]))
       throw input_error(source, "body.points_mm", "coordinates must be finite");
+  const std::vector<Vec2>& points = body.points_mm;
+  if (points.front() == points.back())
+    throw input_error(source, "body.points_mm", "the last point repeats the first: leave it out (the outline closes itself)");
+  for (std::size_t k = 1; k < points.size(); ++k)
+    if (points[k] == points[k - 1])
+      throw input_error(source, "body.points_mm", "point " + std::to_string(k) + " repeats point " + std::to_string(k - 1));
   const std::vector<Vec2> outline = outline_polygon(body);
-  if (const auto crossing = find_self_intersection(outline))
+  if (const auto crossing = find_self_intersection(outline)) {
+    // Where the two edges meet: the point of the first edge nearest the second.
+    const Vec2 &a0 = outline[crossing->first], &a1 = outline[(crossing->first + 1) % outline.size()];
+    const Vec2 &b0 = outline[crossing->second], &b1 = outline[(crossing->second + 1) % outline.size()];
+    Vec2 at = a0;
+    double nearest = 1e300;
+    for (int step = 0; step <= 1000; ++step) {
+      const double t = step / 1000.0;
+      const Vec2 p{a0[0] + t * (a1[0] - a0[0]), a0[1] + t * (a1[1] - a0[1])};
+      const double d = segment_distance<2>(p, p, b0, b1);
+      if (d < nearest) nearest = d, at = p;
+    }
     throw input_error(source, "body.points_mm",
-                      "the outline intersects itself (near (" + format_number(outline[crossing->first][0]) +
-                          ", " + format_number(outline[crossing->first][1]) + ") mm)");
+                      "the outline intersects itself near (" + format_number(at[0]) + ", " + format_number(at[1]) + ") mm");
+  }
   if (std::abs(signed_area_mm2(outline)) <= 0)
     throw input_error(source, "body.points_mm", "the outline encloses no area");
   return outline;

@@ -31,15 +31,15 @@ void report(const SweepSettings& settings, const std::string& line) {
 
 }  // namespace
 
-void validate_sweep(const SweepProtocol& protocol, const SweepSettings& settings) {
-  if (settings.map_nx < 2 || settings.map_ny < 2) throw InputError("--map-grid: a map needs at least 2x2 points");
-  if (!(settings.map_force_N > 0) || !std::isfinite(settings.map_force_N)) throw InputError("--map-force: must be a finite number > 0 N");
+void validate_sweep(const SweepProtocol& protocol, const SweepSettings& settings, const SweepKeys& keys) {
+  if (settings.map_nx < 2 || settings.map_ny < 2) throw InputError(keys.map_grid + ": a map needs at least 2x2 points");
+  if (!(settings.map_force_N > 0) || !std::isfinite(settings.map_force_N)) throw InputError(keys.map_force + ": must be a finite number > 0 N");
   if (protocol.grids.empty()) throw InputError("sweep: the protocol has no grid");
   for (const SweepGrid& grid : protocol.grids) {
     if (grid.nx < 1 || grid.ny < 1) throw InputError("sweep: a grid needs at least 1 × 1 points");
-    if (grid.levels_N.empty()) throw InputError("sweep: a grid needs at least one force level");
+    if (grid.levels_N.empty()) throw InputError(keys.levels + ": needs at least one force level");
     for (double f : grid.levels_N)
-      if (!(f > 0) || !std::isfinite(f)) throw InputError("--levels: every force level must be a finite number > 0 N");
+      if (!(f > 0) || !std::isfinite(f)) throw InputError(keys.levels + ": every force level must be a finite number > 0 N");
   }
 }
 

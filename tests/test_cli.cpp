@@ -294,7 +294,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"pressurize " + good + " --cavity a --pressure 1 --model plastic", "--model"},
       {"pressurize " + good + " --cavity a --pressure 1 --deformed " + scratch_dir() + "/deformed.txt", "--deformed"},
       {"invert " + good + " --volumes a=-1 --deformed " + scratch_dir() + "/deformed.txt", "--deformed"},
-      {"trace " + scratch_dir() + "/missing.csv", "missing.csv: cannot read"},
+      {"trace " + scratch_dir() + "/missing.csv", "missing.csv: cannot open file (No such file or directory)"},
       {"trace " + write_layout("bad-trace.csv", "time_s,flow_a_uL_per_s\n0,1\n0,2\n") + " --layout " + good, "bad-trace.csv:3: time_s 0 does not increase"},
       {"bench " + good + " --at 30,10 --levels 1 --out " + scratch_dir() + "/never.csv", "off the touch surface"},
       {"bench " + narrow + " --at 2,10 --levels 1 --out " + scratch_dir() + "/never.csv", "--at: point (2, 10) mm is outside the sampling region [4, 16] x [4, 16] mm"},

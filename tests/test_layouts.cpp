@@ -270,7 +270,12 @@ TEST_CASE("bad layout files name the file, the key and the reason", "[layouts]")
     CHECK_THAT(error_of(replaced(box_toml, "shape = \"box\"\nsize_mm = [40, 30, 12]",
                                  "shape = \"outline\"\npoints_mm = [[0, 0], [40, 30], [40, 0], [0, 30]]\n"
                                  "thickness_mm = 12")),
-               Contains("case.toml: body.points_mm: the outline intersects itself"));
+               Contains("case.toml: body.points_mm: the outline intersects itself near (20, 15) mm"));
+    const auto outline = [&](const std::string& points) {
+      return error_of(replaced(box_toml, "shape = \"box\"\nsize_mm = [40, 30, 12]", "shape = \"outline\"\npoints_mm = " + points + "\nthickness_mm = 12"));
+    };
+    CHECK_THAT(outline("[[0, 0], [40, 0], [40, 30], [0, 30], [0, 0]]"), Contains("body.points_mm: the last point repeats the first"));
+    CHECK_THAT(outline("[[0, 0], [40, 0], [40, 0], [40, 30], [0, 30]]"), Contains("body.points_mm: point 2 repeats point 1"));
   }
   SECTION("TOML syntax errors give the line") {
     CHECK_THAT(error_of(replaced(box_toml, "poisson_ratio = 0.48", "poisson_ratio = = 0.48")),
@@ -291,7 +296,8 @@ TEST_CASE("bad layout files name the file, the key and the reason", "[layouts]")
         Contains("case.toml: generator.cavity_count: "));
   }
   SECTION("a missing file") {
-    CHECK_THROWS_WITH(load_layout("/nonexistent/pad.toml"), "/nonexistent/pad.toml: cannot open file");
+    CHECK_THROWS_WITH(load_layout("/nonexistent/pad.toml"), "/nonexistent/pad.toml: cannot open file (No such file or directory)");
+    CHECK_THROWS_WITH(load_layout(CAVSIM_SOURCE_DIR), std::string(CAVSIM_SOURCE_DIR) + ": not a file");
   }
 }
 
