@@ -51,8 +51,18 @@ Eigen::VectorXd parse_volumes(const Layout& layout, const std::string& text) {
   const int n = static_cast<int>(layout.cavities.size());
   Eigen::VectorXd volumes(n);
   std::vector<bool> seen(n, false);
-  std::stringstream items(text);
-  for (std::string item; std::getline(items, item, ',');) {
+  // Items between commas, a trailing empty one included (getline would drop it).
+  std::vector<std::string> items;
+  for (size_t from = 0;;) {
+    const size_t comma = text.find(',', from);
+    items.push_back(text.substr(from, comma == std::string::npos ? std::string::npos : comma - from));
+    if (comma == std::string::npos) break;
+    from = comma + 1;
+  }
+  for (std::string item : items) {
+    item.erase(0, item.find_first_not_of(" \t"));
+    item.erase(item.find_last_not_of(" \t") + 1);
+    if (item.empty()) throw InputError("--volumes: an empty item in \"" + text + "\" (expected NAME=UL,NAME=UL,...)");
     const size_t eq = item.find('=');
     if (eq == std::string::npos) throw InputError("--volumes: expected NAME=UL, got \"" + item + "\"");
     const std::string name = item.substr(0, eq), value = item.substr(eq + 1);
@@ -440,7 +450,7 @@ nlohmann::json run_invert(const InvertCommand& command) {
   if (command.lattice < 4 || command.lattice > 400) throw InputError("--lattice: expected 4 to 400 points per axis");
   const VolumeNoise& noise = layout.sensor.noise;
   if (volumes.cwiseAbs().maxCoeff() <= noise.floor_uL)
-    throw InputError("--volumes: every volume is within the sensor's noise floor (" + std::to_string(noise.floor_uL) + " uL): no press to invert");
+    throw InputError("--volumes: every volume is within the sensor's noise floor (" + format_number(noise.floor_uL) + " uL): no press to invert");
   const Model model = parse_model(command.model);
   const Model response_model = parse_model(command.response, "--response");
   check_deformed_path(command.deformed_path);

@@ -13,6 +13,7 @@
 #include "designer/response_cache.hpp"
 #include "layouts/errors.hpp"
 #include "layouts/layouts.hpp"
+#include "layouts/messages.hpp"
 #include "reports/output_files.hpp"
 #include "reports/trace_plot.hpp"
 #include "sim/inverse.hpp"
@@ -115,7 +116,7 @@ nlohmann::json run_bench(const BenchCommand& command) {
   for (double level : command.levels_N) {
     const double target = level / stiffness;
     if (target > 0.5 * layout.body.top_z_mm())
-      throw InputError("--levels: " + std::to_string(level) + " N needs a depth of " + std::to_string(target) + " mm, beyond half the body's thickness");
+      throw InputError("--levels: " + format_number(level) + " N needs a depth of " + format_number(target) + " mm, beyond half the body's thickness");
     double d = 0;
     while (d < target - 1e-12) {
       const double next = std::min(target, d + command.step_mm);
@@ -278,12 +279,14 @@ nlohmann::json run_validate(const ValidateCommand& command) {
     const auto coordinate = [&](const char* key) {
       const auto it = trace.metadata.find(key);
       char* end = nullptr;
-      const double v = it == trace.metadata.end() ? 0 : std::strtod(it->second.c_str(), &end);
-      if (it == trace.metadata.end() || it->second.empty() || *end != '\0' || !std::isfinite(v))
-        throw InputError(file + ": metadata " + key + ": the press point is required (\"# " + key + ": <mm>\")");
+      if (it == trace.metadata.end()) throw InputError(file + ": metadata " + key + ": the press point is required (\"# " + key + ": <mm>\")");
+      const double v = std::strtod(it->second.c_str(), &end);
+      if (it->second.empty() || *end != '\0' || !std::isfinite(v))
+        throw InputError(file + ": metadata " + key + ": expected a finite number of mm, got \"" + it->second + "\"");
       return v;
     };
     const Vec2 at{coordinate("x_mm"), coordinate("y_mm")};
+    check_indent_point(layout, at, file + ": metadata x_mm, y_mm");
     if (trace.force_N.empty()) throw InputError(file + ": no force_N column: validation compares with the recorded force");
     IngestSettings settings;
     settings.contact_threshold_uL_per_s = layout.sensor.detection.threshold_uL_per_s;
@@ -292,7 +295,7 @@ nlohmann::json run_validate(const ValidateCommand& command) {
     for (size_t p = 0; p < ingested.presses.size(); ++p) {
       const Press& press = ingested.presses[p];
       if (!(press.force_N > 0))
-        throw InputError(file + ": press " + std::to_string(p + 1) + " at " + std::to_string(press.start_s) + " s has no positive recorded force (force_N column)");
+        throw InputError(file + ": press " + std::to_string(p + 1) + " at " + format_number(press.start_s) + " s has no positive recorded force (force_N column)");
       const Eigen::VectorXd v = Eigen::Map<const Eigen::VectorXd>(press.volume_change_uL.data(), press.volume_change_uL.size());
       const Inversion e = locate(response.table, layout, v, layout.sensor.noise);
       items.push_back({file, static_cast<int>(p), press, e, traces.size() - 1});

@@ -1,6 +1,7 @@
 // The client side of the mesher: the cache, and the worker program that meshes with gmsh
 // (mesher/gmsh_mesher.cpp), run in a child process for every mesh that is not cached.
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -30,6 +31,7 @@ struct MeshWorker {
   double timeout_s = 300;
   std::string identity;    // a digest of the worker program: what makes the meshes
   int program_fd = -1;     // read-only descriptor of the program's in-memory copy
+  std::string setting_error;  // a CAVSIM_MESH_TIMEOUT_S that is not a time: said at the first mesh
 };
 MeshWorker& mesh_worker() {
   static MeshWorker worker;
@@ -42,6 +44,7 @@ const MeshWorker& ready_worker() {
   static std::mutex mutex;
   std::lock_guard<std::mutex> lock(mutex);
   MeshWorker& worker = mesh_worker();
+  if (!worker.setting_error.empty()) throw InputError(worker.setting_error);
   if (worker.program_fd >= 0) return worker;
   if (worker.executable.empty()) throw NumericalError("mesher: no mesh worker program (cavsim-mesh-worker beside this program could not be located)");
   // Another build of the worker may mesh the same request differently (gmsh follows its
@@ -167,11 +170,14 @@ std::optional<std::string> mesh_in_worker(const std::string& request_text, const
 void use_mesh_worker(const std::string& executable, double timeout_s) {
   MeshWorker& worker = mesh_worker();
   if (worker.program_fd >= 0) ::close(worker.program_fd);
-  worker = MeshWorker{executable, timeout_s, "", -1};
+  worker = MeshWorker{executable, timeout_s, "", -1, ""};
   if (const char* text = std::getenv("CAVSIM_MESH_TIMEOUT_S"); text && *text) {
     char* end = nullptr;
     const double value = std::strtod(text, &end);
-    if (end != text && *end == '\0' && value > 0) worker.timeout_s = value;
+    if (end != text && *end == '\0' && value > 0 && std::isfinite(value))
+      worker.timeout_s = value;
+    else
+      worker.setting_error = "CAVSIM_MESH_TIMEOUT_S: expected a number of seconds > 0, got \"" + std::string(text) + "\"";
   }
 }
 
@@ -196,7 +202,11 @@ MeshResult mesh_layout(const MeshRequest& request, bool use_cache) {
   std::string dir = cache_dir();
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
-  if (ec) dir = std::filesystem::temp_directory_path().string();
+  if (ec) {
+    static std::once_flag warned;
+    std::call_once(warned, [&] { std::fprintf(stderr, "cavsim: warning: the cache directory %s cannot be made (%s); meshes are kept in %s\n", dir.c_str(), ec.message().c_str(), std::filesystem::temp_directory_path().c_str()); });
+    dir = std::filesystem::temp_directory_path().string();
+  }
   const std::string base = dir + "/mesh-" + result.cache_key;
   result.msh_path = base + ".msh";
   if (use_cache && std::filesystem::exists(result.msh_path) && read_cached_mesh(base + ".bin", text, result.mesh)) {

@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "layouts/errors.hpp"
+#include "layouts/messages.hpp"
 
 namespace cavsim {
 
@@ -123,7 +124,7 @@ Trace parse_trace(const std::string& text, const std::string& path, const std::v
     if (!trace.time_s.empty()) {
       if (!(time > trace.time_s.back())) throw InputError(where + "time_s " + cells[time_col] + " does not increase (repeated or going back)");
       if (time - trace.time_s.back() > max_gap_s)
-        throw InputError(where + "gap of " + std::to_string(time - trace.time_s.back()) + " s before this sample exceeds " + std::to_string(max_gap_s) + " s");
+        throw InputError(where + "gap of " + format_number(time - trace.time_s.back()) + " s before this sample exceeds " + format_number(max_gap_s) + " s");
     }
     trace.time_s.push_back(time);
     for (size_t k = 0; k < cavities.size(); ++k) {

@@ -288,6 +288,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"invert " + good + " --volumes a=-1 --method opti", "--at"},
       {"invert " + good + " --volumes a=-1 --method guess", "--method"},
       {"invert " + good + " --volumes a=-1 --fit total", "--fit total: fits the force at a known point"},
+      {"invert " + good + " --volumes \"a=-1,\"", "--volumes: an empty item"},
       {"invert " + good + " --volumes a=-1 --at 10,10 --fit sum", "--fit: expected cavities or total"},
       {"invert " + good + " --volumes a=-1 --model plastic", "--model"},
       {"invert " + good + " --volumes a=-1 --response plastic", "--response: expected linear, corotational or neohookean"},
@@ -639,6 +640,10 @@ TEST_CASE("a mesher that exceeds its time limit is stopped and reported", "[cli]
   CHECK(run.status == 1);
   CHECK(run.out.empty());
   CHECK(run.err.find("gmsh did not finish within 0.001 s") != std::string::npos);
+  // A limit that is not a time is bad input, not ignored.
+  const Run bad = run_cavsim_with("CAVSIM_MESH_TIMEOUT_S=soon", "mesh " + layout + " --no-cache --json");
+  CHECK(bad.status == 2);
+  CHECK(bad.err.find("CAVSIM_MESH_TIMEOUT_S: expected a number of seconds > 0, got \"soon\"") != std::string::npos);
 }
 
 TEST_CASE("cavsim invert recovers the force of an indentation at a known point", "[cli]") {
