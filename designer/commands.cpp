@@ -217,7 +217,8 @@ nlohmann::json run_pressurize(const PressurizeCommand& command) {
   for (size_t c = 0; c < layout.cavities.size(); ++c)
     if (layout.cavities[c].name == command.cavity) cavity = static_cast<int>(c);
   if (cavity < 0) throw InputError("--cavity: " + command.layout_path + " has no cavity named \"" + command.cavity + "\"");
-  if (!std::isfinite(command.pressure_kPa)) throw InputError("--pressure: must be a finite number of kPa");
+  if (!std::isfinite(command.pressure_kPa) || std::abs(command.pressure_kPa) > 1e6)
+    throw InputError("--pressure: must be a finite number of kPa, |p| <= 1e6 (1 GPa; silicone bursts long before)");
   const Model model = parse_model(command.model);
   check_deformed_path(command.deformed_path);
   const MeshResult meshed = mesh_layout(request, command.mesh.use_cache);
@@ -256,7 +257,8 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const bool by_depth = !command.depths_mm.empty();
   const std::vector<double>& values = by_depth ? command.depths_mm : command.forces_N;
   for (double value : values)
-    if (!(value >= 0) || !std::isfinite(value)) throw InputError(std::string(by_depth ? "--depth" : "--force") + ": every value must be a finite number >= 0");
+    if (!(value >= 0) || !std::isfinite(value) || (!by_depth && value > 1e6))
+      throw InputError(std::string(by_depth ? "--depth: every value must be a finite number >= 0" : "--force: every value must be a finite number from 0 to 1e6 N"));
   const double thickness_mm = layout.body.top_z_mm();
   if (by_depth)
     for (double value : values)

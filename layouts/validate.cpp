@@ -183,6 +183,10 @@ void validate_layout(const Layout& layout) {
   if (layout.name.empty()) throw input_error(source, "name", "must not be empty");
   require_non_negative(source, "min_wall_mm", layout.min_wall_mm);
   require_positive(source, "material.youngs_modulus_MPa", layout.material.youngs_modulus_MPa);
+  // Silicone is 0.01 to 10 MPa; steel 2e5. Beyond 1e6 the numbers are a typo, and near the
+  // double range the stiffness overflows.
+  if (layout.material.youngs_modulus_MPa > 1e6)
+    throw input_error(source, "material.youngs_modulus_MPa", "must be at most 1e6 MPa, got " + format_number(layout.material.youngs_modulus_MPa));
   const double nu = layout.material.poisson_ratio;
   if (!(nu > -1 && nu < 0.5))
     throw input_error(source, "material.poisson_ratio", "must lie in (-1, 0.5), got " + format_number(nu));

@@ -11,6 +11,7 @@
 #include <sstream>
 
 #include "layouts/errors.hpp"
+#include "layouts/messages.hpp"
 #include "layouts/files.hpp"
 #include "layouts/layouts.hpp"
 #include "mesher/mesher.hpp"
@@ -103,6 +104,9 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
     for (const PunchResponse& r : responses) mean_stiffness += r.force_N_per_mm / responses.size();
     for (size_t l = 0; l < grid.levels_N.size(); ++l) {
       SweepLevel level{static_cast<int>(g), static_cast<int>(l), grid.levels_N[l], grid.levels_N[l] / mean_stiffness, 0, 1e300, 0, static_cast<int>(responses.size())};
+      if (level.depth_mm >= layout.body.top_z_mm())
+        throw InputError("--levels: " + format_number(level.nominal_N) + " N needs a mean depth of " + format_number(level.depth_mm) +
+                         " mm, not less than the body's thickness (" + format_number(layout.body.top_z_mm()) + " mm)");
       for (const PunchResponse& r : responses) {
         const IndentResult result = surface.indent(r, {IndentControl::Kind::depth, level.depth_mm}, false);
         SweepPoint point{level.grid, level.level, r.center_mm, {0, 0}, result.depth_mm, result.force_N, result.contact_area_mm2, result.volume_change_uL, {}};

@@ -223,6 +223,8 @@ TEST_CASE("bad layout files name the file, the key and the reason", "[layouts]")
   SECTION("material out of range") {
     CHECK_THAT(error_of(replaced(box_toml, "youngs_modulus_MPa = 0.3", "youngs_modulus_MPa = 0")),
                Contains("case.toml: material.youngs_modulus_MPa: must be positive, got 0"));
+    CHECK_THAT(error_of(replaced(box_toml, "youngs_modulus_MPa = 0.3", "youngs_modulus_MPa = 1e308")),
+               Contains("case.toml: material.youngs_modulus_MPa: must be at most 1e6 MPa"));
     CHECK_THAT(error_of(replaced(box_toml, "youngs_modulus_MPa = 0.3", "youngs_modulus_MPa = -2")),
                Contains("case.toml: material.youngs_modulus_MPa: must be positive"));
     CHECK_THAT(error_of(replaced(box_toml, "poisson_ratio = 0.48", "poisson_ratio = 0.5")),
