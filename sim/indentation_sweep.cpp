@@ -11,9 +11,9 @@
 #include <sstream>
 
 #include "layouts/errors.hpp"
-#include "layouts/messages.hpp"
 #include "layouts/files.hpp"
 #include "layouts/layouts.hpp"
+#include "layouts/messages.hpp"
 #include "mesher/mesher.hpp"
 #include "sim/nonlinear_static.hpp"
 #include "sim/parallel_for.hpp"

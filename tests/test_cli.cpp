@@ -97,6 +97,16 @@ size_mm = 3
 surface_size_mm = 1.5
 )";
 
+// kSmallLayout with four spherical cavities c0..c3 under the corners of a 8 mm square, so
+// that (x, y, F) is identifiable.
+std::string four_cavity_layout() {
+  std::string text = std::string(kSmallLayout).replace(kSmallLayout.find("[[cavity]]"), std::string::npos, "");
+  const char* centres[] = {"6, 6", "14, 6", "6, 14", "14, 14"};
+  for (int c = 0; c < 4; ++c)
+    text += "[[cavity]]\nname = \"c" + std::to_string(c) + "\"\nshape = \"sphere\"\ncenter_mm = [" + centres[c] + ", 4]\nradius_mm = 1.5\n";
+  return text + "[indenter]\ndiameter_mm = 6\n[mesh]\nsize_mm = 3\nsurface_size_mm = 1.5\n";
+}
+
 std::string read_all(const std::string& path) {
   std::ifstream in(path, std::ios::binary);
   return std::string((std::istreambuf_iterator<char>(in)), {});
@@ -687,12 +697,7 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
 }
 
 TEST_CASE("cavsim invert with --at given twice finds one force per contact of two simultaneous presses", "[cli]") {
-  std::string text = std::string(kSmallLayout).replace(kSmallLayout.find("[[cavity]]"), std::string::npos, "");
-  const char* centres[] = {"6, 6", "14, 6", "6, 14", "14, 14"};
-  for (int c = 0; c < 4; ++c)
-    text += "[[cavity]]\nname = \"c" + std::to_string(c) + "\"\nshape = \"sphere\"\ncenter_mm = [" + centres[c] + ", 4]\nradius_mm = 1.5\n";
-  text += "[indenter]\ndiameter_mm = 6\n[mesh]\nsize_mm = 3\nsurface_size_mm = 1.5\n";
-  const std::string layout = write_layout("four-contacts.toml", text);
+  const std::string layout = write_layout("four-contacts.toml", four_cavity_layout());
   // The linear model superposes: the volumes of the two presses made one at a time add up.
   double sum[4] = {0, 0, 0, 0};
   for (const auto& [at, force] : std::vector<std::pair<std::string, double>>{{"6,6", 1.0}, {"14,14", 2.0}}) {
@@ -721,11 +726,7 @@ TEST_CASE("a layout's [sensor] scales the error bounds, the detection limit and 
   // Four cavities, so that (x, y, F) is identifiable. Doubling both noise terms doubles every
   // reading's sigma: the weighted fit keeps its answer, chi2 falls to a quarter and the
   // Cramér–Rao bounds double. The detection limit is threshold·response time / dΔV/dF.
-  std::string text = std::string(kSmallLayout).replace(kSmallLayout.find("[[cavity]]"), std::string::npos, "");
-  const char* centres[] = {"6, 6", "14, 6", "6, 14", "14, 14"};
-  for (int c = 0; c < 4; ++c)
-    text += "[[cavity]]\nname = \"c" + std::to_string(c) + "\"\nshape = \"sphere\"\ncenter_mm = [" + centres[c] + ", 4]\nradius_mm = 1.5\n";
-  text += "[indenter]\ndiameter_mm = 6\n[mesh]\nsize_mm = 3\nsurface_size_mm = 1.5\n";
+  const std::string text = four_cavity_layout();
   const std::string quiet = write_layout("four.toml", text);
   const std::string noisy = write_layout("four-noisy.toml", text + "[sensor]\nrepeatability = 0.01\nnoise_floor_uL = 0.1\ncontact_threshold_uL_per_s = 7.5\nresponse_time_s = 0.143\n");
   nlohmann::json maps[2];
