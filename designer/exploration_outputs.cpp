@@ -24,18 +24,23 @@ double oriented(const nlohmann::json& r, const Objective& o) {
   return o.minimize ? v : -v;
 }
 
-double metric(const nlohmann::json& r, const Objective& o) {
-  return r["metrics"].contains(o.metric) && r["metrics"][o.metric].is_number() ? r["metrics"][o.metric].get<double>() : 0.0;
+// An ok design with a value for every objective (a map statistic is null where no point of
+// the map has one, e.g. position bounds of a design with too few cavities).
+bool scorable(const nlohmann::json& r, const std::vector<Objective>& objectives) {
+  return std::all_of(objectives.begin(), objectives.end(), [&](const Objective& o) { return std::isfinite(oriented(r, o)); });
 }
 
-// Indices (into results) of the ok designs no other ok design dominates.
+// The metric's value as the design file has it (its sign as measured).
+double metric(const nlohmann::json& r, const Objective& o) { return r["metrics"][o.metric].get<double>(); }
+
+// Indices (into results) of the scorable designs no other scorable design dominates.
 std::vector<size_t> pareto_front(const std::vector<Objective>& objectives, const std::vector<nlohmann::json>& results) {
   std::vector<size_t> front;
   for (size_t a = 0; a < results.size(); ++a) {
-    if (!is_ok(results[a])) continue;
+    if (!scorable(results[a], objectives)) continue;
     bool dominated = false;
     for (size_t b = 0; b < results.size() && !dominated; ++b) {
-      if (a == b || !is_ok(results[b])) continue;
+      if (a == b || !scorable(results[b], objectives)) continue;
       bool no_worse = true, better = false;
       for (const Objective& o : objectives) {
         no_worse = no_worse && oriented(results[b], o) <= oriented(results[a], o);
@@ -76,9 +81,10 @@ std::string csv_row(const ExplorationInfo& info, const nlohmann::json& r, double
 // The first two objectives as a scatter, the Pareto designs filled.
 std::string pareto_svg(const ExplorationInfo& info, const std::vector<nlohmann::json>& results, const std::vector<size_t>& front) {
   const Objective &ox = info.objectives[0], &oy = info.objectives[1];
+  const auto plotted = [&](const nlohmann::json& r) { return scorable(r, {ox, oy}); };
   double x0 = 1e300, x1 = -1e300, y0 = 1e300, y1 = -1e300;
   for (const nlohmann::json& r : results) {
-    if (!is_ok(r)) continue;
+    if (!plotted(r)) continue;
     x0 = std::min(x0, metric(r, ox)), x1 = std::max(x1, metric(r, ox));
     y0 = std::min(y0, metric(r, oy)), y1 = std::max(y1, metric(r, oy));
   }
@@ -95,7 +101,7 @@ std::string pareto_svg(const ExplorationInfo& info, const std::vector<nlohmann::
   for (const double x : {x0, x1}) svg << "<text x=\"" << px(x) << "\" y=\"264\" text-anchor=\"middle\">" << x << "</text>\n";
   for (const double y : {y0, y1}) svg << "<text x=\"56\" y=\"" << py(y) + 4 << "\" text-anchor=\"end\">" << y << "</text>\n";
   for (size_t i = 0; i < results.size(); ++i) {
-    if (!is_ok(results[i])) continue;
+    if (!plotted(results[i])) continue;
     const bool member = std::find(front.begin(), front.end(), i) != front.end();
     svg << "<circle cx=\"" << px(metric(results[i], ox)) << "\" cy=\"" << py(metric(results[i], oy)) << "\" r=\"4\" fill=\"" << (member ? "#d62728" : "none")
         << "\" stroke=\"#d62728\"><title>design " << results[i]["index"].get<int>() << "</title></circle>\n";
@@ -198,11 +204,12 @@ nlohmann::json write_exploration(const ExplorationInfo& info, const std::vector<
   for (const Objective& o : info.objectives) {
     const nlohmann::json* best = nullptr;
     for (const nlohmann::json& r : results)
-      if (is_ok(r) && (!best || oriented(r, o) < oriented(*best, o))) best = &r;
-    summary["best"][o.metric] = best ? (*best)["index"] : nlohmann::json(nullptr);
+      if (std::isfinite(oriented(r, o)) && (!best || oriented(r, o) < oriented(*best, o))) best = &r;
+    summary["best"][o.metric] = best ? (*best)["index"] : nlohmann::json(nullptr);  // null: no design has a value
   }
 
-  const bool scatter = info.objectives.size() >= 2 && ok > 0;
+  const bool scatter = info.objectives.size() >= 2 &&
+                       std::any_of(results.begin(), results.end(), [&](const nlohmann::json& r) { return scorable(r, {info.objectives[0], info.objectives[1]}); });
   std::ostringstream html;
   html.precision(4);
   html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>cavsim explore: " << xml_escape(info.name)

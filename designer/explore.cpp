@@ -124,15 +124,19 @@ struct SharedBody {
 // A design's files in an exploration folder: base + ".json", its maps in the folder base.
 std::string design_base(const std::string& dir, int index) { return dir + "/designs/design-" + std::to_string(index); }
 
-// Whether a design file read back is this run's result for design `index` of `space`; a
-// file of an older format or with mistyped fields is not (it is run again).
-bool is_result_of(const nlohmann::json& result, int index, const DesignSpace& space) {
+// Whether a design file read back is this run's result for design `index` of `space`, with
+// these parameter values and origin ("sample" or "refine"); a file of an older format, with
+// mistyped fields, or of another design under this index (a refinement step numbered after
+// a shorter --budget's sample) is not: it is run again.
+bool is_result_of(const nlohmann::json& result, int index, const DesignSpace& space, const std::vector<double>& values, const std::string& origin) {
   if (!result.is_object()) return false;
-  const auto i = result.find("index"), d = result.find("space_digest"), values = result.find("parameters");
+  const auto i = result.find("index"), d = result.find("space_digest"), given = result.find("parameters"), o = result.find("origin");
   if (i == result.end() || !i->is_number_integer() || i->get<int>() != index || d == result.end() || *d != space.digest) return false;
-  if (values == result.end() || !values->is_object()) return false;
-  for (const DesignParameter& p : space.parameters)
-    if (!values->contains(p.key) || !(*values)[p.key].is_number()) return false;
+  if (o == result.end() || *o != origin || given == result.end() || !given->is_object()) return false;
+  for (size_t j = 0; j < space.parameters.size(); ++j) {
+    const auto value = given->find(space.parameters[j].key);
+    if (value == given->end() || !value->is_number() || value->get<double>() != values[j]) return false;
+  }
   return true;
 }
 
@@ -227,7 +231,7 @@ Refinement refine(const DesignSpace& space, DesignEvaluator& evaluator, const st
   double best = std::numeric_limits<double>::infinity();
   for (const nlohmann::json& r : sample)
     if (const double s = design_score(r, space.objectives, scales); s < best) best = s, start = &r;
-  if (!start) return {{}, "no feasible design in the sample"};
+  if (!start) return {{}, "no ok design in the sample has a value for every objective"};
   std::vector<int> moving;
   for (size_t j = 0; j < space.parameters.size(); ++j)
     if (space.parameters[j].continuous) moving.push_back(static_cast<int>(j));
@@ -356,7 +360,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     const std::string file = design_base(dir, static_cast<int>(d)) + ".json";
     if (command.resume && std::filesystem::exists(file)) {
       nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
-      if (is_result_of(result, static_cast<int>(d), space)) {
+      if (is_result_of(result, static_cast<int>(d), space, values[d], "sample")) {
         finished[static_cast<int>(d)] = result;
         continue;
       }
@@ -423,7 +427,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     for (const Design& design : list) {
       const std::string file = design_base(dir, design.index) + ".json";
       nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
-      if (!is_result_of(result, design.index, space)) {
+      if (!is_result_of(result, design.index, space, design.values, design.origin)) {
         result = {{"index", design.index}, {"origin", design.origin}, {"space_digest", space.digest}, {"parameters", nlohmann::json::object()},
                   {"status", "failed"}, {"reason", "the worker process evaluating this design died (see the messages above)"}};
         for (size_t j = 0; j < space.parameters.size(); ++j) result["parameters"][space.parameters[j].key] = design.values[j];

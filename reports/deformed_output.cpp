@@ -52,7 +52,12 @@ std::string vtu_text(const TetMesh& mesh, const Eigen::VectorXd& u, const Stress
   for (int v = 0; v < mesh.node_count(); ++v) out << u[3 * v] << ' ' << u[3 * v + 1] << ' ' << u[3 * v + 2] << '\n';
   out << "</DataArray>\n</PointData>\n<CellData Scalars=\"von_mises_MPa\">\n"
       << "<DataArray type=\"Float64\" Name=\"stress_MPa\" NumberOfComponents=\"6\" format=\"ascii\">\n";
-  for (int t = 0; t < mesh.tet_count(); ++t) out << stress.col(t).transpose() << '\n';
+  // VTK reads six components as a symmetric tensor XX YY ZZ XY YZ XZ (cavsim's Voigt order
+  // is xx yy zz yz xz xy): written in VTK's, so ParaView's tensor filters see this tensor.
+  for (int t = 0; t < mesh.tet_count(); ++t) {
+    const auto s = stress.col(t);
+    out << s[0] << ' ' << s[1] << ' ' << s[2] << ' ' << s[5] << ' ' << s[3] << ' ' << s[4] << '\n';
+  }
   out << "</DataArray>\n<DataArray type=\"Float64\" Name=\"von_mises_MPa\" format=\"ascii\">\n" << von_mises(stress) << "\n</DataArray>\n"
       << "</CellData>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n";
   return out.str();

@@ -1122,6 +1122,36 @@ direction = "maximize"
   CHECK(!std::filesystem::exists(root + "/bad"));
 }
 
+TEST_CASE("explore: an objective no design has a value for is not scored as zero", "[cli]") {
+  // One cavity cannot locate a press: every position bound is null, so no design is best at
+  // it, none is ranked or on the front, and there is no scatter of it.
+  write_layout("small.toml", kSmallLayout);
+  const std::string space = write_layout("space-unlocatable.toml", R"(name = "small-unlocatable"
+base = "small.toml"
+[[parameter]]
+key = "material.youngs_modulus_MPa"
+values = [0.5, 1.0]
+)" + kSmallSweep + R"([[objective]]
+metric = "sensitivity_total_uL_per_N.mean"
+direction = "maximize"
+[[objective]]
+metric = "position_bound_mm.mean"
+direction = "minimize"
+)");
+  const std::string dir = scratch_dir() + "/unlocatable";
+  std::filesystem::remove_all(dir);
+  const Run run = run_cavsim("explore " + space + " --out " + dir + " --json");
+  INFO(run.err);
+  REQUIRE(run.status == 0);
+  const auto j = nlohmann::json::parse(run.out);
+  CHECK(j["ok"] == 2);
+  CHECK(j["best"]["position_bound_mm.mean"].is_null());
+  CHECK(j["best"]["sensitivity_total_uL_per_N.mean"] == 0);  // the softer material
+  CHECK(j["ranking"].empty());
+  CHECK(j["pareto"].empty());
+  CHECK(!std::filesystem::exists(dir + "/pareto.svg"));
+}
+
 TEST_CASE("explore refines the best sampled design with Nelder-Mead steps", "[cli]") {
   write_layout("small-pad.toml", kSmallPad);
   const std::string space = write_layout("space-refine.toml", R"(name = "small-refine"
@@ -1157,6 +1187,16 @@ evaluations = 3
     CHECK(std::find(radii.begin(), radii.end(), r) == radii.end());  // no design evaluated twice
     radii.push_back(r);
   }
+  // A run on a budget of one design numbers its refinement steps from 1; a resume without
+  // the budget finds design 1 there, a refinement step, and runs the sampled design 1 (r = 2).
+  const std::string budget_dir = scratch_dir() + "/refine-budget";
+  std::filesystem::remove_all(budget_dir);
+  REQUIRE(run_cavsim("explore " + space + " --out " + budget_dir + " --budget 1 --json").status == 0);
+  REQUIRE(nlohmann::json::parse(read_all(budget_dir + "/designs/design-1.json"))["origin"] == "refine");
+  REQUIRE(run_cavsim("explore " + space + " --out " + budget_dir + " --resume --json").status == 0);
+  const auto resumed = nlohmann::json::parse(read_all(budget_dir + "/designs/design-1.json"));
+  CHECK(resumed["origin"] == "sample");
+  CHECK(resumed["parameters"]["generator.cavity_radius_mm"] == 2.0);
 }
 
 TEST_CASE("without its mesh worker program cavsim still starts, and meshing says what is missing", "[cli]") {

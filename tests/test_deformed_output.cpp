@@ -66,6 +66,19 @@ TEST_CASE("deformed mesh files: VTU and gmsh views with displacement and stress"
   CHECK(vtu.find("NumberOfPoints=\"" + std::to_string(mesh.node_count()) + "\"") != std::string::npos);
   CHECK(vtu.find("Name=\"displacement_mm\"") != std::string::npos);
   CHECK(vtu.find("Name=\"von_mises_MPa\"") != std::string::npos);
+  // The stress tensor in VTK's symmetric order XX YY ZZ XY YZ XZ: a pure xy shear fills the
+  // fourth component alone (σxy = 2μ ε_xy).
+  Eigen::Matrix3d shear = Eigen::Matrix3d::Zero();
+  shear(0, 1) = shear(1, 0) = 0.005;
+  const Eigen::VectorXd u_shear = uniform_strain_field(mesh, shear);
+  write_deformed_mesh(dir + "/shear.vtu", mesh, u_shear, linear_element_stress(mesh, {1.0, 0.45}, Volumetric::mean, u_shear));
+  const std::string sheared = read(dir + "/shear.vtu");
+  std::istringstream cells(sheared.substr(sheared.find('>', sheared.find("Name=\"stress_MPa\"")) + 1));
+  double component[6];
+  for (double& c : component) cells >> c;
+  const double shear_modulus = 1.0 / (2 * 1.45);
+  for (int k : {0, 1, 2, 4, 5}) CHECK(component[k] == Approx(0).margin(1e-12));
+  CHECK(component[3] == Approx(2 * shear_modulus * 0.005).epsilon(1e-9));
 
   write_deformed_mesh(dir + "/d.msh", mesh, u, stress);
   std::istringstream msh(read(dir + "/d.msh"));
