@@ -31,26 +31,29 @@ std::string colour(double t) {
   return text;
 }
 
-// Outline of a cavity projected on the xy-plane: a stadium (capsule) or a rectangle.
+// Outline of a cavity projected on the xy-plane: around each end the outer half of its
+// projection, a circle of radius r for a round end (sphere, capsule) and for a flat one the
+// ellipse its end disc projects to (semi-axes r across the axis, r·|cos tilt| along it: a
+// circle for a vertical cylinder, two corners for a horizontal one).
 std::vector<Vec2> cavity_outline(const Cavity& c) {
-  const double ax = c.to_mm[0] - c.from_mm[0], ay = c.to_mm[1] - c.from_mm[1];
-  const double len = std::hypot(ax, ay);
+  const double ax = c.to_mm[0] - c.from_mm[0], ay = c.to_mm[1] - c.from_mm[1], az = c.to_mm[2] - c.from_mm[2];
+  const double len = std::hypot(ax, ay), length_3d = std::hypot(len, az);
   const double ux = len > 0 ? ax / len : 1, uy = len > 0 ? ay / len : 0;
   const double r = c.radius_mm;
   const bool round = c.shape == Cavity::Shape::sphere || c.round_ends;
+  const double along = round || length_3d == 0 ? r : r * std::abs(az) / length_3d;
   std::vector<Vec2> points;
   const double pi = 3.14159265358979323846;
-  const double base = std::atan2(uy, ux);
-  // Half circles around both ends; a flat end keeps only the two corners of its half circle.
-  auto cap = [&](const Vec3& centre, double from_angle) {
-    const int steps = round ? 16 : 1;
+  auto cap = [&](const Vec3& centre, double side) {
+    constexpr int steps = 16;
     for (int s = 0; s <= steps; ++s) {
-      const double a = from_angle + pi * s / steps;
-      points.push_back({centre[0] + r * std::cos(a), centre[1] + r * std::sin(a)});
+      const double a = -pi / 2 + pi * s / steps;  // from one side of the axis to the other, through its end
+      const double axial = side * along * std::cos(a), across = side * r * std::sin(a);
+      points.push_back({centre[0] + axial * ux - across * uy, centre[1] + axial * uy + across * ux});
     }
   };
-  cap(c.to_mm, base - pi / 2);
-  cap(c.from_mm, base + pi / 2);
+  cap(c.to_mm, 1);
+  cap(c.from_mm, -1);
   return points;
 }
 
@@ -140,9 +143,14 @@ std::string heatmap_svg(const Layout& layout, const SensingMap& map, const MapLa
   svg << "<text x=\"" << margin << "\" y=\"22\" font-size=\"15\">" << xml_escape(layer.title) << " [" << xml_escape(layer.unit) << "]</text>\n";
   svg << "<text x=\"" << margin << "\" y=\"40\" fill=\"#555\">" << xml_escape(layout.name) << ", " << (layer.higher_is_better ? "higher" : "lower")
       << " is better" << (log ? ", log scale" : "") << "</text>\n";
-  svg << "<polygon fill=\"#ddd\" stroke=\"#333\" stroke-width=\"1.5\" points=\"";
-  for (const Vec2& p : body) svg << number(px(p[0]), "%.2f") << ',' << number(py(p[1]), "%.2f") << ' ';
-  svg << "\"/>\n<g shape-rendering=\"crispEdges\">\n";
+  std::ostringstream outline;
+  for (const Vec2& p : body) outline << number(px(p[0]), "%.2f") << ',' << number(py(p[1]), "%.2f") << ' ';
+  // A cell is centred on its lattice point, so the edge cells reach half a spacing past a
+  // region that ends at the body's edge: they are clipped to the body, which lies inside the
+  // plot, below the title.
+  svg << "<clipPath id=\"body\"><polygon points=\"" << outline.str() << "\"/></clipPath>\n";
+  svg << "<polygon fill=\"#ddd\" stroke=\"#333\" stroke-width=\"1.5\" points=\"" << outline.str() << "\"/>\n";
+  svg << "<g shape-rendering=\"crispEdges\" clip-path=\"url(#body)\">\n";
   const double dx = map.nx > 1 ? map.size_mm[0] / (map.nx - 1) : map.size_mm[0];
   const double dy = map.ny > 1 ? map.size_mm[1] / (map.ny - 1) : map.size_mm[1];
   for (int j = 0; j < map.ny; ++j)
