@@ -292,10 +292,13 @@ class PunchSolver {
         check_cavities(mesh_, state.u, "nonlinear indent", where);
         if (used <= 4) step = std::copysign(std::min(1.5 * std::abs(step), longest_step), step);  // easy step: lengthen
       } else {
-        step *= 0.5;
+        // Half the increment tried: `step` may have grown past what was left of the move, and
+        // halving it alone would try the same target again.
+        step = 0.5 * (target - reached);
         // Steps that keep failing however short they get: the equilibrium path ends here
         // (a limit point), and force or depth cannot be raised along it.
-        if (std::abs(step) < 1e-4 * std::abs(goal)) throw NumericalError(limit_point_message(state, force_controlled, goal, "load steps down to 1e-4 of the load failed to converge"));
+        if (std::abs(step) < 1e-4 * std::max(std::abs(goal), span))
+          throw NumericalError(limit_point_message(state, force_controlled, goal, "load steps down to 1e-4 of the load failed to converge"));
       }
     }
   }
@@ -1086,7 +1089,10 @@ class PunchSolver {
     double reaction = 0;
     for (int dof = 0; dof < reactions.size(); ++dof)
       if (constrained[dof]) reaction += reactions[dof] * reactions[dof];
-    return std::max(std::sqrt(reaction), 1e-12 * body_scale_force());
+    // The floor: at (nearly) no load the reactions vanish, while the internal force keeps a
+    // round-off of about 1e-16 of the stiffness scale (F = I + ∇u loses the digits of a tiny
+    // ∇u): 1e-6 of the body's force scale leaves a residual target of 1e-14 of it.
+    return std::max(std::sqrt(reaction), 1e-6 * body_scale_force());
   }
 
   double body_scale_force() const { return tangent_.diagonal().cwiseAbs().maxCoeff() * size_mm_; }
@@ -1179,7 +1185,13 @@ PressPath::~PressPath() = default;
 IndentResult PressPath::press_to(const IndentControl& control) {
   Impl& p = *impl_;
   PunchState& state = p.state;
-  if (control.kind == IndentControl::Kind::depth) {
+  if (control.kind == IndentControl::Kind::force && control.value == 0) {
+    // No force: the body at rest, the indenter just touching it (the contact set would
+    // empty on the way, and with it what carries a force). The path starts again from here.
+    state = PunchState{};
+    state.u = Eigen::VectorXd::Zero(3 * p.mesh.node_count());
+    p.touched = false;
+  } else if (control.kind == IndentControl::Kind::depth) {
     p.solver.advance(state, false, control.value);
   } else {
     // A curved indenter first touches one node: press by depth until a few nodes touch,
@@ -1187,7 +1199,7 @@ IndentResult PressPath::press_to(const IndentControl& control) {
     if (!p.touched && p.solver.curved_indenter()) p.solver.advance(state, false, std::max(1e-3 * p.mesh.nodes_mm.row(2).maxCoeff(), 1.5 * p.solver.first_touch_depth()));
     p.solver.advance(state, true, control.value);
   }
-  p.touched = true;
+  p.touched = control.kind == IndentControl::Kind::depth || control.value > 0;
   const TetMesh& mesh = p.mesh;
   IndentResult result;
   result.depth_mm = state.depth_mm;
@@ -1337,7 +1349,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       check_cavities(mesh, u, "nonlinear pressurize", where);
       if (used <= 4) step *= 1.5;
     } else {
-      step *= 0.5;
+      step = 0.5 * (target - reached);  // the increment tried, which may be shorter than step
       if (std::abs(step) < 1e-4 * std::abs(pressure_MPa)) {
         char text[300];
         std::snprintf(text, sizeof text,

@@ -226,6 +226,25 @@ TEST_CASE("the volume rate per force of a press path matches central differences
   CHECK(std::abs(rate / small.volume_change_uL[0] - 1) > 1e-3);
 }
 
+TEST_CASE("a press path unloads to rest by depth and by force, and loads again", "[sim][nonlinear]") {
+  // The elastic body has no memory: at depth 0 (and at force 0) it is at rest, u = 0. Near
+  // no load the reactions vanish, so the residual test needs its round-off floor; force 0
+  // is the rest state itself (the contact set would empty on the way).
+  const Layout layout = linear_tet_punch_block();
+  const TetMesh mesh = test::mesh_of(layout, {Footprint{{10, 10}, 3, 0}});
+  const NonlinearBody body(mesh, layout.material, Volumetric::full, Model::corotational);
+  PressPath by_depth(body, {10, 10}, RigidIndenter::flat(3));
+  const IndentResult loaded = by_depth.press_to({IndentControl::Kind::depth, 0.3});
+  const IndentResult unloaded = by_depth.press_to({IndentControl::Kind::depth, 0.0});
+  CHECK(std::abs(unloaded.force_N) < 1e-9 * loaded.force_N);
+  CHECK(unloaded.displacement_mm.cwiseAbs().maxCoeff() < 1e-9);
+  PressPath by_force(body, {10, 10}, RigidIndenter::flat(3));
+  const IndentResult pressed = by_force.press_to({IndentControl::Kind::force, 1.0});
+  CHECK(by_force.press_to({IndentControl::Kind::force, 0.0}).displacement_mm.isZero(0));
+  const IndentResult again = by_force.press_to({IndentControl::Kind::force, 1.0});
+  CHECK(again.depth_mm == Approx(pressed.depth_mm).epsilon(1e-7));
+}
+
 TEST_CASE("nonlinear force inversion recovers the force of a finite-strain press from its volumes", "[sim][nonlinear][inverse]") {
   // On the block of linear tets (1.4 s; 55 s on the quadratic block): the corotational
   // press to 0.8 mm carries 3.811 N, the linear model reads its volume as 4.578 N.
