@@ -982,7 +982,10 @@ class PunchSolver {
       const double before = std::hypot(free_residual(), force_mismatch());
       const double potential_before = potential(energy, state.depth_mm);
       const double slope = force_.dot(du) + (force_controlled ? (friction_lift_N_ - *force_N) * depth_step : 0.0);
-      // Backtracking line search; elements that invert reject a trial. Once the
+      // Backtracking line search; a trial with an element whose J is not positive at a
+      // quadrature point is rejected (the neo-Hookean kernel's test: a 10-node element
+      // folded at a vertex between its points, and a corotational element, which has no J
+      // test, pass it). Once the
       // constraints hold, a trial is accepted when it lowers the potential enough (Armijo)
       // or the residual: far from equilibrium the energy is the better guide, near it the
       // energy differences drown in round-off. Off the constraints (the first iteration of
