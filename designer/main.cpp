@@ -11,6 +11,7 @@
 #include "designer/traces.hpp"
 #include "layouts/errors.hpp"
 #include "reports/output_files.hpp"
+#include "sim/ordering_cache.hpp"
 
 namespace {
 
@@ -41,7 +42,7 @@ void print_human(const nlohmann::json& value, int indent = 0) {
 void add_mesh_options(CLI::App* command, cavsim::MeshOverrides& mesh) {
   command->add_option("--size", mesh.size_mm, "far-field element size (mm); cavity, surface and rim sizes scale with it");
   command->add_option("--order", mesh.order, "element order: 1 (4-node) or 2 (10-node tets)");
-  command->add_flag("!--no-cache", mesh.use_cache, "remesh even when a cached mesh exists");
+  command->add_flag("!--no-cache", mesh.use_cache, "remesh even when a cached mesh exists (and order the system afresh)");
 }
 
 }  // namespace
@@ -201,6 +202,9 @@ int main(int argc, char** argv) {
   }
 
   try {
+    // --no-cache: nothing from the cache, the solver's orderings neither.
+    for (const CLI::App* sub : app.get_subcommands())
+      if (sub->get_option_no_throw("--no-cache") && sub->count("--no-cache") > 0) cavsim::use_ordering_cache(false);
     // Every output path is checked before any work: a finite-strain run may take hours.
     if (!result_path.empty()) cavsim::check_writable_file_path(result_path, "--result");
     const auto output_file = [](const std::string& path, const char* key) {

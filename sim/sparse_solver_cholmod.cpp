@@ -6,6 +6,7 @@
 #include <algorithm>
 
 #include "layouts/errors.hpp"
+#include "sim/ordering_cache.hpp"
 #include "sim/sparse_solver.hpp"
 
 // LAPACK (OpenBLAS on Debian, the same library CHOLMOD's supernodes run on): inverse of a
@@ -135,7 +136,15 @@ void SparseSpdSolver::analyze_pattern(const SparseMatrix& a, const std::vector<i
     if (group_of_row.empty()) {
       if (!cholmod_metis(&view, nullptr, 0, 1, perm.data(), common)) throw NumericalError("solver: METIS ordering failed");
     } else {
-      perm = grouped_ordering(a, group_of_row, common);
+      // The grouped ordering depends on the pattern and the groups alone: cached.
+      OrderingKey key;
+      key.add(&size_, 1).add(a.outerIndexPtr(), a.outerSize() + 1).add(a.innerIndexPtr(), a.nonZeros()).add(group_of_row.data(), group_of_row.size());
+      if (auto cached = cached_ordering(key, size_)) {
+        perm = std::move(*cached);
+      } else {
+        perm = grouped_ordering(a, group_of_row, common);
+        store_ordering(key, perm);
+      }
     }
     if (!trailing_rows.empty()) {
       // Moving rows to the end keeps the relative order of the rest, so the fill among

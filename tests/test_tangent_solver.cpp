@@ -1,8 +1,12 @@
 // The nonlinear solvers' tangent solves (sim/tangent_solver): conjugate gradients
 // preconditioned with an earlier factorisation against a factorisation of the system itself.
 #include <catch2/catch.hpp>
+#include <filesystem>
 #include <random>
 
+#include "mesher/mesher.hpp"
+#include "sim/ordering_cache.hpp"
+#include "sim/sparse_solver.hpp"
 #include "sim/tangent_solver.hpp"
 
 using namespace cavsim;
@@ -125,4 +129,39 @@ TEST_CASE("tangent solver: an indefinite tangent is regularised, a definite one 
   residual = rhs.col(0) - k * solution.col(0);
   for (int dof = 0; dof < 3; ++dof) residual[dof] = 0;
   CHECK(residual.norm() <= 1e-10 * rhs.norm());
+}
+
+TEST_CASE("a cached ordering factorises to the same bits; a damaged one is not used", "[solver]") {
+  // A pattern no other test orders (a chain of 211 nodes): the first analysis orders and
+  // stores it, the second reads it back.
+  const SparseMatrix a = chain_matrix(211, 0.5, 7);
+  const SparseMatrix lower = lower_triangle(a);
+  std::vector<int> group(a.rows());
+  for (int row = 0; row < a.rows(); ++row) group[row] = row / 3;
+  OrderingKey key;
+  const int n = static_cast<int>(a.rows());
+  key.add(&n, 1).add(lower.outerIndexPtr(), lower.outerSize() + 1).add(lower.innerIndexPtr(), lower.nonZeros()).add(group.data(), group.size());
+  const std::string file = cache_dir() + "/ordering-" + key.hex() + ".bin";
+  std::filesystem::remove(file);
+  const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(a.rows(), -1, 1);
+  const auto solve = [&] {
+    SparseSpdSolver solver;
+    solver.analyze_pattern(lower, group);
+    solver.factorize(lower);
+    return Eigen::VectorXd(solver.solve(b));
+  };
+  const Eigen::VectorXd computed = solve();
+  REQUIRE(std::filesystem::exists(file));
+  const auto stored = cached_ordering(key, n);
+  REQUIRE(stored);
+  CHECK(solve() == computed);  // the same ordering, so the same factor, to the last bit
+  CHECK((a * computed - b).norm() < 1e-10 * b.norm());
+  // A file that is not a permutation (a row twice) is not used: the ordering is computed.
+  std::vector<int> broken = *stored;
+  broken[1] = broken[0];
+  store_ordering(key, broken);
+  CHECK(!cached_ordering(key, n));
+  CHECK(!cached_ordering(key, n + 3));  // nor one of another size
+  CHECK(solve() == computed);
+  std::filesystem::remove(file);
 }
