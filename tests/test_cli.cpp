@@ -972,6 +972,14 @@ size_mm = 5
 cavity_size_mm = 1.2
 surface_size_mm = 2.5
 )";
+// Two objectives: the total sensitivity up, the position bound down.
+const std::string kSensitivityAndBound = R"([[objective]]
+metric = "sensitivity_total_uL_per_N.mean"
+direction = "maximize"
+[[objective]]
+metric = "position_bound_mm.mean"
+direction = "minimize"
+)";
 // The sweep every test design space asks for: small and quick.
 const std::string kSmallSweep = R"([sweep]
 grid = "3x3"
@@ -1078,13 +1086,7 @@ values = [0.45, 0.7]
 [[parameter]]
 key = "generator.cavity_radius_mm"
 values = [1.2, 1.5]
-)" + kSmallSweep + R"([[objective]]
-metric = "sensitivity_total_uL_per_N.mean"
-direction = "maximize"
-[[objective]]
-metric = "position_bound_mm.mean"
-direction = "minimize"
-)");
+)" + kSmallSweep + kSensitivityAndBound);
   const std::string root = scratch_dir() + "/shards";
   std::filesystem::remove_all(root);
   REQUIRE(run_cavsim("explore " + space + " --out " + root + "/whole --json").status == 0);
@@ -1131,13 +1133,7 @@ base = "small.toml"
 [[parameter]]
 key = "material.youngs_modulus_MPa"
 values = [0.5, 1.0]
-)" + kSmallSweep + R"([[objective]]
-metric = "sensitivity_total_uL_per_N.mean"
-direction = "maximize"
-[[objective]]
-metric = "position_bound_mm.mean"
-direction = "minimize"
-)");
+)" + kSmallSweep + kSensitivityAndBound);
   const std::string dir = scratch_dir() + "/unlocatable";
   std::filesystem::remove_all(dir);
   const Run run = run_cavsim("explore " + space + " --out " + dir + " --json");
