@@ -59,13 +59,16 @@ Eigen::VectorXd parse_volumes(const Layout& layout, const std::string& text) {
     if (comma == std::string::npos) break;
     from = comma + 1;
   }
-  for (std::string item : items) {
-    item.erase(0, item.find_first_not_of(" \t"));
-    item.erase(item.find_last_not_of(" \t") + 1);
-    if (item.empty()) throw InputError("--volumes: an empty item in \"" + text + "\" (expected NAME=UL,NAME=UL,...)");
+  for (const std::string& item : items) {
+    if (item.find_first_not_of(" \t") == std::string::npos) throw InputError("--volumes: an empty item in \"" + text + "\" (expected NAME=UL,NAME=UL,...)");
     const size_t eq = item.find('=');
     if (eq == std::string::npos) throw InputError("--volumes: expected NAME=UL, got \"" + item + "\"");
-    const std::string name = item.substr(0, eq), value = item.substr(eq + 1);
+    const auto trimmed = [](std::string text) {
+      text.erase(0, text.find_first_not_of(" \t"));
+      text.erase(text.find_last_not_of(" \t") + 1);
+      return text;
+    };
+    const std::string name = trimmed(item.substr(0, eq)), value = trimmed(item.substr(eq + 1));
     int c = -1;
     for (int k = 0; k < n; ++k)
       if (layout.cavities[k].name == name) c = k;
@@ -440,13 +443,15 @@ nlohmann::json run_invert(const InvertCommand& command) {
   const Eigen::VectorXd volumes = parse_volumes(layout, command.volumes);
   if (command.method != "model" && command.method != "opti" && command.method != "ann")
     throw InputError("--method: expected model, opti or ann, got \"" + command.method + "\"");
-  if (command.method == "ann" && command.at_mm) throw InputError("--method ann: the network locates the press; with a known point --at use --method opti");
-  if (command.method == "opti" && !command.at_mm) throw InputError("--method opti: needs the contact point --at X,Y");
-  if (command.method == "model" && command.at_mm && command.method_given)
+  // Known points: one (at_mm) or several simultaneous contacts (contacts_mm holds every --at).
+  const bool points_given = !command.contacts_mm.empty() || command.at_mm;
+  if (command.method == "ann" && points_given) throw InputError("--method ann: the network locates the press; with a known point --at use --method opti");
+  if (command.method == "opti" && !points_given) throw InputError("--method opti: needs the contact point --at X,Y");
+  if (command.method == "model" && points_given && command.method_given)
     throw InputError("--method model: locates the press; with a known point --at use --method opti (or leave --method out)");
   if (command.at_mm) check_sampled_point(layout, *command.at_mm, "--at");
   if (command.fit != "cavities" && command.fit != "total") throw InputError("--fit: expected cavities or total, got \"" + command.fit + "\"");
-  if (command.fit == "total" && !command.at_mm) throw InputError("--fit total: fits the force at a known point; give it with --at");
+  if (command.fit == "total" && !points_given) throw InputError("--fit total: fits the force at a known point; give it with --at");
   if (command.fit == "total" && command.model != "linear")
     throw InputError("--fit total: the force through a finite-strain --model is fitted to every cavity; leave --fit out");
   if (command.lattice < 4 || command.lattice > 400) throw InputError("--lattice: expected 4 to 400 points per axis");
@@ -459,7 +464,6 @@ nlohmann::json run_invert(const InvertCommand& command) {
   check_levels_size_scale(command.levels_size_scale, response_model, "--levels-size-scale", "--response");
   if (command.contacts_mm.size() > 1) {
     // Simultaneous contacts add up only in the linear model.
-    if (command.method_given && command.method != "opti") throw InputError("--at given more than once: simultaneous contacts at known points (--method opti)");
     if (model != Model::linear || response_model != Model::linear)
       throw InputError("--at given more than once: simultaneous contacts superpose in the linear model only (leave --model and --response out)");
     if (command.fit != "cavities") throw InputError("--at given more than once: the forces are fitted to every cavity (leave --fit out)");

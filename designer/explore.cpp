@@ -325,7 +325,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
   SweepSettings settings;
   std::tie(settings.map_nx, settings.map_ny) = parse_grid(space.map_grid, space.source + ": sweep.map_grid");
   const SweepProtocol protocol{"grid " + space.sweep_grid, {{"grid", gx, gy, space.levels_N}}};
-  validate_sweep(protocol, settings, {space.source + ": sweep.map_grid", space.source + ": map force", space.source + ": sweep.levels_N"});
+  validate_sweep(protocol, settings, {space.source + ": sweep.map_grid", space.source + ": sweep (the map force)", space.source + ": sweep.levels_N"});
 
   std::vector<std::vector<double>> values = sample_designs(space);
   if (command.budget > 0 && static_cast<int>(values.size()) > command.budget) values.resize(command.budget);

@@ -56,7 +56,10 @@ void write_file_atomically(const std::string& path, const std::string& text) {
 void write_files_atomically(const std::string& dir, const std::vector<std::pair<std::string, std::string>>& files) {
   std::error_code ec;
   fs::create_directories(dir, ec);
-  const fs::path staging = fs::path(dir) / (".cavsim-staging-" + std::to_string(::getpid()));
+  // Named by host and process: shards on several machines may write into one shared folder.
+  char host[256] = "host";
+  ::gethostname(host, sizeof host - 1);
+  const fs::path staging = fs::path(dir) / (".cavsim-staging-" + std::string(host) + "-" + std::to_string(::getpid()));
   fs::remove_all(staging, ec);
   fs::create_directories(staging, ec);
   const auto fail = [&](const std::string& name, const std::string& why) {
@@ -64,16 +67,30 @@ void write_files_atomically(const std::string& dir, const std::vector<std::pair<
     throw InputError((fs::path(dir) / name).string() + ": cannot write file (" + why + ")");
   };
   if (ec) fail(staging.filename().string(), ec.message());
-  for (const auto& [name, text] : files) {
+  for (std::size_t k = 0; k < files.size(); ++k) {
+    const std::string& name = files[k].first;
     if (fs::is_directory(fs::path(dir) / name, ec)) fail(name, "a directory of that name is in the way");
     std::string why;
-    fs::create_directories((staging / name).parent_path(), ec);
-    if (!write_plain((staging / name).string(), text, why)) fail(name, why);
+    if (!write_plain((staging / ("new-" + std::to_string(k))).string(), files[k].second, why)) fail(name, why);
   }
-  for (const auto& [name, text] : files) {
-    fs::create_directories((fs::path(dir) / name).parent_path(), ec);
-    fs::rename(staging / name, fs::path(dir) / name, ec);
-    if (ec) fail(name, ec.message());
+  // Each file replaces its predecessor by a rename; the predecessors wait in the staging
+  // folder, so that a rename that fails puts every file back as it was.
+  std::vector<bool> had_old(files.size(), false);
+  for (std::size_t k = 0; k < files.size(); ++k) {
+    const fs::path target = fs::path(dir) / files[k].first;
+    fs::create_directories(target.parent_path(), ec);
+    had_old[k] = fs::exists(target, ec);
+    std::error_code moved;
+    if (had_old[k]) fs::rename(target, staging / ("old-" + std::to_string(k)), moved);
+    if (!moved) fs::rename(staging / ("new-" + std::to_string(k)), target, moved);
+    if (moved) {
+      for (std::size_t back = k + 1; back-- > 0;) {
+        const fs::path placed = fs::path(dir) / files[back].first;
+        if (back < k) fs::remove(placed, ec);
+        if (had_old[back]) fs::rename(staging / ("old-" + std::to_string(back)), placed, ec);
+      }
+      fail(files[k].first, moved.message());
+    }
   }
   fs::remove_all(staging, ec);
 }

@@ -16,9 +16,9 @@ std::string read_file_text(const std::string& path);
 void write_file_atomically(const std::string& path, const std::string& text);
 
 // Writes a report's files (name relative to dir → text) all or none: each into a staging
-// folder inside dir first, then, once every one is written, renamed into place. Creates dir.
-// Throws InputError naming the file and the reason when one cannot be written; dir is then
-// as it was.
+// folder inside dir first, then, once every one is written, renamed into place, the files
+// they replace kept aside until all are in. Creates dir. Throws InputError naming the file
+// and the reason when one cannot be written or placed; dir is then as it was.
 void write_files_atomically(const std::string& dir, const std::vector<std::pair<std::string, std::string>>& files);
 
 }  // namespace cavsim

@@ -105,7 +105,7 @@ SweepData run_linear_sweep(const Layout& layout, const TouchCompliance& surface,
     for (size_t l = 0; l < grid.levels_N.size(); ++l) {
       SweepLevel level{static_cast<int>(g), static_cast<int>(l), grid.levels_N[l], grid.levels_N[l] / mean_stiffness, 0, 1e300, 0, static_cast<int>(responses.size())};
       if (level.depth_mm >= layout.body.top_z_mm())
-        throw InputError("--levels: " + format_number(level.nominal_N) + " N needs a mean depth of " + format_number(level.depth_mm) +
+        throw InputError("sweep: a force level of " + format_number(level.nominal_N) + " N needs a mean depth of " + format_number(level.depth_mm) +
                          " mm, not less than the body's thickness (" + format_number(layout.body.top_z_mm()) + " mm)");
       for (const PunchResponse& r : responses) {
         const IndentResult result = surface.indent(r, {IndentControl::Kind::depth, level.depth_mm}, false);

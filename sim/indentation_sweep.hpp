@@ -112,11 +112,12 @@ struct SweepData {
   std::vector<std::string> calibration_notes;
 };
 
-// Throws InputError naming the option when a protocol or the map settings are unusable:
-// the command line's by default, or those of a file (e.g. "space.toml: sweep.levels_N").
+// The names validate_sweep gives the settings in its messages: the command line's options
+// by default, or a file's keys (e.g. "space.toml: sweep.levels_N").
 struct SweepKeys {
   std::string map_grid = "--map-grid", map_force = "--map-force", levels = "--levels";
 };
+// Throws InputError naming the option when a protocol or the map settings are unusable.
 void validate_sweep(const SweepProtocol& protocol, const SweepSettings& settings, const SweepKeys& keys = {});
 
 // Point (i, j) of an nx × ny lattice spanning the sampling region.

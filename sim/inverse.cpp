@@ -20,7 +20,7 @@ Eigen::VectorXd inverse_variance(const Eigen::VectorXd& volumes, const VolumeNoi
 
 // 99.9 % quantile of χ² with k >= 1 degrees of freedom (Wilson–Hilferty).
 double chi2_limit(int k) {
-  const double dof = k, z = 3.090232;
+  const double dof = std::max(k, 1), z = 3.090232;
   const double t = 1 - 2 / (9 * dof) + z * std::sqrt(2 / (9 * dof));
   return dof * t * t * t;
 }
@@ -181,7 +181,7 @@ ContactForces forces_at(const ResponseTable& table, const std::vector<Vec2>& at,
   const Eigen::VectorXd r = v - out.predicted_uL;
   out.residual_uL = r.norm();
   out.chi2 = (r.array().square() * w.array()).sum();
-  out.degrees_of_freedom = static_cast<int>(v.size() - at.size());
+  out.degrees_of_freedom = static_cast<int>(v.size()) - static_cast<int>(at.size());
   if (out.degrees_of_freedom > 0) out.consistent = out.chi2 <= chi2_limit(out.degrees_of_freedom);
   return out;
 }

@@ -3,6 +3,7 @@
 // node graph takes about 0.4 s of a 2 s indentation; a run on a cached mesh factorises the
 // same pattern again, so its ordering is read back instead (METIS is deterministic: the
 // factor, and every answer, is the same to the last bit).
+#include <cstddef>
 #include <cstdint>
 #include <optional>
 #include <string>

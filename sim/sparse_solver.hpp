@@ -7,6 +7,8 @@
 #include <memory>
 #include <vector>
 
+#include "sim/ordering_cache.hpp"
+
 namespace cavsim {
 
 using SparseMatrix = Eigen::SparseMatrix<double>;  // column-major, int indices
@@ -44,6 +46,10 @@ class SparseSpdSolver {
   int size_ = 0;
   std::vector<int> trailing_rows_;
 };
+
+// What analyze_pattern's grouped ordering of a (the lower triangle it reads) depends on, the
+// key it is cached under (sim/ordering_cache.hpp): the pattern, the groups, the library.
+OrderingKey grouped_ordering_key(const SparseMatrix& a, const std::vector<int>& group_of_row);
 
 // The lower triangle of a (n × n), the matrix SparseSpdSolver reads, written in place
 // (counted first, no copy). kept_index (size n, optional) restricts it to the rows and

@@ -120,6 +120,15 @@ std::vector<int> grouped_ordering(const SparseMatrix& a, const std::vector<int>&
 
 }  // namespace
 
+OrderingKey grouped_ordering_key(const SparseMatrix& a, const std::vector<int>& group_of_row) {
+  // The library's version too: another METIS may order the same pattern otherwise.
+  const int version[] = {CHOLMOD_MAIN_VERSION, CHOLMOD_SUB_VERSION, CHOLMOD_SUBSUB_VERSION};
+  const int n = static_cast<int>(a.rows());
+  OrderingKey key;
+  key.add(version, 3).add(&n, 1).add(a.outerIndexPtr(), a.outerSize() + 1).add(a.innerIndexPtr(), a.nonZeros()).add(group_of_row.data(), group_of_row.size());
+  return key;
+}
+
 SparseSpdSolver::SparseSpdSolver() : backend_(std::make_unique<Backend>()) {}
 SparseSpdSolver::~SparseSpdSolver() = default;
 SparseSpdSolver::SparseSpdSolver(SparseSpdSolver&&) noexcept = default;
@@ -137,8 +146,7 @@ void SparseSpdSolver::analyze_pattern(const SparseMatrix& a, const std::vector<i
       if (!cholmod_metis(&view, nullptr, 0, 1, perm.data(), common)) throw NumericalError("solver: METIS ordering failed");
     } else {
       // The grouped ordering depends on the pattern and the groups alone: cached.
-      OrderingKey key;
-      key.add(&size_, 1).add(a.outerIndexPtr(), a.outerSize() + 1).add(a.innerIndexPtr(), a.nonZeros()).add(group_of_row.data(), group_of_row.size());
+      const OrderingKey key = grouped_ordering_key(a, group_of_row);
       if (auto cached = cached_ordering(key, size_)) {
         perm = std::move(*cached);
       } else {

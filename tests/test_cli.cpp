@@ -300,7 +300,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"invert " + good + " --volumes a=-1 --fit total", "--fit total: fits the force at a known point"},
       {"invert " + good + " --volumes \"a=-1,\"", "--volumes: an empty item"},
       {"indent " + good + " --at 10,10 --depth 8", "--depth: 8 mm is not less than the body's thickness (8 mm)"},
-      {"sweep " + good + " --grid 2x2 --levels 1e9 --out " + scratch_dir() + "/deep", "--levels: 1e+09 N needs a mean depth of"},
+      {"sweep " + good + " --grid 2x2 --levels 1e9 --out " + scratch_dir() + "/deep", "sweep: a force level of 1e+09 N needs a mean depth of"},
       {"pressurize " + good + " --cavity a --pressure 1e300", "--pressure: must be a finite number of kPa, |p| <= 1e6"},
       {"invert " + good + " --volumes a=-1 --at 10,10 --fit sum", "--fit: expected cavities or total"},
       {"invert " + good + " --volumes a=-1 --model plastic", "--model"},
@@ -683,7 +683,7 @@ TEST_CASE("cavsim invert recovers the force of an indentation at a known point",
   // last digit, whichever modulus filled the cache.
   const std::string softer = write_layout("small-softer.toml", std::string(kSmallLayout).replace(kSmallLayout.find("youngs_modulus_MPa = 0.5"), 24, "youngs_modulus_MPa = 0.7"));
   const std::string query = "invert " + softer + " --volumes a=-0.3 --at 10,10 --lattice 11 --json";
-  REQUIRE(run_cavsim(query).status == 0);  // fills the cache where no earlier run did
+  REQUIRE(run_cavsim(query).status == 0);  // the table is in the cache from here on, whatever ran before
   const Run cached = run_cavsim(query), fresh = run_cavsim(query + " --no-cache");
   REQUIRE(cached.status == 0);
   REQUIRE(fresh.status == 0);
@@ -716,6 +716,10 @@ TEST_CASE("cavsim invert with --at given twice finds one force per contact of tw
   CHECK(j["contacts"][0]["force_N"].get<double>() == Approx(1.0).epsilon(0.05));
   CHECK(j["contacts"][1]["force_N"].get<double>() == Approx(2.0).epsilon(0.05));
   CHECK(j["degrees_of_freedom"] == 2);
+  // --method opti says the same (the method of known points).
+  const Run opti = run_cavsim("invert " + layout + " " + volumes + " --at 6,6 --at 14,14 --lattice 11 --method opti --json");
+  REQUIRE(opti.status == 0);
+  CHECK(nlohmann::json::parse(opti.out)["contacts"] == j["contacts"]);
   // Superposition is the linear model's: a finite-strain model is refused.
   const Run nonlinear = run_cavsim("invert " + layout + " " + volumes + " --at 6,6 --at 14,14 --model neohookean");
   CHECK(nonlinear.status == 2);

@@ -138,9 +138,8 @@ TEST_CASE("a cached ordering factorises to the same bits; a damaged one is not u
   const SparseMatrix lower = lower_triangle(a);
   std::vector<int> group(a.rows());
   for (int row = 0; row < a.rows(); ++row) group[row] = row / 3;
-  OrderingKey key;
+  const OrderingKey key = grouped_ordering_key(lower, group);
   const int n = static_cast<int>(a.rows());
-  key.add(&n, 1).add(lower.outerIndexPtr(), lower.outerSize() + 1).add(lower.innerIndexPtr(), lower.nonZeros()).add(group.data(), group.size());
   const std::string file = cache_dir() + "/ordering-" + key.hex() + ".bin";
   std::filesystem::remove(file);
   const Eigen::VectorXd b = Eigen::VectorXd::LinSpaced(a.rows(), -1, 1);
@@ -156,6 +155,14 @@ TEST_CASE("a cached ordering factorises to the same bits; a damaged one is not u
   REQUIRE(stored);
   CHECK(solve() == computed);  // the same ordering, so the same factor, to the last bit
   CHECK((a * computed - b).norm() < 1e-10 * b.norm());
+  // The solver reads what is stored: another valid ordering (rows in their own order)
+  // rounds differently, and still solves.
+  std::vector<int> identity(n);
+  for (int row = 0; row < n; ++row) identity[row] = row;
+  store_ordering(key, identity);
+  const Eigen::VectorXd reordered = solve();
+  CHECK(reordered != computed);
+  CHECK((a * reordered - b).norm() < 1e-10 * b.norm());
   // A file that is not a permutation (a row twice) is not used: the ordering is computed.
   std::vector<int> broken = *stored;
   broken[1] = broken[0];
