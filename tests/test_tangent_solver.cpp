@@ -131,7 +131,7 @@ TEST_CASE("tangent solver: an indefinite tangent is regularised, a definite one 
   CHECK(residual.norm() <= 1e-10 * rhs.norm());
 }
 
-TEST_CASE("a cached ordering factorises to the same bits; a damaged one is not used", "[solver]") {
+TEST_CASE("a cached ordering factorises to the same bits, and a damaged one is not used", "[solver]") {
   // A pattern no other test orders (a chain of 211 nodes): the first analysis orders and
   // stores it, the second reads it back.
   const SparseMatrix a = chain_matrix(211, 0.5, 7);
