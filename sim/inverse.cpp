@@ -105,13 +105,25 @@ Eigen::VectorXd nonnegative_least_squares(const Eigen::MatrixXd& a, const Eigen:
     z = Eigen::VectorXd::Zero(n);
     for (size_t k = 0; k < p.size(); ++k) z[p[k]] = zp[k];
   };
+  // A column whose least-squares coefficient comes out <= 0 the moment it enters (round-off
+  // in nearly collinear columns) would leave at once and enter again without end: it is
+  // kept out from then on (Lawson and Hanson's guard).
+  std::vector<bool> refused(n, false);
   for (int outer = 0; outer < 3 * n + 10; ++outer) {
     const Eigen::VectorXd gradient = a.transpose() * (b - a * x);
     int enter = -1;
     for (int j = 0; j < n; ++j)
-      if (!passive[j] && gradient[j] > tolerance && (enter < 0 || gradient[j] > gradient[enter])) enter = j;
-    if (enter < 0) break;
+      if (!passive[j] && !refused[j] && gradient[j] > tolerance && (enter < 0 || gradient[j] > gradient[enter])) enter = j;
+    if (enter < 0) return x;
     passive[enter] = true;
+    {
+      Eigen::VectorXd z;
+      solve_passive(z);
+      if (!(z[enter] > 0)) {
+        passive[enter] = false, refused[enter] = true;
+        continue;
+      }
+    }
     for (int inner = 0; inner < 3 * n + 10; ++inner) {
       Eigen::VectorXd z;
       solve_passive(z);
@@ -130,7 +142,7 @@ Eigen::VectorXd nonnegative_least_squares(const Eigen::MatrixXd& a, const Eigen:
         if (passive[j] && x[j] <= 1e-15 * std::max(1.0, x.cwiseAbs().maxCoeff())) passive[j] = false, x[j] = 0;
     }
   }
-  return x;
+  throw NumericalError("non-negative least squares: the active set did not settle in " + std::to_string(3 * n + 10) + " passes");
 }
 
 Inversion force_at(const ResponseTable& table, const Vec2& at, const Eigen::VectorXd& v, const VolumeNoise& noise, ForceFit fit) {
