@@ -482,16 +482,22 @@ nlohmann::json run_merge(const MergeCommand& command) {
   for (const std::string& dir : command.dirs) {
     if (!std::filesystem::is_directory(dir)) throw InputError(dir + ": not a folder");
     bool found = false;
-    for (const auto& entry : std::filesystem::directory_iterator(dir)) {
-      const std::string name = entry.path().filename().string();
-      if (name.rfind("summary", 0) != 0 || entry.path().extension() != ".json") continue;
-      const std::string path = entry.path().string();
+    // In name order, so that which summary speaks first does not depend on the file system.
+    std::vector<std::filesystem::path> summaries;
+    for (const auto& entry : std::filesystem::directory_iterator(dir))
+      if (entry.path().filename().string().rfind("summary", 0) == 0 && entry.path().extension() == ".json") summaries.push_back(entry.path());
+    std::sort(summaries.begin(), summaries.end());
+    for (const std::filesystem::path& summary_path : summaries) {
+      const std::string path = summary_path.string();
       const nlohmann::json summary = nlohmann::json::parse(read_text(path), nullptr, false);
       if (summary.is_discarded()) throw InputError(path + ": not valid JSON");
       const ExplorationInfo here = exploration_info_from(summary, path);
       if (info && here.digest != info->digest)
         throw InputError(path + ": a shard of space \"" + here.name + "\" (digest " + here.digest + "), but " + info_source + " is of \"" + info->name +
                          "\" (digest " + info->digest + "): shards of different spaces cannot be merged");
+      if (info && here.designs_total != info->designs_total)
+        throw InputError(path + ": an exploration of " + std::to_string(here.designs_total) + " designs, but " + info_source + " has " +
+                         std::to_string(info->designs_total) + " (another --budget, or refinement steps): merge runs of one sample");
       if (!info) info = here, info_source = path;
       found = true;
       ++shards;
