@@ -61,6 +61,7 @@ std::string xml_escape(const std::string& text) {
     else if (c == '>') out += "&gt;";
     else if (c == '&') out += "&amp;";
     else if (c == '"') out += "&quot;";
+    else if (static_cast<unsigned char>(c) < 0x20 && c != '\t' && c != '\n' && c != '\r') out += "\xEF\xBF\xBD";  // U+FFFD: XML has no such characters
     else out += c;
   }
   return out;

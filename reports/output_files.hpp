@@ -22,7 +22,8 @@ void require_finite(const nlohmann::json& value, const std::string& where = "");
 // Pretty JSON text (2-space indent, trailing newline) after require_finite.
 std::string json_text(const nlohmann::json& value);
 
-// Text with <, >, & and " replaced by entities, for SVG and HTML.
+// Text with <, >, & and " replaced by entities, and control characters XML does not allow
+// by U+FFFD, for SVG and HTML.
 std::string xml_escape(const std::string& text);
 
 // Copies a file atomically (same guarantees as write_file_atomically).
