@@ -121,6 +121,10 @@ struct SharedBody {
   std::unique_ptr<TouchCompliance> surface;
 };
 
+// The reason recorded for a design whose worker process died (killed, out of memory): not
+// the design's fault, so a resume evaluates it again.
+constexpr const char* kWorkerDied = "the worker process evaluating this design died (see the messages above)";
+
 // A design's files in an exploration folder: base + ".json", its maps in the folder base.
 std::string design_base(const std::string& dir, int index) { return dir + "/designs/design-" + std::to_string(index); }
 
@@ -360,7 +364,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
     const std::string file = design_base(dir, static_cast<int>(d)) + ".json";
     if (command.resume && std::filesystem::exists(file)) {
       nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
-      if (is_result_of(result, static_cast<int>(d), space, values[d], "sample")) {
+      if (is_result_of(result, static_cast<int>(d), space, values[d], "sample") && result.value("reason", "") != kWorkerDied) {
         finished[static_cast<int>(d)] = result;
         continue;
       }
@@ -429,7 +433,7 @@ nlohmann::json run_explore(const ExploreCommand& command) {
       nlohmann::json result = nlohmann::json::parse(read_text(file), nullptr, false);
       if (!is_result_of(result, design.index, space, design.values, design.origin)) {
         result = {{"index", design.index}, {"origin", design.origin}, {"space_digest", space.digest}, {"parameters", nlohmann::json::object()},
-                  {"status", "failed"}, {"reason", "the worker process evaluating this design died (see the messages above)"}};
+                  {"status", "failed"}, {"reason", kWorkerDied}};
         for (size_t j = 0; j < space.parameters.size(); ++j) result["parameters"][space.parameters[j].key] = design.values[j];
         write_file_atomically(file, json_text(result));
       }
