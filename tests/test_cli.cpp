@@ -1048,6 +1048,14 @@ TEST_CASE("cavsim explore scores a design space, records infeasible designs and 
   REQUIRE(again.status == 0);
   CHECK(design(1)["metrics"]["sensitivity_total_uL_per_N.mean"] == 1e6);
   CHECK(nlohmann::json::parse(again.out)["pareto"] == nlohmann::json::array({0, 1}));  // now each is best on one objective
+  // A design recorded as failed because its worker process died is evaluated again.
+  nlohmann::json died = design(0);
+  died["status"] = "failed";
+  died["reason"] = "the worker process evaluating this design died (see the messages above)";
+  died.erase("metrics");
+  std::ofstream(dir + "/designs/design-0.json") << died.dump();
+  REQUIRE(run_cavsim("explore " + space + " --out " + dir + " --resume --json").status == 0);
+  CHECK(design(0)["status"] == "ok");
   // A result file with mistyped fields (an older format, a hand edit) is run again on
   // resume, and merge refuses it naming the file.
   nlohmann::json mistyped = design(0);
