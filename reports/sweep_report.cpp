@@ -175,7 +175,12 @@ std::string heatmap_svg(const Layout& layout, const SensingMap& map, const MapLa
   svg << "<rect x=\"" << number(px(map.origin_mm[0]), "%.2f") << "\" y=\"" << number(py(map.origin_mm[1] + map.size_mm[1]), "%.2f") << "\" width=\""
       << number(map.size_mm[0] * scale, "%.2f") << "\" height=\"" << number(map.size_mm[1] * scale, "%.2f")
       << "\" fill=\"none\" stroke=\"#333\" stroke-dasharray=\"4 3\"/>\n";
-  if (hi >= lo) {
+  if (hi == lo) {
+    // One value everywhere: one colour (the cells' middle one) and one label, not a scale.
+    svg << "<rect x=\"" << number(bar_x) << "\" y=\"160\" width=\"18\" height=\"18\" fill=\"" << colour(0.5) << "\"/>\n"
+        << "<text x=\"" << number(bar_x + 24) << "\" y=\"173\">" << number(lo, "%.3g") << "</text>\n"
+        << "<text x=\"" << number(bar_x) << "\" y=\"200\">" << xml_escape(layer.unit) << "</text>\n";
+  } else if (hi > lo) {
     const int steps = 40;
     const double bar_top = 50, bar_height = 240;
     for (int s = 0; s < steps; ++s)
