@@ -23,6 +23,7 @@
 #include "sim/inverse.hpp"
 #include "sim/linear_static.hpp"
 #include "sim/nonlinear_static.hpp"
+#include "sim/trace.hpp"
 
 namespace cavsim {
 
@@ -51,24 +52,11 @@ Eigen::VectorXd parse_volumes(const Layout& layout, const std::string& text) {
   const int n = static_cast<int>(layout.cavities.size());
   Eigen::VectorXd volumes(n);
   std::vector<bool> seen(n, false);
-  // Items between commas, a trailing empty one included (getline would drop it).
-  std::vector<std::string> items;
-  for (size_t from = 0;;) {
-    const size_t comma = text.find(',', from);
-    items.push_back(text.substr(from, comma == std::string::npos ? std::string::npos : comma - from));
-    if (comma == std::string::npos) break;
-    from = comma + 1;
-  }
-  for (const std::string& item : items) {
-    if (item.find_first_not_of(" \t") == std::string::npos) throw InputError("--volumes: an empty item in \"" + text + "\" (expected NAME=UL,NAME=UL,...)");
+  for (const std::string& item : split(text)) {
+    if (item.empty()) throw InputError("--volumes: an empty item in \"" + text + "\" (expected NAME=UL,NAME=UL,...)");
     const size_t eq = item.find('=');
     if (eq == std::string::npos) throw InputError("--volumes: expected NAME=UL, got \"" + item + "\"");
-    const auto trimmed = [](std::string text) {
-      text.erase(0, text.find_first_not_of(" \t"));
-      text.erase(text.find_last_not_of(" \t") + 1);
-      return text;
-    };
-    const std::string name = trimmed(item.substr(0, eq)), value = trimmed(item.substr(eq + 1));
+    const std::string name = trim(item.substr(0, eq)), value = trim(item.substr(eq + 1));
     int c = -1;
     for (int k = 0; k < n; ++k)
       if (layout.cavities[k].name == name) c = k;

@@ -313,7 +313,6 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
                            "</pre><p>Which model produced which data: <code>" + xml_escape(file["data"].dump()) + "</code></p><p>Models: <code>" +
                            xml_escape(file["models"].dump()) + "</code></p></body></html>\n";
   const std::string json = json_text(file);
-  require_finite(out);
   write_files_atomically(dir, {{"predictions.csv", csv.str()}, {"table.md", md.str()}, {"index.html", html}, {"evaluation.json", json}});
   return out;
 }

@@ -47,19 +47,20 @@ double best_force_at(const ResponseTable& table, const Vec2& at, const Eigen::Ve
   if (!table.load_dependent()) return force;
   const auto misfit = [&](double f) { return ((v - f * response(f).value).array().square() * w.array()).sum(); };
   constexpr int kUpdates = 100;
+  double current = misfit(force);  // at `force`: carried from the accepted trial
   for (int it = 0; it < kUpdates && force > 0; ++it) {
     const InterpolatedResponse r = response(force);
     const Eigen::VectorXd slope = r.value + force * r.d_dF;
     const double curvature = (slope.array().square() * w.array()).sum();
     if (!(curvature > 0)) return force;
     double step = (slope.array() * (v - force * r.value).array() * w.array()).sum() / curvature;
-    const double before = misfit(force);
+    double trial = misfit(std::max(0.0, force + step));
     int cuts = 0;
-    while (misfit(std::max(0.0, force + step)) > before && ++cuts <= 40) step *= 0.5;
+    while (trial > current && ++cuts <= 40) step *= 0.5, trial = misfit(std::max(0.0, force + step));
     if (cuts > 40) return force;  // no descent left: a minimum to round-off
     const double next = std::max(0.0, force + step);
     const bool settled = std::abs(next - force) <= 1e-12 * std::max(1.0, force);
-    force = next;
+    force = next, current = trial;
     if (settled) return force;
   }
   if (force == 0) return force;

@@ -12,8 +12,6 @@
 
 namespace cavsim {
 
-namespace {
-
 std::string trim(const std::string& s) {
   const size_t a = s.find_first_not_of(" \t\r"), b = s.find_last_not_of(" \t\r");
   return a == std::string::npos ? "" : s.substr(a, b - a + 1);
@@ -26,6 +24,8 @@ std::vector<std::string> split(const std::string& line) {
   if (!line.empty() && line.back() == ',') cells.push_back("");
   return cells;
 }
+
+namespace {
 
 double metadata_number(const std::map<std::string, std::string>& meta, const std::string& key, double fallback, const std::string& path) {
   const auto it = meta.find(key);

@@ -30,6 +30,11 @@ struct VoltageTransfer {
 // extra columns are an error). Throws InputError "<path>:<line>: <reason>" for a missing
 // header, unknown or missing columns, non-numeric or non-finite cells, time that does not
 // increase, gaps longer than max_gap_s, or no samples.
+// Text without its leading and trailing blanks (spaces, tabs, carriage returns).
+std::string trim(const std::string& s);
+// The comma-separated cells of a line, each trimmed; a trailing comma gives an empty last cell.
+std::vector<std::string> split(const std::string& line);
+
 Trace parse_trace(const std::string& text, const std::string& path, const std::vector<std::string>& cavities, double max_gap_s = 0.1);
 
 // The CSV text of a trace (metadata, header, one row per sample).
