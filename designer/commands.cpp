@@ -10,6 +10,7 @@
 #include <sstream>
 #include <sys/personality.h>
 #include <unistd.h>
+#include <utility>
 
 #include "designer/response_cache.hpp"
 #include "layouts/layouts.hpp"
@@ -338,6 +339,9 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   if (command.keep_going && model == Model::linear)
     throw InputError("--keep-going: only with --model corotational or neohookean (the linear fast path does not fail per press)");
   settings.keep_going = command.keep_going;
+  for (const auto& [given, option] : {std::pair{command.jobs_given, "--jobs"}, std::pair{command.newton_budget_given, "--newton-budget"}})
+    if (given && model == Model::linear)
+      throw InputError(std::string(option) + ": only with --model corotational or neohookean (the linear sweep runs in one process, without Newton iterations)");
   validate_sweep(protocol, settings);
   if (command.progress) settings.progress = print_line_to_stderr;
 

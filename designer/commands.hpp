@@ -97,6 +97,9 @@ struct SweepCommand {
   // position, and named under "failed_presses" (SweepSettings::keep_going), instead of
   // stopping the sweep with exit 1; the sweep still fails when no press converged.
   bool keep_going = false;
+  // Whether --jobs / --newton-budget were given: they have no meaning for the linear sweep,
+  // which is refused rather than silently ignored.
+  bool jobs_given = false, newton_budget_given = false;
   bool progress = true;             // progress lines on stderr
 };
 // Runs the sweep and writes its report files into out_dir (each atomically, after every

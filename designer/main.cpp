@@ -143,10 +143,11 @@ int main(int argc, char** argv) {
   cavsim::TraceCommand trace;
   CLI::App* trace_cmd = app.add_subcommand("trace", "a bench trace (CSV) -> presses with cavity volumes, inverted when a layout is given");
   trace_cmd->add_option("file", trace.trace_path, "trace CSV file")->required();
-  trace_cmd->add_option("--layout", trace.layout_path, "layout TOML file: names the cavities and estimates each press");
+  CLI::Option* trace_layout = trace_cmd->add_option("--layout", trace.layout_path, "layout TOML file: names the cavities and estimates each press");
   trace_cmd->add_option("--mean-filter", trace.mean_filter, "extra moving-mean window in samples (default 0: none)");
   trace_cmd->add_option("--max-gap", trace.max_gap_s, "largest allowed time step between samples, s (default 0.1)");
   add_mesh_options(trace_cmd, trace.mesh);
+  for (const char* mesh_option : {"--size", "--order", "--no-cache"}) trace_cmd->get_option(mesh_option)->needs(trace_layout);
 
   cavsim::BenchCommand bench;
   std::string bench_at;
@@ -257,6 +258,8 @@ int main(int argc, char** argv) {
       result = cavsim::run_evaluate(evaluate);
     }
     if (*sweep_cmd) {
+      sweep.jobs_given = sweep_cmd->count("--jobs") > 0;
+      sweep.newton_budget_given = sweep_cmd->count("--newton-budget") > 0;
       sweep.progress = !json;
       result = cavsim::run_sweep(sweep);
     }

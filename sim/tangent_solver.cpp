@@ -30,13 +30,12 @@ void FixedPatternSolver::factorize(const SparseMatrix& k, const std::vector<bool
   }
   ++factorizations;
   solver_.factorize(lower_);
-  k_ = &k;
   constrained_ = constrained;
   preconditioner_ready_ = exact && shift == 0;
 }
 
-Eigen::MatrixXd FixedPatternSolver::solve(const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed) const {
-  return solver_.solve(constrained_rhs(*k_, rhs, prescribed));
+Eigen::MatrixXd FixedPatternSolver::solve(const SparseMatrix& k, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed) const {
+  return solver_.solve(constrained_rhs(k, rhs, prescribed));
 }
 
 bool FixedPatternSolver::solve_preconditioned(const SparseMatrix& k, const std::vector<bool>& constrained, const Eigen::MatrixXd& rhs,
@@ -148,7 +147,7 @@ bool solve_regularised(FixedPatternSolver& solver, SparseMatrix& tangent, const 
         projected = true;
       }
       solver.factorize(tangent, constrained, attempt.shift, !projected);
-      solution = solver.solve(rhs, prescribed);
+      solution = solver.solve(tangent, rhs, prescribed);
       if (how) *how = attempt.name;
       if (regularisation) *regularisation = a;
       return true;

@@ -29,13 +29,14 @@ class FixedPatternSolver {
   // Factorises K + shift·diag|K| with the rows and columns of constrained DOFs (size n)
   // replaced by the identity. A positive shift regularises an indefinite tangent; `exact`
   // says that the factorised matrix is the tangent itself (no shift, no projection), so
-  // that it may precondition later tangents. Keeps a reference to k. Throws NumericalError
-  // when the matrix is not positive definite.
+  // that it may precondition later tangents. Throws NumericalError when the matrix is not
+  // positive definite.
   void factorize(const SparseMatrix& k, const std::vector<bool>& constrained, double shift, bool exact);
 
   // Solves the factorised system for each column of rhs (n × m), the constrained DOFs fixed to
-  // the matching column of prescribed (n × m).
-  Eigen::MatrixXd solve(const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed) const;
+  // the matching column of prescribed (n × m); k: the matrix last given to factorize (its
+  // off-diagonal entries move the prescribed values to the free rows).
+  Eigen::MatrixXd solve(const SparseMatrix& k, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed) const;
 
   // Solves the system of tangent k (same constraint set as the factorisation) by conjugate
   // gradients preconditioned with the last exact factorisation, from zero, to a residual of
@@ -67,7 +68,6 @@ class FixedPatternSolver {
 
   SparseMatrix lower_;  // the lower triangle of the pattern: the matrix factorised
   SparseSpdSolver solver_;
-  const SparseMatrix* k_ = nullptr;
   std::vector<bool> constrained_;
   bool preconditioner_ready_ = false;  // the factor is of an exact tangent with constrained_
 };

@@ -55,7 +55,7 @@ TEST_CASE("tangent solver: CG preconditioned with an earlier factor solves the l
   CHECK(solver.cg_steps <= 9);
   FixedPatternSolver exact(k0);
   exact.factorize(k1, constrained, 0, true);
-  const Eigen::MatrixXd slow = exact.solve(rhs, prescribed);
+  const Eigen::MatrixXd slow = exact.solve(k1, rhs, prescribed);
   for (int j = 0; j < 2; ++j) {
     INFO("column " << j);
     // The constrained rows exactly prescribed; the free rows' residual within the 1e-4 of
