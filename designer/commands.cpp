@@ -306,6 +306,12 @@ int checked_newton_budget(int budget) {
   return budget;
 }
 
+void check_finite_strain_options(bool jobs_given, bool newton_budget_given, bool finite_strain, const std::string& models) {
+  for (const auto& [given, option] : {std::pair{jobs_given, "--jobs"}, std::pair{newton_budget_given, "--newton-budget"}})
+    if (given && !finite_strain)
+      throw InputError(std::string(option) + ": only with " + models + " corotational or neohookean (linear presses run in one process, without Newton iterations)");
+}
+
 std::string newton_budget_help(const std::string& over_it) {
   return "finite-strain models: Newton iterations a position may spend on all its levels; a position over it " + over_it + " (default " +
          std::to_string(SweepSettings{}.newton_budget_per_position) + ", 0: no limit)";
@@ -339,9 +345,7 @@ nlohmann::json run_sweep(const SweepCommand& command) {
   if (command.keep_going && model == Model::linear)
     throw InputError("--keep-going: only with --model corotational or neohookean (the linear fast path does not fail per press)");
   settings.keep_going = command.keep_going;
-  for (const auto& [given, option] : {std::pair{command.jobs_given, "--jobs"}, std::pair{command.newton_budget_given, "--newton-budget"}})
-    if (given && model == Model::linear)
-      throw InputError(std::string(option) + ": only with --model corotational or neohookean (the linear sweep runs in one process, without Newton iterations)");
+  check_finite_strain_options(command.jobs_given, command.newton_budget_given, model != Model::linear, "--model");
   validate_sweep(protocol, settings);
   if (command.progress) settings.progress = print_line_to_stderr;
 

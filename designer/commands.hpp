@@ -77,6 +77,9 @@ std::string newton_budget_help(const std::string& over_it);
 // The --jobs of sweep, evaluate and explore (worker processes; 0: one per core): returns it,
 // or throws InputError when negative.
 int checked_jobs(int jobs);
+// --jobs and --newton-budget steer finite-strain presses only: throws InputError naming the
+// one given when no finite-strain model runs (`models`: the option that picks them).
+void check_finite_strain_options(bool jobs_given, bool newton_budget_given, bool finite_strain, const std::string& models);
 
 struct SweepCommand {
   std::string layout_path;

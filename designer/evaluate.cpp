@@ -135,6 +135,8 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
   check_levels_size_scale(command.levels_size_scale, inverting_model, "--levels-size-scale", "--inverting-model");
   checked_jobs(command.jobs);
   checked_newton_budget(command.newton_budget);
+  check_finite_strain_options(command.jobs_given, command.newton_budget_given, measured_model != Model::linear || inverting_model != Model::linear,
+                              "--measured-model or --inverting-model");
   if (command.epochs < 1) throw InputError("--epochs: must be >= 1");
   const auto say = [&](const std::string& line) {
     if (command.progress) std::fprintf(stderr, "evaluate: %s\n", line.c_str());

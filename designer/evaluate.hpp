@@ -30,6 +30,7 @@ struct EvaluateCommand {
   // The measured model presses the protocol's test set only: R-ANN (trained on the measured
   // training set) and Opti (R-ANN's position) are then left out of the report.
   bool measured_test_only = false;
+  bool jobs_given = false, newton_budget_given = false;  // refused when both models are linear
   bool progress = true;
 };
 // JSON: layout, models {inverting, measured}, data (which model made which data), noise,

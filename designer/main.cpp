@@ -254,6 +254,8 @@ int main(int argc, char** argv) {
       result = cavsim::run_bench(bench);
     }
     if (*evaluate_cmd) {
+      evaluate.jobs_given = evaluate_cmd->count("--jobs") > 0;
+      evaluate.newton_budget_given = evaluate_cmd->count("--newton-budget") > 0;
       evaluate.progress = !json;
       result = cavsim::run_evaluate(evaluate);
     }

@@ -333,6 +333,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"evaluate " + good + " --measured-model neohookean --newton-budget -5 --out " + scratch_dir() + "/no-sweep", "--newton-budget: must be >= 0"},
       {"sweep " + good + " --grid 2x2 --jobs 2 --out " + scratch_dir() + "/no-sweep", "--jobs: only with --model corotational or neohookean"},
       {"sweep " + good + " --grid 2x2 --newton-budget 50 --out " + scratch_dir() + "/no-sweep", "--newton-budget: only with --model corotational or neohookean"},
+      {"evaluate " + good + " --jobs 1 --out " + scratch_dir() + "/no-sweep", "--jobs: only with --measured-model or --inverting-model corotational or neohookean"},
       {"trace " + write_layout("short-trace.csv", "time_s,flow_a_uL_per_s\n0,1\n0.01,2\n") + " --size 2", "--size requires --layout"},
       {"calibrate " + good + " --presses " + write_layout("no-dv.csv", "x_mm,y_mm,force_N\n10,10,1\n"), "no dV_<cavity>_uL column"},
       {"explore " + write_layout("bad-space.toml", "name = \"s\"\nbase = \"small.toml\"\ncolour = 1\n") + " --out " + scratch_dir() + "/no-sweep", "bad-space.toml: colour: unknown key"},
