@@ -236,6 +236,7 @@ nlohmann::json run_pressurize(const PressurizeCommand& command) {
   out["factorizations"] = result.factorizations;
   out["load_steps"] = result.load_steps;
   out["residual"] = result.residual_N;
+  if (model != Model::linear) out["folded_elements"] = result.folded_elements;
   if (!command.deformed_path.empty()) out["deformed"] = command.deformed_path;
   out["seconds"] = {{"mesh", meshed.seconds}, {"solve", seconds_since(solve_start)}, {"total", seconds_since(start)}};
   return out;
@@ -279,6 +280,7 @@ nlohmann::json run_indent(const IndentCommand& command) {
     out["factorizations"] = result.factorizations;
     out["depth_steps"] = result.depth_steps;
     out["residual"] = result.residual_N;
+    if (model != Model::linear) out["folded_elements"] = result.folded_elements;
     return out;
   };
   nlohmann::json out = mesh_summary(meshed);

@@ -3,6 +3,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <numeric>
@@ -197,6 +198,8 @@ Eigen::VectorXd gather(const TetMesh& mesh, int t, const Eigen::VectorXd& u) {
 
 // Element-mean Cauchy stress of either model: first Piola–Kirchhoff P at each point (its
 // volumetric part from the element mean when `mean`), then σ = P Fᵀ / J, volume-averaged.
+// A corotational point may be inverted (J <= 0), where P Fᵀ / J is no stress: there the
+// stress of the rotated frame, P Rᵀ = R σ_lin(S) Rᵀ, which stays finite.
 template <int N>
 Eigen::Matrix3d finite_strain_mean_stress(const TetMesh& mesh, int t, const ElasticConstants& c, bool mean, Model model, const Eigen::VectorXd& ue) {
   const ElementGeometry<N> geo = element_geometry<N>(mesh, t);
@@ -212,17 +215,19 @@ Eigen::Matrix3d finite_strain_mean_stress(const TetMesh& mesh, int t, const Elas
   Eigen::Matrix3d sum = Eigen::Matrix3d::Zero();
   for (int p = 0; p < points; ++p) {
     const double j = f[p].determinant();
-    Eigen::Matrix3d piola;
     if (model == Model::neohookean) {
+      if (!(j > 0) || !(element_measure > 0)) throw NumericalError("element " + std::to_string(t) + " inverted (J = " + std::to_string(j) + "): no stress");
       const Eigen::Matrix3d f_inv_t = f[p].inverse().transpose();
       const double theta = mean ? element_measure : j;
-      piola = c.mu * std::pow(j, -2.0 / 3.0) * (f[p] - f[p].squaredNorm() / 3 * f_inv_t) + volumetric_energy(c.kappa, theta).du * j * f_inv_t;
-    } else {
-      const Eigen::Matrix3d r = polar_rotation(f[p]);
-      const double tr = (r.transpose() * f[p]).trace() - 3;
-      piola = 2 * c.mu * (f[p] - r) + (mean ? -2.0 * c.mu / 3.0 * tr + c.kappa * element_measure : c.lambda * tr) * r;
+      const Eigen::Matrix3d piola =
+          c.mu * std::pow(j, -2.0 / 3.0) * (f[p] - f[p].squaredNorm() / 3 * f_inv_t) + volumetric_energy(c.kappa, theta).du * j * f_inv_t;
+      sum += geo.w[p] * piola * f[p].transpose() / j;
+      continue;
     }
-    sum += geo.w[p] * piola * f[p].transpose() / j;
+    const Eigen::Matrix3d r = polar_rotation(f[p]);
+    const double tr = (r.transpose() * f[p]).trace() - 3;
+    const Eigen::Matrix3d piola = 2 * c.mu * (f[p] - r) + (mean ? -2.0 * c.mu / 3.0 * tr + c.kappa * element_measure : c.lambda * tr) * r;
+    sum += geo.w[p] * (j > 0 ? Eigen::Matrix3d(piola * f[p].transpose() / j) : Eigen::Matrix3d(piola * r.transpose()));
   }
   return sum / geo.volume;
 }
@@ -239,6 +244,15 @@ StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
                                             : finite_strain_mean_stress<10>(*mesh_, t, constants_, mean, model_, ue));
   });
   return stress;
+}
+
+int NonlinearBody::folded_elements(const Eigen::VectorXd& u) const {
+  std::vector<char> folded(mesh_->tet_count(), 0);
+  parallel_for(mesh_->tet_count(), [&](int t) {
+    const Eigen::VectorXd ue = gather(*mesh_, t, u);
+    folded[t] = !((mesh_->order == 1 ? smallest_node_jacobian<4>(*mesh_, t, ue) : smallest_node_jacobian<10>(*mesh_, t, ue)) > 0);
+  });
+  return static_cast<int>(std::count(folded.begin(), folded.end(), 1));
 }
 
 NonlinearBody::NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model)

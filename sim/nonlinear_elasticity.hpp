@@ -36,11 +36,19 @@ class NonlinearBody {
   // psd_tangent every element tangent that is not positive semi-definite is replaced by
   // its projection onto that cone (negative eigenvalues set to zero): the sum is then a
   // positive semi-definite approximation of the tangent, for Newton steps from states
-  // where the exact one is indefinite. Throws NumericalError on an inverted element
-  // (neo-Hookean only; corotational elements survive inversion).
+  // where the exact one is indefinite. Throws NumericalError on an inverted element, J not
+  // positive at a quadrature point (neo-Hookean only; corotational elements survive
+  // inversion). A 10-node element may still fold at a node: folded_elements counts those.
   void evaluate(const Eigen::VectorXd& u_mm, Eigen::VectorXd& force_N, SparseMatrix* tangent, double* energy_Nmm = nullptr, bool psd_tangent = false) const;
-  // Element-mean Cauchy stress σ = P Fᵀ / J (MPa) at u.
+  // Element-mean Cauchy stress σ = P Fᵀ / J (MPa) at u (6 × elements; a corotational
+  // point with J <= 0: the rotated-frame stress P Rᵀ). NumericalError on an inverted
+  // neo-Hookean element.
   StressField element_stress(const Eigen::VectorXd& u_mm) const;
+  // Elements folded at u (3n, mm): J = det ∂x/∂X not positive at one of its nodes, where
+  // the quadrature points do not look (a 10-node element's J is cubic), or at all for a
+  // corotational element. A diagnostic of converged states (the presses report it): the
+  // sharp punch rim folds the elements at its corner as it presses deeper.
+  int folded_elements(const Eigen::VectorXd& u_mm) const;
 
   const TetMesh& mesh() const { return *mesh_; }
   Model model() const { return model_; }

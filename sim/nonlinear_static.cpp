@@ -983,14 +983,14 @@ class PunchSolver {
       const double potential_before = potential(energy, state.depth_mm);
       const double slope = force_.dot(du) + (force_controlled ? (friction_lift_N_ - *force_N) * depth_step : 0.0);
       // Backtracking line search; a trial with an element whose J is not positive at a
-      // quadrature point is rejected (the neo-Hookean kernel's test: a 10-node element
-      // folded at a vertex between its points, and a corotational element, which has no J
-      // test, pass it). Once the
-      // constraints hold, a trial is accepted when it lowers the potential enough (Armijo)
-      // or the residual: far from equilibrium the energy is the better guide, near it the
-      // energy differences drown in round-off. Off the constraints (the first iteration of
-      // a step moves them) the step is taken whole. A trial at the converged level is
-      // accepted too: halving a step there only stalls Newton.
+      // quadrature point is rejected (the neo-Hookean kernel's test; a 10-node element
+      // folded at a node between its points, and a corotational element, pass it: the
+      // presses count such elements in the state they converge to). Once the constraints
+      // hold, a trial is accepted when it lowers the potential enough (Armijo) or the
+      // residual: far from equilibrium the energy is the better guide, near it the energy
+      // differences drown in round-off. Off the constraints (the first iteration of a step
+      // moves them) the step is taken whole. A trial at the converged level is accepted
+      // too: halving a step there only stalls Newton.
       const double depth_before = state.depth_mm;
       double alpha = 1;
       Eigen::VectorXd trial;
@@ -1167,10 +1167,11 @@ IndentResult indent_flat_punch_nonlinear(const NonlinearBody& body, const Vec2& 
 
 struct PressPath::Impl {
   Impl(const NonlinearBody& body, const Vec2& center, const RigidIndenter& indenter, const NewtonSettings& settings)
-      : mesh(body.mesh()), solver(body, center, indenter, settings) {
+      : body(body), mesh(body.mesh()), solver(body, center, indenter, settings) {
     state.u = Eigen::VectorXd::Zero(3 * mesh.node_count());
     for (const SurfacePatch& wall : mesh.cavities) reference_volumes.push_back(cavity_volume_mm3(mesh, wall));
   }
+  const NonlinearBody& body;
   const TetMesh& mesh;
   PunchSolver solver;
   PunchState state;
@@ -1243,6 +1244,7 @@ IndentResult PressPath::press_to(const IndentControl& control) {
   result.factorizations = p.solver.factorizations();
   result.depth_steps = p.solver.steps;
   result.residual_N = p.solver.residual;
+  result.folded_elements = p.body.folded_elements(state.u);
   return result;
 }
 
@@ -1364,6 +1366,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
     }
   }
   for (const SurfacePatch& w : mesh.cavities) result.volume_change_uL.push_back(cavity_volume_mm3(mesh, w, u) - cavity_volume_mm3(mesh, w));
+  result.folded_elements = body.folded_elements(u);
   result.displacement_mm = std::move(u);
   result.factorizations = solver.factorizations;
   return result;

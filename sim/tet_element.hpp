@@ -2,8 +2,10 @@
 // Per-element geometry shared by the element kernels (internal to sim/): reference
 // shape-function gradients at the quadrature points and their physical counterparts.
 #include <Eigen/Dense>
+#include <algorithm>
 #include <array>
 #include <cstdio>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -23,8 +25,11 @@ struct ReferenceElement {
   static constexpr int points = N == 4 ? 1 : 4;
   TetQuadrature quad = tet_quadrature(order);
   std::vector<Eigen::Matrix<double, N, 3>> dn;
+  std::vector<Eigen::Matrix<double, N, 3>> node_dn;  // the same at the element's own nodes
   ReferenceElement() {
     for (int p = 0; p < quad.points.cols(); ++p) dn.push_back(tet_shape_gradients(order, quad.points.col(p)));
+    const Eigen::Matrix3Xd nodes = tet_reference_nodes(order);
+    for (int a = 0; a < N; ++a) node_dn.push_back(tet_shape_gradients(order, nodes.col(a)));
   }
   static const ReferenceElement& get() {
     static const ReferenceElement element;
@@ -60,6 +65,25 @@ inline ElementGeometry<N> element_geometry(const TetMesh& mesh, int t) {
     geo.volume += geo.w[p];
   }
   return geo;
+}
+
+// The smallest ratio J = det(∂x/∂ξ) / det(∂X/∂ξ) over the nodes of tet t displaced by ue
+// (3N, mm): positive when the element is not folded at any node. A 10-node element's J is
+// cubic in ξ, so positive values at the quadrature points alone let it fold at a corner;
+// a 4-node element's J is constant.
+template <int N>
+inline double smallest_node_jacobian(const TetMesh& mesh, int t, const Eigen::VectorXd& ue) {
+  const ReferenceElement<N>& ref = ReferenceElement<N>::get();
+  Eigen::Matrix<double, 3, N> x;
+  for (int a = 0; a < N; ++a) x.col(a) = mesh.nodes_mm.col(mesh.tets(a, t));
+  const Eigen::Map<const Eigen::Matrix<double, 3, N>> u(ue.data());
+  const int nodes = N == 4 ? 1 : N;
+  double smallest = std::numeric_limits<double>::infinity();
+  for (int a = 0; a < nodes; ++a) {
+    const double reference = (x * ref.node_dn[a]).determinant();
+    smallest = std::min(smallest, ((x + u) * ref.node_dn[a]).determinant() / reference);
+  }
+  return smallest;
 }
 
 template <int N>

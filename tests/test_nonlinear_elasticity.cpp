@@ -1,7 +1,8 @@
-// Finite-strain element models: finite-difference checks of gradients and Hessians, the small-strain limit of both models, and frame indifference.
+// Finite-strain element models: finite-difference checks of gradients and Hessians, the small-strain limit of both models, frame indifference, and folded elements.
 #include <catch2/catch.hpp>
 #include <random>
 
+#include "mesher/tet_shape.hpp"
 #include "sim/nonlinear_elasticity.hpp"
 #include "test_support.hpp"
 
@@ -113,4 +114,44 @@ TEST_CASE("frame indifference: a rigid rotation gives zero internal force", "[si
   for (int v = 0; v < mesh.node_count(); ++v) stretch.segment<3>(3 * v) = Eigen::Vector3d(0.01 * mesh.nodes_mm(0, v), 0, 0);
   body.evaluate(stretch, stretched_force, nullptr);
   CHECK(force.norm() < 1e-9 * stretched_force.norm());
+}
+
+TEST_CASE("a 10-node element folded at a corner is counted as folded, though J is positive at its quadrature points", "[sim][identity]") {
+  // The reference tet with the mid node of edge 0-1 moved along the edge to m: along that
+  // edge x(s) = s(2s - 1) + 4 m s(1 - s), so J at corner 0 is dx/ds(0) = 4m - 1 (J = 1
+  // across the edge), negative below m = 1/4, while J at the four quadrature points stays
+  // positive (0.46 at m = 0.2): both kernels evaluate it.
+  TetMesh mesh;
+  mesh.order = 2;
+  mesh.nodes_mm = tet_reference_nodes(2);
+  mesh.tets.resize(10, 1);
+  for (int a = 0; a < 10; ++a) mesh.tets(a, 0) = a;
+  for (const double m : {0.2, 0.24, 0.26, 0.3}) {
+    INFO("mid node at " << m);
+    Eigen::VectorXd u = Eigen::VectorXd::Zero(30);
+    u[3 * 4] = m - 0.5;
+    const bool folded = 4 * m - 1 <= 0;
+    for (Model model : {Model::neohookean, Model::corotational}) {
+      const NonlinearBody body(mesh, kSilicone, Volumetric::mean, model);
+      INFO(model_name(model));
+      CHECK(body.folded_elements(u) == (folded ? 1 : 0));
+      Eigen::VectorXd force;
+      CHECK_NOTHROW(body.evaluate(u, force, nullptr));
+      CHECK(force.allFinite());
+      CHECK(body.element_stress(u).allFinite());
+    }
+  }
+}
+
+TEST_CASE("a corotational element flattened to J = 0 has a finite stress and counts as folded", "[sim][identity]") {
+  // u_x = -X flattens every element onto the plane x = 0: F = diag(0, 1, 1), J = 0, where
+  // P Fᵀ / J would be infinite. The corotational model carries such a state (its energy is
+  // finite); its stress is then the rotated frame's, P Rᵀ.
+  const TetMesh mesh = small_mesh(2);
+  const NonlinearBody body(mesh, kSilicone, Volumetric::mean, Model::corotational);
+  Eigen::VectorXd u = Eigen::VectorXd::Zero(3 * mesh.node_count());
+  for (int v = 0; v < mesh.node_count(); ++v) u[3 * v] = -mesh.nodes_mm(0, v);
+  CHECK(body.folded_elements(u) == mesh.tet_count());
+  const StressField stress = body.element_stress(u);
+  CHECK(stress.allFinite());
 }

@@ -937,6 +937,10 @@ TEST_CASE("a contact set that cycles at the sharp rim is held, and the press con
   INFO("F(1.575 mm) = " << press.force_N << " N, " << press.depth_steps << " load steps, " << cycles << " cycles held");
   CHECK(cycles >= 1);
   CHECK(press.depth_mm == 1.575);
+  // That state folds elements at the rim's corner nodes (J > 0 at their quadrature points,
+  // so the neo-Hookean kernel accepts it): 2 of them, counted with the press.
+  CHECK(press.folded_elements > 0);
+  CHECK(press.folded_elements == body.folded_elements(press.displacement_mm));
   CHECK(press.residual_N <= 1e-8 * press.force_N);
   CHECK(lines_naming_the_solve == iteration_lines);
 }
