@@ -429,8 +429,12 @@ class PunchSolver {
     const Eigen::MatrixXd prescribed = c.depth_direction;
     int regularisation = 0;
     const FrictionHessians hessians = friction_hessians(from_here);
-    if (!solve_tangent(from_here, c.frames, friction_depth_load(hessians), prescribed, c.constrained, solution, regularisation, 0.0))
-      throw NumericalError("nonlinear indent: the tangent at the converged press does not factorise");
+    // Only the exact tangent gives the derivative: a shifted or projected one is another
+    // matrix's (an equilibrium whose tangent is not positive definite is not stable).
+    if (!solve_tangent(from_here, c.frames, friction_depth_load(hessians), prescribed, c.constrained, solution, regularisation, 0.0) ||
+        regularisation != 0)
+      throw NumericalError("nonlinear indent: the tangent at the converged press at " + std::to_string(state.depth_mm) +
+                           " mm is not positive definite: no volume rate per force");
     const Eigen::MatrixXd k_du = body_stiffness_times(hessians, solution);
     double stiffness = 0;
     for (int dof : c.contact_z) stiffness -= k_du(dof, 0);
@@ -1029,7 +1033,11 @@ class PunchSolver {
       state.u = trial;
       residual = trial_residual;
       const double scale = reaction_scale(c.frames, constrained);
+      // A step that moved the constraints but was cut (a trial inverted an element) left
+      // the contact nodes (1 − α) of the way off the indenter: not converged, whatever the
+      // free residual says.
       const bool converged = residual <= residual_tolerance() * scale && std::abs(force_mismatch()) <= residual_tolerance() * scale &&
+                             (on_constraints || alpha == 1) &&
                              (loose_solve_ || alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_);
       if (converged) return true;
       if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()), alpha == 1)) return false;
