@@ -5,6 +5,7 @@
 
 #include "layouts/errors.hpp"
 #include "reports/output_files.hpp"
+#include "sim/nonlinear_elasticity.hpp"
 
 namespace cavsim {
 
@@ -24,7 +25,7 @@ bool ends_with(const std::string& s, const std::string& suffix) {
   return s.size() >= suffix.size() && s.compare(s.size() - suffix.size(), suffix.size(), suffix) == 0;
 }
 
-std::string vtu_text(const TetMesh& mesh, const Eigen::VectorXd& u, const StressField& stress) {
+std::string vtu_text(const TetMesh& mesh, const Eigen::VectorXd& u, const StressField& stress, const Eigen::VectorXd& node_j) {
   // VTK's quadratic tet lists the mid-edge nodes (0-1), (1-2), (2-0), (0-3), (1-3), (2-3):
   // gmsh's last two are swapped.
   static constexpr int kVtkOrder[10] = {0, 1, 2, 3, 4, 5, 6, 7, 9, 8};
@@ -59,11 +60,12 @@ std::string vtu_text(const TetMesh& mesh, const Eigen::VectorXd& u, const Stress
     out << s[0] << ' ' << s[1] << ' ' << s[2] << ' ' << s[5] << ' ' << s[3] << ' ' << s[4] << '\n';
   }
   out << "</DataArray>\n<DataArray type=\"Float64\" Name=\"von_mises_MPa\" format=\"ascii\">\n" << von_mises(stress) << "\n</DataArray>\n"
+      << "<DataArray type=\"Float64\" Name=\"smallest_node_J\" format=\"ascii\">\n" << node_j << "\n</DataArray>\n"
       << "</CellData>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n";
   return out.str();
 }
 
-std::string msh_text(const TetMesh& mesh, const Eigen::VectorXd& u, const StressField& stress) {
+std::string msh_text(const TetMesh& mesh, const Eigen::VectorXd& u, const StressField& stress, const Eigen::VectorXd& node_j) {
   const int per = mesh.nodes_per_tet();
   std::ostringstream out;
   out.precision(10);
@@ -96,6 +98,9 @@ std::string msh_text(const TetMesh& mesh, const Eigen::VectorXd& u, const Stress
   const Eigen::VectorXd vm = von_mises(stress);
   for (int t = 0; t < mesh.tet_count(); ++t) out << t + 1 << ' ' << vm[t] << '\n';
   out << "$EndElementData\n";
+  header("ElementData", "smallest_node_J", 1, mesh.tet_count());
+  for (int t = 0; t < mesh.tet_count(); ++t) out << t + 1 << ' ' << node_j[t] << '\n';
+  out << "$EndElementData\n";
   return out.str();
 }
 
@@ -104,10 +109,12 @@ std::string msh_text(const TetMesh& mesh, const Eigen::VectorXd& u, const Stress
 void write_deformed_mesh(const std::string& path, const TetMesh& mesh, const Eigen::VectorXd& u, const StressField& stress) {
   // von Mises squares the stress: it can overflow where the stress itself is finite.
   if (!u.allFinite() || !stress.allFinite() || !von_mises(stress).allFinite()) throw NumericalError("the deformation or stress field is not finite");
+  // Where an element folds at a node (J <= 0), which ParaView's threshold filter shows.
+  const Eigen::VectorXd node_j = smallest_node_jacobians(mesh, u);
   if (ends_with(path, ".vtu"))
-    write_file_atomically(path, vtu_text(mesh, u, stress));
+    write_file_atomically(path, vtu_text(mesh, u, stress, node_j));
   else if (ends_with(path, ".msh"))
-    write_file_atomically(path, msh_text(mesh, u, stress));
+    write_file_atomically(path, msh_text(mesh, u, stress, node_j));
   else
     throw InputError("--deformed: " + path + ": expected a .vtu or .msh file name");
 }

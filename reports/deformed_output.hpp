@@ -12,7 +12,8 @@ namespace cavsim {
 Eigen::VectorXd von_mises(const StressField& stress_MPa);
 
 // Writes the mesh with nodes at x + u (mm), the point field "displacement_mm" (3 per node)
-// and the cell fields "stress_MPa" (Cauchy, element mean) and "von_mises_MPa". The format
+// and the cell fields "stress_MPa" (Cauchy, element mean), "von_mises_MPa" and
+// "smallest_node_J" (smallest_node_jacobians: not positive where an element folds). The format
 // follows the extension: .vtu (VTK XML, ASCII) or .msh (gmsh 2.2 ASCII with node and
 // element data views). Atomic; throws InputError naming the path for another extension,
 // NumericalError when a field (displacement, stress or von Mises) is not finite.

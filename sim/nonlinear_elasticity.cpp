@@ -246,13 +246,18 @@ StressField NonlinearBody::element_stress(const Eigen::VectorXd& u) const {
   return stress;
 }
 
-int NonlinearBody::folded_elements(const Eigen::VectorXd& u) const {
-  std::vector<char> folded(mesh_->tet_count(), 0);
-  parallel_for(mesh_->tet_count(), [&](int t) {
-    const Eigen::VectorXd ue = gather(*mesh_, t, u);
-    folded[t] = !((mesh_->order == 1 ? smallest_node_jacobian<4>(*mesh_, t, ue) : smallest_node_jacobian<10>(*mesh_, t, ue)) > 0);
+Eigen::VectorXd smallest_node_jacobians(const TetMesh& mesh, const Eigen::VectorXd& u) {
+  Eigen::VectorXd smallest(mesh.tet_count());
+  parallel_for(mesh.tet_count(), [&](int t) {
+    const Eigen::VectorXd ue = gather(mesh, t, u);
+    smallest[t] = mesh.order == 1 ? smallest_node_jacobian<4>(mesh, t, ue) : smallest_node_jacobian<10>(mesh, t, ue);
   });
-  return static_cast<int>(std::count(folded.begin(), folded.end(), 1));
+  return smallest;
+}
+
+int NonlinearBody::folded_elements(const Eigen::VectorXd& u) const {
+  const Eigen::VectorXd j = smallest_node_jacobians(*mesh_, u);
+  return static_cast<int>(std::count_if(j.begin(), j.end(), [](double value) { return !(value > 0); }));
 }
 
 NonlinearBody::NonlinearBody(const TetMesh& mesh, const Material& material, Volumetric volumetric, Model model)

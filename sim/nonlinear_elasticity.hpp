@@ -44,10 +44,7 @@ class NonlinearBody {
   // point with J <= 0: the rotated-frame stress P Rᵀ). NumericalError on an inverted
   // neo-Hookean element.
   StressField element_stress(const Eigen::VectorXd& u_mm) const;
-  // Elements folded at u (3n, mm): J = det ∂x/∂X not positive at one of its nodes, where
-  // the quadrature points do not look (a 10-node element's J is cubic), or at all for a
-  // corotational element. A diagnostic of converged states (the presses report it): the
-  // sharp punch rim folds the elements at its corner as it presses deeper.
+  // Elements folded at u (3n, mm): smallest_node_jacobians(mesh, u) not positive.
   int folded_elements(const Eigen::VectorXd& u_mm) const;
 
   const TetMesh& mesh() const { return *mesh_; }
@@ -69,5 +66,12 @@ class NonlinearBody {
   // Model::linear: K, assembled once (3n × 3n, N/mm, pattern_): its tangent is constant.
   SparseMatrix linear_stiffness_;
 };
+
+// Per element (n_tets), the smallest J = det ∂x/∂X over its nodes at displacement u (3n,
+// mm): not positive where the element is folded at a node, which its quadrature points do
+// not see (a 10-node element's J is cubic; the neo-Hookean kernel tests those points, the
+// corotational one none). A diagnostic of converged states: the sharp punch rim folds the
+// elements at its corner as it presses deeper.
+Eigen::VectorXd smallest_node_jacobians(const TetMesh& mesh, const Eigen::VectorXd& u_mm);
 
 }  // namespace cavsim

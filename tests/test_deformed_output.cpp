@@ -66,6 +66,11 @@ TEST_CASE("deformed mesh files: VTU and gmsh views with displacement and stress"
   CHECK(vtu.find("NumberOfPoints=\"" + std::to_string(mesh.node_count()) + "\"") != std::string::npos);
   CHECK(vtu.find("Name=\"displacement_mm\"") != std::string::npos);
   CHECK(vtu.find("Name=\"von_mises_MPa\"") != std::string::npos);
+  // The uniform 1 % stretch along x: J = 1.01 at every node of every element.
+  std::istringstream node_j(vtu.substr(vtu.find('>', vtu.find("Name=\"smallest_node_J\"")) + 1));
+  int j_values = 0;
+  for (double j = 0; j_values < mesh.tet_count() && node_j >> j; ++j_values) CHECK(j == Approx(1.01).epsilon(1e-9));
+  CHECK(j_values == mesh.tet_count());
   // The stress tensor in VTK's symmetric order XX YY ZZ XY YZ XZ: a pure xy shear fills the
   // fourth component alone (σxy = 2μ ε_xy).
   Eigen::Matrix3d shear = Eigen::Matrix3d::Zero();
