@@ -507,16 +507,17 @@ class PunchSolver {
     for (auto it = state.friction.begin(); it != state.friction.end();)
       it = std::binary_search(state.contact.begin(), state.contact.end(), it->first) ? std::next(it) : state.friction.erase(it);
     for (auto& [v, lagged] : state.friction) count_slip_from(lagged, committed, v);
-    // Friction sticks below a slip ε of about 1.6 % of the step's depth increment (the
-    // predicted one under force control). Newton cannot jump from the frictionless answer,
-    // slipped by many ε, into that stick: ε starts at the increment and shrinks fourfold
-    // whenever the normal forces have settled (a homotopy), so a long step is as easy as a
-    // short one. A step from a state with friction starts from its normal forces and
-    // predicted slips, and at about the final ε (2 % of the increment: a 64th, where the
-    // homotopy ends, failed a rounded rim's press by force on the test block at 0.039 of
-    // 0.05 mm), unless the last attempt failed.
+    // Friction sticks below a slip ε of 2 % of the step's depth increment (the predicted
+    // one under force control). Newton cannot jump from the frictionless answer, slipped by
+    // many ε, into that stick: ε starts at the increment and shrinks fourfold, to 2 % at
+    // the last, whenever the normal forces have settled (a homotopy), so a long step is as
+    // easy as a short one. A step from a state with friction starts from its normal forces
+    // and predicted slips, and at the final ε, unless the last attempt failed (a 64th of
+    // the increment failed a rounded rim's press by force on the test block at 0.039 of
+    // 0.05 mm).
+    constexpr double kFinalSlipShare = 0.02;
     double increment = std::max({std::abs(state.depth_mm - committed.depth_mm), 1e-3 * state.depth_mm, 1e-6 * size_mm_});
-    const auto first_slip_mm = [&] { return committed.friction.empty() || last_attempt_failed_ ? increment : 0.02 * increment; };
+    const auto first_slip_mm = [&] { return committed.friction.empty() || last_attempt_failed_ ? increment : kFinalSlipShare * increment; };
     friction_slip_mm_ = first_slip_mm();
     // One more for the strict solve that follows the loose ones (equilibrate's loop below).
     const int updates = settings_.max_contact_updates + 1 + (indenter_.friction > 0 ? 30 : 0);
@@ -585,8 +586,11 @@ class PunchSolver {
         if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": " + std::to_string(state.contact.size()) + " contact nodes");
         continue;
       }
-      if (indenter_.friction > 0 && friction_slip_mm_ > 0.02 * increment) {
-        friction_slip_mm_ *= 0.25;
+      // The homotopy ends at 2 % of the increment exactly, where a continued step starts:
+      // the same step from the same state then converges with the same ε whether or not
+      // the attempt before it failed.
+      if (indenter_.friction > 0 && friction_slip_mm_ > kFinalSlipShare * increment) {
+        friction_slip_mm_ = std::max(0.25 * friction_slip_mm_, kFinalSlipShare * increment);
         continue;
       }
       if (loose_solve_) {

@@ -80,7 +80,7 @@ struct RigidIndenter {
 // step found it or, touching during the step, from where it touched) costs μ N f0(|s|)
 // with N its normal reaction lagged from the last solve and f0 = |s| beyond a small slip ε
 // (a cubic below it: sticking is a very stiff elastic hold), so each Newton solve keeps a
-// symmetric tangent; ε shrinks from the step's depth increment to 1.6 % of it, and the
+// symmetric tangent; ε shrinks from the step's depth increment to 2 % of it, and the
 // normal forces and tangent planes are iterated until they settle (1e-6 of the punch force
 // over μ). Under a curved indenter the press goes in load steps of at most a twentieth of
 // the load (friction depends on the path). Fills
