@@ -281,6 +281,10 @@ nlohmann::json run_indent(const IndentCommand& command) {
     out["depth_steps"] = result.depth_steps;
     out["residual"] = result.residual_N;
     if (model != Model::linear) out["folded_elements"] = result.folded_elements;
+    if (result.held_contact.load_steps > 0)
+      out["held_contact"] = {{"load_steps", result.held_contact.load_steps},
+                             {"max_penetration_mm", result.held_contact.max_penetration_mm},
+                             {"max_nodes_to_release", result.held_contact.max_nodes_to_release}};
     return out;
   };
   nlohmann::json out = mesh_summary(meshed);

@@ -85,6 +85,15 @@ struct IndentControl {
   Kind kind = Kind::depth;
   double value = 0;  // mm or N, >= 0
 };
+// Load steps of a nonlinear press that ended on a contact set held because it cycled
+// (the release and penetration rules had no common fixed point there), and what the rule
+// would still change in those sets: the deepest free node inside the indenter (mm) and the
+// most contact nodes it would release (under tension, or slid past a sharp rim).
+struct HeldContact {
+  int load_steps = 0;
+  double max_penetration_mm = 0;
+  int max_nodes_to_release = 0;
+};
 struct IndentResult {
   double depth_mm = 0;
   double force_N = 0;                    // positive when pressing
@@ -97,6 +106,7 @@ struct IndentResult {
   int depth_steps = 0;                   // nonlinear models: accepted depth increments
   double residual_N = 0;                 // nonlinear models: norm of the out-of-balance force on free DOFs; 0 (not computed) for the linear one
   int folded_elements = 0;               // nonlinear models: elements with J <= 0 at a node (NonlinearBody::folded_elements); 0 (not computed) for the linear one
+  HeldContact held_contact;              // contact solves (nonlinear models, curved or frictional indenters): held cycling sets, totals along the path
 };
 // Rigid frictionless flat punch of radius_mm centred at center_mm on the touch surface
 // (linear model: the contact set is the footprint, the surface under it moves down by

@@ -6,6 +6,7 @@
 #include <cstdio>
 #include <functional>
 #include <map>
+#include <optional>
 #include <string>
 
 #include "layouts/errors.hpp"
@@ -222,6 +223,10 @@ class PunchSolver {
 
   int iterations = 0, steps = 0;
   double residual = 0;
+  // Accepted load steps that ended on a contact set held as cycling, and what the contact
+  // rule would still change in those sets: the deepest free node inside the indenter (mm)
+  // and the most contact nodes it would release (under tension or slid past the rim).
+  HeldContact held;
   int factorizations() const { return solver_->factorizations; }
   bool curved_indenter() const { return !indenter_.sharp(); }
 
@@ -287,6 +292,11 @@ class PunchSolver {
         committed_depth_mm_ = state.depth_mm;
         committed_force_N_ = state.force_N;
         ++steps;
+        if (step_held_) {
+          ++held.load_steps;
+          held.max_penetration_mm = std::max(held.max_penetration_mm, step_held_->max_penetration_mm);
+          held.max_nodes_to_release = std::max(held.max_nodes_to_release, step_held_->max_nodes_to_release);
+        }
         char where[80];
         std::snprintf(where, sizeof where, "at depth %.4g mm, force %.4g N", state.depth_mm, state.force_N);
         check_cavities(mesh_, state.u, "nonlinear indent", where);
@@ -498,6 +508,7 @@ class PunchSolver {
   // then solved for), or null. committed: the state the load step started from (the
   // reference of a slip).
   bool equilibrate_with_contact(PunchState& state, int& used, const double* force_N, const PunchState& committed) {
+    step_held_.reset();
     if (state.contact.empty()) {
       state.contact = initial_contact(state.depth_mm);
       for (int v : state.contact) state.stuck_xy_mm[v] = state.u.segment<2>(3 * v);
@@ -611,9 +622,31 @@ class PunchSolver {
         continue;
       }
       state.force_N = punch_reaction(state.contact);
+      if (contact_held) step_held_ = judge_held_set(state);
       return true;
     }
     return false;
+  }
+
+  // What the contact rule would make of a held set: the free nodes it would add, with how
+  // deep they are inside the indenter, and the held nodes it would release.
+  HeldContact judge_held_set(const PunchState& state) {
+    PunchState probe = state;
+    update_contact(probe);
+    HeldContact judged;
+    judged.load_steps = 1;
+    const double plane = top_z_ - state.depth_mm;
+    std::vector<bool> held(mesh_.node_count(), false), kept(mesh_.node_count(), false);
+    for (int v : state.contact) held[v] = true;
+    for (int v : probe.contact) kept[v] = true;
+    for (int v : probe.contact) {
+      if (held[v]) continue;
+      const Eigen::Vector3d x = mesh_.nodes_mm.col(v) + state.u.segment<3>(3 * v);
+      const double surface_z = plane + (indenter_.sharp() ? 0.0 : indenter_.height_mm(radial_mm(x)));
+      judged.max_penetration_mm = std::max(judged.max_penetration_mm, x[2] - surface_z);
+    }
+    for (int v : state.contact) judged.max_nodes_to_release += !kept[v];
+    return judged;
   }
 
   // The potentials besides the strain energy: friction on the contact nodes and the
@@ -1140,6 +1173,7 @@ class PunchSolver {
   bool loose_solve_ = false;                     // a solve before the contact updates have settled
   bool friction_majorized_ = false;              // friction Hessians replaced by their majorisers (newton)
   bool last_attempt_failed_ = false;             // the last load step attempted did not converge
+  std::optional<HeldContact> step_held_;         // the last load step attempted ended on a held set, so judged
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log
   SparseMatrix tangent_;
   bool tangent_at_rest_ = false;                 // force_ and tangent_ are the body's at u = 0, as the constructor left them
@@ -1257,6 +1291,7 @@ IndentResult PressPath::press_to(const IndentControl& control) {
   result.depth_steps = p.solver.steps;
   result.residual_N = p.solver.residual;
   result.folded_elements = p.body.folded_elements(state.u);
+  result.held_contact = p.solver.held;
   return result;
 }
 

@@ -460,6 +460,14 @@ TEST_CASE("a sphere's contact set that swings at its edge is held, and the press
   INFO("by depth " << by_depth.force_N << " N, " << by_depth.contact_nodes << " contact nodes, " << held << " sets held; by force " << by_force.depth_mm << " mm, "
                    << by_force.contact_nodes << " contact nodes");
   CHECK(held >= 1);
+  // The converged step on a held set is judged by the rule it escaped: the union of the
+  // cycle's sets leaves no free node inside the sphere, and holds the nodes by which the
+  // sets swung (about 15 of ~320), which the rule would release again.
+  CHECK(by_depth.held_contact.load_steps >= 1);
+  CHECK(by_depth.held_contact.load_steps <= held);
+  CHECK(by_depth.held_contact.max_penetration_mm == 0);
+  CHECK(by_depth.held_contact.max_nodes_to_release > 0);
+  CHECK(by_depth.held_contact.max_nodes_to_release < 0.1 * by_depth.contact_nodes);
   CHECK(by_force.depth_mm == Approx(1.0).epsilon(1e-4));
   CHECK(std::abs(by_force.contact_nodes - by_depth.contact_nodes) <= 0.02 * by_depth.contact_nodes);
 }
@@ -941,6 +949,8 @@ TEST_CASE("a contact set that cycles at the sharp rim is held, and the press con
   // so the neo-Hookean kernel accepts it): 2 of them, counted with the press.
   CHECK(press.folded_elements > 0);
   CHECK(press.folded_elements == body.folded_elements(press.displacement_mm));
+  CHECK(press.held_contact.load_steps >= 1);
+  CHECK(press.held_contact.max_nodes_to_release > 0);
   CHECK(press.residual_N <= 1e-8 * press.force_N);
   CHECK(lines_naming_the_solve == iteration_lines);
 }
