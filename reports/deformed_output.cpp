@@ -111,6 +111,7 @@ void write_deformed_mesh(const std::string& path, const TetMesh& mesh, const Eig
   if (!u.allFinite() || !stress.allFinite() || !von_mises(stress).allFinite()) throw NumericalError("the deformation or stress field is not finite");
   // Where an element folds at a node (J <= 0), which ParaView's threshold filter shows.
   const Eigen::VectorXd node_j = smallest_node_jacobians(mesh, u);
+  if (!node_j.allFinite()) throw NumericalError("an element's reference Jacobian is not positive at a node: no smallest_node_J");
   if (ends_with(path, ".vtu"))
     write_file_atomically(path, vtu_text(mesh, u, stress, node_j));
   else if (ends_with(path, ".msh"))

@@ -54,7 +54,8 @@ Inversion force_at(const ResponseTable& table, const Vec2& at_mm, const Eigen::V
 // volumes are those of the nonlinear press at the force returned, which path then holds
 // (press: its result, when not null). unknowns: counted against the readings in the
 // degrees of freedom (3 when at_mm was located from the same volumes). Throws
-// NumericalError when 30 updates do not settle.
+// NumericalError when 30 updates do not settle, or where the volume rate is not defined
+// (PressPath::volume_rate_uL_per_N).
 Inversion force_at_nonlinear(PressPath& path, const Vec2& at_mm, const Eigen::VectorXd& volumes_uL, const VolumeNoise& noise, double start_force_N,
                              IndentResult* press = nullptr, int unknowns = 1);
 

@@ -74,7 +74,7 @@ struct PressurizeResult {
   int factorizations = 0;                // nonlinear models: numeric factorisations of tangents
   int load_steps = 0;                    // nonlinear models: accepted pressure increments
   double residual_N = 0;                 // nonlinear models: norm of the out-of-balance force on free DOFs; 0 (not computed) for the linear one
-  int folded_elements = 0;               // nonlinear models: elements with J <= 0 at a node (NonlinearBody::folded_elements); 0 (not computed) for the linear one
+  int folded_elements = 0;               // presses through the contact solver (any model): elements with J <= 0 at a node (NonlinearBody::folded_elements); 0 (not computed) on the linear fast path
 };
 // Pressure (MPa; 1 kPa = 1e-3 MPa) inside one cavity, bottom fixed.
 PressurizeResult pressurize(const LinearBody& body, int cavity, double pressure_MPa);
@@ -105,7 +105,7 @@ struct IndentResult {
   int factorizations = 0;                // nonlinear models: numeric factorisations of tangents
   int depth_steps = 0;                   // nonlinear models: accepted depth increments
   double residual_N = 0;                 // nonlinear models: norm of the out-of-balance force on free DOFs; 0 (not computed) for the linear one
-  int folded_elements = 0;               // nonlinear models: elements with J <= 0 at a node (NonlinearBody::folded_elements); 0 (not computed) for the linear one
+  int folded_elements = 0;               // presses through the contact solver (any model): elements with J <= 0 at a node (NonlinearBody::folded_elements); 0 (not computed) on the linear fast path
   HeldContact held_contact;              // contact solves (nonlinear models, curved or frictional indenters): held cycling sets, totals along the path
 };
 // Rigid frictionless flat punch of radius_mm centred at center_mm on the touch surface

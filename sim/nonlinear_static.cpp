@@ -428,7 +428,8 @@ class PunchSolver {
     const Constraints c = constraints_of(state);
     body_.evaluate(state.u, force_, &tangent_);
     tangent_at_rest_ = false;
-    // No slip yet: friction holds the contact nodes to the indenter (stiff stick).
+    // No slip yet: friction holds the contact nodes to the indenter (a stiff stick: ε far
+    // below a load step's, 1.6e-5 of the depth, since a derivative has no increment).
     PunchState from_here = state;
     for (auto& [v, lagged] : from_here.friction) count_slip_from(lagged, state, v);
     friction_slip_mm_ = 0.016 * std::max(1e-3 * state.depth_mm, 1e-6 * size_mm_);
@@ -1085,7 +1086,8 @@ class PunchSolver {
       // back with the first whole step. A 6 mm sphere pressed 1.2 mm into the linear-tet
       // test block stalled at 1.09 mm with μ = 1 and at 0.389 mm with μ = 10 (load steps
       // below 1e-4 of the depth); now both reach it, in 592 and 566 Newton iterations,
-      // and μ = 0.3 in 622 instead of 638, to the same force.
+      // and μ = 0.3 in 622 instead of 638, to the same force (2026-12-21, ε then ending at
+      // a 64th of the increment).
       cut_steps_in_a_row = alpha < 1 ? cut_steps_in_a_row + 1 : 0;
       const bool majorize = friction_majorized_ ? alpha < 1 : cut_steps_in_a_row >= 3;
       if (frictional && majorize != friction_majorized_) {

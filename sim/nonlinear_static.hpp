@@ -114,7 +114,10 @@ class PressPath {
   // indent_rigid_nonlinear.
   IndentResult press_to(const IndentControl& control);
   // dΔV_c/dF (µL/N per cavity) at the current equilibrium with its contact set held: the
-  // tangent's response to a depth increment, over the punch stiffness along it.
+  // tangent's response to a depth increment, over the punch stiffness along it. Throws
+  // NumericalError when that tangent is not positive definite (the equilibrium is not
+  // stable: a regularised tangent would give another matrix's derivative) or the punch
+  // force does not grow with depth.
   Eigen::VectorXd volume_rate_uL_per_N();
 
  private:

@@ -68,9 +68,10 @@ inline ElementGeometry<N> element_geometry(const TetMesh& mesh, int t) {
 }
 
 // The smallest ratio J = det(∂x/∂ξ) / det(∂X/∂ξ) over the nodes of tet t displaced by ue
-// (3N, mm): positive when the element is not folded at any node. A 10-node element's J is
-// cubic in ξ, so positive values at the quadrature points alone let it fold at a corner;
-// a 4-node element's J is constant.
+// (3N, mm): positive when the element is not folded at any node (a 10-node element's J is
+// cubic in ξ: positive values at the quadrature points alone let it fold at a corner, and
+// positive values at the nodes may still miss a fold between them); a 4-node element's J
+// is constant. −∞ for an element whose reference J is not positive at a node.
 template <int N>
 inline double smallest_node_jacobian(const TetMesh& mesh, int t, const Eigen::VectorXd& ue) {
   const ReferenceElement<N>& ref = ReferenceElement<N>::get();
@@ -81,6 +82,9 @@ inline double smallest_node_jacobian(const TetMesh& mesh, int t, const Eigen::Ve
   double smallest = std::numeric_limits<double>::infinity();
   for (int a = 0; a < nodes; ++a) {
     const double reference = (x * ref.node_dn[a]).determinant();
+    // The mesher guarantees reference > 0 at every node (its Jacobian check); any other
+    // element counts as folded.
+    if (!(reference > 0)) return -std::numeric_limits<double>::infinity();
     smallest = std::min(smallest, ((x + u) * ref.node_dn[a]).determinant() / reference);
   }
   return smallest;

@@ -1,10 +1,11 @@
-// Stress recovery against a uniform-strain closed form, and the deformed-mesh files.
+// Stress recovery against a uniform-strain closed form, and the deformed-mesh files with their fields.
 #include <catch2/catch.hpp>
 #include <unistd.h>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include "mesher/tet_shape.hpp"
 #include "reports/deformed_output.hpp"
 #include "sim/nonlinear_elasticity.hpp"
 #include "test_support.hpp"
@@ -103,6 +104,50 @@ TEST_CASE("deformed mesh files: VTU and gmsh views with displacement and stress"
   // Uniaxial strain 1 %: σxx = (λ + 2μ) ε, von Mises |σxx − σyy| = 2μ ε.
   const double mu = 1.0 / (2 * 1.45);
   CHECK(von_mises(stress).maxCoeff() == Approx(2 * mu * 0.01).epsilon(1e-9));
+  std::error_code ec;
+  std::filesystem::remove_all(dir, ec);
+}
+
+TEST_CASE("deformed mesh files: smallest_node_J is the element's smallest J over its nodes", "[reports]") {
+  // Two reference 10-node tets, the second shifted by 2 along x; in the first the mid node of
+  // edge 0-1 moves to m = 0.2 along the edge, so its corner 0 has J = 4m - 1 = -0.2 (its
+  // other nodes more); the second keeps J = 1.
+  TetMesh mesh;
+  mesh.order = 2;
+  const Eigen::Matrix3Xd tet = tet_reference_nodes(2);
+  mesh.nodes_mm.resize(3, 20);
+  mesh.nodes_mm << tet, tet;
+  mesh.nodes_mm.row(0).tail(10).array() += 2;
+  mesh.tets.resize(10, 2);
+  for (int a = 0; a < 10; ++a) mesh.tets(a, 0) = a, mesh.tets(a, 1) = 10 + a;
+  Eigen::VectorXd u = Eigen::VectorXd::Zero(60);
+  u[3 * 4] = 0.2 - 0.5;
+  const StressField stress = StressField::Zero(6, 2);
+  const std::string dir = std::filesystem::temp_directory_path().string() + "/cavsim-node-j-test-" + std::to_string(::getpid());
+  std::filesystem::create_directories(dir);
+  const auto read = [](const std::string& path) {
+    std::ifstream in(path);
+    std::stringstream text;
+    text << in.rdbuf();
+    return text.str();
+  };
+  write_deformed_mesh(dir + "/j.vtu", mesh, u, stress);
+  const std::string vtu = read(dir + "/j.vtu");
+  std::istringstream vtu_j(vtu.substr(vtu.find('>', vtu.find("Name=\"smallest_node_J\"")) + 1));
+  double first = 0, second = 0;
+  vtu_j >> first >> second;
+  CHECK(first == Approx(-0.2).epsilon(1e-12));
+  CHECK(second == Approx(1.0).epsilon(1e-12));
+  write_deformed_mesh(dir + "/j.msh", mesh, u, stress);
+  const std::string msh = read(dir + "/j.msh");
+  std::istringstream msh_view(msh.substr(msh.find("\"smallest_node_J\"")));
+  std::string line;
+  for (int i = 0; i < 7; ++i) std::getline(msh_view, line);  // name, tags: up to the entity count
+  CHECK(std::stoi(line) == 2);
+  int id = 0;
+  msh_view >> id >> first;
+  CHECK(id == 1);
+  CHECK(first == Approx(-0.2).epsilon(1e-12));
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
 }

@@ -143,15 +143,21 @@ TEST_CASE("a 10-node element folded at a corner is counted as folded, though J i
   }
 }
 
-TEST_CASE("a corotational element flattened to J = 0 has a finite stress and counts as folded", "[sim][identity]") {
-  // u_x = -X flattens every element onto the plane x = 0: F = diag(0, 1, 1), J = 0, where
-  // P Fᵀ / J would be infinite. The corotational model carries such a state (its energy is
-  // finite); its stress is then the rotated frame's, P Rᵀ.
+TEST_CASE("a corotational element turned inside out has the rotated frame's stress and counts as folded", "[sim][identity]") {
+  // u_x = -1.5 X turns every element inside out along x: F = diag(-0.5, 1, 1), J = -0.5.
+  // The proper polar factor flips the smallest stretch: R = I, S = F, tr(S - I) = -1.5.
+  // P Fᵀ / J would flip the sign of the y and z stresses; the rotated frame's stress is
+  // P Rᵀ = P = 2μ(S - I) + λ tr(S - I) I (displacement element: pointwise λ).
   const TetMesh mesh = small_mesh(2);
-  const NonlinearBody body(mesh, kSilicone, Volumetric::mean, Model::corotational);
+  const NonlinearBody body(mesh, kSilicone, Volumetric::full, Model::corotational);
+  const ElasticConstants c = elastic_constants(kSilicone);
   Eigen::VectorXd u = Eigen::VectorXd::Zero(3 * mesh.node_count());
-  for (int v = 0; v < mesh.node_count(); ++v) u[3 * v] = -mesh.nodes_mm(0, v);
+  for (int v = 0; v < mesh.node_count(); ++v) u[3 * v] = -1.5 * mesh.nodes_mm(0, v);
   CHECK(body.folded_elements(u) == mesh.tet_count());
+  Eigen::Matrix3d expected = -1.5 * c.lambda * Eigen::Matrix3d::Identity();
+  expected(0, 0) += 2 * c.mu * -1.5;
+  const Eigen::Matrix<double, 6, 1> voigt_expected = voigt(expected);
   const StressField stress = body.element_stress(u);
-  CHECK(stress.allFinite());
+  REQUIRE(stress.allFinite());
+  CHECK((stress.colwise() - voigt_expected).cwiseAbs().maxCoeff() < 1e-8 * voigt_expected.norm());
 }
