@@ -181,6 +181,8 @@ TEST_CASE("cavsim indent and pressurize give signed volume changes", "[cli]") {
   CHECK(n["residual"].get<double>() < 1e-8 * n["force_N"].get<double>());
   CHECK(n["force_N"].get<double>() == Approx(j["force_N"].get<double>()).epsilon(0.02));  // 2.5 % strain: near linear
   CHECK(n["contact_area_mm2"].get<double>() > 0);
+  CHECK(n["folded_elements"] == 0);                 // 2.5 % strain folds nothing
+  CHECK(!j.contains("folded_elements"));           // the linear fast path does not look
 
   const std::string vtu = scratch_dir() + "/deformed.vtu";
   std::filesystem::remove(vtu);
