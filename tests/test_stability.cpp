@@ -87,9 +87,10 @@ Outcome press(const Layout& layout, Model model, double depth_mm, int max_depth_
   } catch (const NumericalError& e) {
     out.failure = e.what();
   }
-  std::fprintf(stderr, "press %s E %g nu %g depth %g nodes %d: %.1f s %s\n", model_name(model).c_str(), layout.material.youngs_modulus_MPa,
-               layout.material.poisson_ratio, depth_mm, mesh.node_count(), std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(),
-               out.converged ? "ok" : out.failure.c_str());
+  std::fprintf(stderr, "press %s E %g nu %g depth %g nodes %d: %.1f s %s, %d elements folded at a node\n", model_name(model).c_str(),
+               layout.material.youngs_modulus_MPa, layout.material.poisson_ratio, depth_mm, mesh.node_count(),
+               std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), out.converged ? "ok" : out.failure.c_str(),
+               out.result.folded_elements);
   return out;
 }
 
