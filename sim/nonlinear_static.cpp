@@ -595,7 +595,12 @@ class PunchSolver {
       }
       keep_factor = !contact_changed;
       if (contact_changed || update_friction_normals(state)) {
-        if (settings_.log) settings_.log("  contact update " + std::to_string(update + 1) + ": " + std::to_string(state.contact.size()) + " contact nodes");
+        if (settings_.log) {
+          char moved[120] = "";
+          if (!contact_changed)
+            std::snprintf(moved, sizeof moved, ", friction normals moved by up to %.3g N (settled below %.3g N)", normals_moved_N_, normals_tolerance_N_);
+          settings_.log("  contact update " + std::to_string(update + 1) + ": " + std::to_string(state.contact.size()) + " contact nodes" + moved);
+        }
         continue;
       }
       // The homotopy ends at 2 % of the increment exactly, where a continued step starts:
@@ -797,6 +802,8 @@ class PunchSolver {
     if (indenter_.friction == 0) return false;
     const double tolerance = (loose_solve_ ? 1e-4 : 1e-6) * std::max(std::abs(punch_reaction(state.contact)), 1e-12 * body_scale_force()) / indenter_.friction;
     bool changed = false;
+    normals_tolerance_N_ = tolerance;
+    normals_moved_N_ = 0;
     for (int v : state.contact) {
       if (is_bottom_[3 * v + 2]) continue;
       const double normal_N = std::max(0.0, normal_reaction_N(v, state));
@@ -808,7 +815,9 @@ class PunchSolver {
       // The potential depends on the plane, not on its basis (which turns with the radial
       // direction, undefined on the axis): compared as projectors.
       const Eigen::Matrix3d plane_moved = basis * basis.transpose() - lagged.tangent_basis * lagged.tangent_basis.transpose();
-      if (std::abs(normal_N - lagged.normal_N) > tolerance || normal_N * plane_moved.cwiseAbs().maxCoeff() > tolerance) changed = true;
+      const double moved = std::max(std::abs(normal_N - lagged.normal_N), normal_N * plane_moved.cwiseAbs().maxCoeff());
+      normals_moved_N_ = std::max(normals_moved_N_, moved);
+      if (moved > tolerance) changed = true;
       lagged.normal_N = normal_N;
       lagged.tangent_basis = basis;
     }
@@ -1176,6 +1185,7 @@ class PunchSolver {
   bool friction_majorized_ = false;              // friction Hessians replaced by their majorisers (newton)
   bool last_attempt_failed_ = false;             // the last load step attempted did not converge
   std::optional<HeldContact> step_held_;         // the last load step attempted ended on a held set, so judged
+  double normals_moved_N_ = 0, normals_tolerance_N_ = 0;  // the last update of the friction normals, for the log
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log
   SparseMatrix tangent_;
   bool tangent_at_rest_ = false;                 // force_ and tangent_ are the body's at u = 0, as the constructor left them
