@@ -133,6 +133,10 @@ nlohmann::json run_evaluate(const EvaluateCommand& command) {
     throw InputError(std::string("--truth-scale: must lie in [0.3, 1") + (measured_model == Model::linear ? ")" : "]") +
                      ": the measured model is the finer one, and 0.3 already means ~40x the elements");
   check_levels_size_scale(command.levels_size_scale, inverting_model, "--levels-size-scale", "--inverting-model");
+  if (measured_model != Model::linear && inverting_model == measured_model && command.truth_scale == 1 && command.levels_size_scale == 1)
+    throw InputError("--truth-scale 1: with --measured-model and --inverting-model both " + model_name(measured_model) +
+                     " at --levels-size-scale 1 the measured data would come from the model that inverts them; give --truth-scale below 1 or "
+                     "--levels-size-scale above 1");
   checked_jobs(command.jobs);
   checked_newton_budget(command.newton_budget);
   check_finite_strain_options(command.jobs_given, command.newton_budget_given, measured_model != Model::linear || inverting_model != Model::linear,

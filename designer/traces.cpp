@@ -340,7 +340,7 @@ nlohmann::json run_validate(const ValidateCommand& command) {
   csv << std::fixed << std::setprecision(6);
   csv << "file,press,x_mm,y_mm,force_N,estimated_x_mm,estimated_y_mm,estimated_force_N,position_error_mm,force_error_N,consistent\n";
   for (size_t k = 0; k < items.size(); ++k)
-    csv << items[k].file << ',' << items[k].press + 1 << ',' << scored[k].true_at_mm[0] << ',' << scored[k].true_at_mm[1] << ',' << scored[k].true_force_N << ','
+    csv << csv_field(items[k].file) << ',' << items[k].press + 1 << ',' << scored[k].true_at_mm[0] << ',' << scored[k].true_at_mm[1] << ',' << scored[k].true_force_N << ','
         << scored[k].estimated_at_mm[0] << ',' << scored[k].estimated_at_mm[1] << ',' << scored[k].estimated_force_N << ',' << position_error(k) << ','
         << std::abs(scored[k].estimated_force_N - scored[k].true_force_N) << ','
         << (items[k].estimate.consistent ? (*items[k].estimate.consistent ? "1" : "0") : "") << '\n';  // empty: nothing to test

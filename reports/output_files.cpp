@@ -54,6 +54,13 @@ std::string json_text(const nlohmann::json& value) {
   return value.dump(2) + "\n";
 }
 
+std::string csv_field(const std::string& text) {
+  if (text.find_first_of(",\"\r\n") == std::string::npos) return text;
+  std::string out = "\"";
+  for (char c : text) out += c == '"' ? std::string("\"\"") : std::string(1, c);
+  return out + "\"";
+}
+
 std::string xml_escape(const std::string& text) {
   std::string out;
   for (char c : text) {

@@ -26,6 +26,10 @@ std::string json_text(const nlohmann::json& value);
 // by U+FFFD, for SVG and HTML.
 std::string xml_escape(const std::string& text);
 
+// One CSV field: as it is, or in double quotes (inner quotes doubled, RFC 4180) when it
+// holds a comma, a quote or a line break.
+std::string csv_field(const std::string& text);
+
 // Copies a file atomically (same guarantees as write_file_atomically).
 void copy_file_atomically(const std::string& from, const std::string& to);
 

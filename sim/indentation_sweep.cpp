@@ -9,6 +9,7 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <stdexcept>
 
 #include "layouts/errors.hpp"
 #include "layouts/files.hpp"
@@ -70,6 +71,7 @@ void require_sharp_flat_indenter(const Layout& layout) {
 
 TouchCompliance condense_for_sweep(const Layout& layout, const LinearBody& body, const SweepSettings& settings) {
   require_sharp_flat_indenter(layout);
+  if (settings.map_nx < 2 || settings.map_ny < 2) throw std::logic_error("condense_for_sweep: a map lattice below 2 x 2 (validate_sweep first)");
   report(settings, "sweep: factorising and condensing the touch surface");
   const Sampling& region = layout.sampling;
   // The maps' lattice reaches one spacing beyond the region (for derivatives at its edge).
@@ -472,7 +474,7 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
     try {
       meshed = mesh_layout(MeshRequest{layout, {Footprint{position.at_mm, radius, 0}}}, use_mesh_cache);
     } catch (const NumericalError& e) {
-      result.failure = "sweep: meshing position (" + std::to_string(position.at_mm[0]) + ", " + std::to_string(position.at_mm[1]) + ") mm: " + e.what();
+      result.failure = "sweep: meshing position (" + format_number(position.at_mm[0]) + ", " + format_number(position.at_mm[1]) + ") mm: " + e.what();
       return result;
     }
     result.nodes = meshed.mesh.node_count();
@@ -485,7 +487,7 @@ SweepData run_nonlinear_sweep(const Layout& layout, Model model, const SweepData
         for (double v : linear_per_N)
           if (!std::isfinite(v)) throw NumericalError("a volume change per newton is not finite");
       } catch (const std::runtime_error& e) {  // NumericalError or InputError (no node under the punch): this position fails
-        result.failure = "sweep: the linear press at (" + std::to_string(position.at_mm[0]) + ", " + std::to_string(position.at_mm[1]) + ") mm: " + e.what();
+        result.failure = "sweep: the linear press at (" + format_number(position.at_mm[0]) + ", " + format_number(position.at_mm[1]) + ") mm: " + e.what();
         return result;
       }
     }

@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "layouts/errors.hpp"
+#include "layouts/messages.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/footprint_coupling.hpp"
 
@@ -159,7 +160,7 @@ IndentResult indent_flat_punch(const LinearBody& body, const Vec2& center, doubl
   const Eigen::VectorXd ku = body.stiffness * u1;
   double force_per_mm = 0;
   for (int v : contact) force_per_mm -= ku[3 * v + 2];
-  if (!(force_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + std::to_string(force_per_mm) + " N/mm)");
+  if (!(force_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + format_number(force_per_mm) + " N/mm)");
   IndentResult unit;
   unit.depth_mm = 1;
   unit.force_N = force_per_mm;
@@ -193,7 +194,7 @@ IndentResult indent_flat_punch_weak(const LinearBody& body, const Vec2& center, 
   for (int i = 0; i < c; ++i) compliance.row(i) = responses.row(3 * coupling.surface_nodes[i] + 2);
   const Eigen::VectorXd forces = weak_punch_forces(coupling, compliance);
   const double force_per_mm = -forces.sum();
-  if (!(force_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + std::to_string(force_per_mm) + " N/mm)");
+  if (!(force_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + format_number(force_per_mm) + " N/mm)");
   IndentResult result;
   result.depth_mm = control.kind == IndentControl::Kind::depth ? control.value : control.value / force_per_mm;
   result.force_N = result.depth_mm * force_per_mm;

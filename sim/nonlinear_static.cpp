@@ -1261,7 +1261,9 @@ IndentResult PressPath::press_to(const IndentControl& control) {
     if (!p.touched && p.solver.curved_indenter()) p.solver.advance(state, false, std::max(1e-3 * p.mesh.nodes_mm.row(2).maxCoeff(), 1.5 * p.solver.first_touch_depth()));
     p.solver.advance(state, true, control.value);
   }
-  p.touched = control.value > 0;  // depth or force 0: back at rest, the indenter just touching
+  // Depth or force 0: back at rest, the indenter just touching; a curved indenter pressed
+  // by depth short of its first touch has not touched either.
+  p.touched = control.value > 0 && !state.contact.empty();
   const TetMesh& mesh = p.mesh;
   IndentResult result;
   result.depth_mm = state.depth_mm;

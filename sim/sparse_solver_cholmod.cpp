@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 #include <algorithm>
+#include <cstddef>
 
 #include "layouts/errors.hpp"
 #include "sim/ordering_cache.hpp"
@@ -11,7 +12,8 @@
 
 // LAPACK (OpenBLAS on Debian, the same library CHOLMOD's supernodes run on): inverse of a
 // symmetric positive-definite matrix from its Cholesky factor, multithreaded and blocked.
-extern "C" void dpotri_(const char* uplo, const int* n, double* a, const int* lda, int* info);
+// Fortran passes the length of a character argument as a hidden trailing argument.
+extern "C" void dpotri_(const char* uplo, const int* n, double* a, const int* lda, int* info, std::size_t uplo_length);
 
 namespace cavsim {
 
@@ -217,7 +219,7 @@ Eigen::MatrixXd SparseSpdSolver::trailing_inverse() const {
   // S⁻¹ = L⁻ᵀ L⁻¹ in place on the lower triangle (2m³/3 flops in BLAS-3 kernels).
   int info = 0;
   const char uplo = 'L';
-  dpotri_(&uplo, &m, lower.data(), &m, &info);
+  dpotri_(&uplo, &m, lower.data(), &m, &info, 1);
   if (info != 0) throw NumericalError("solver: the condensed block is singular (LAPACK dpotri info " + std::to_string(info) + ")");
   Eigen::MatrixXd out(m, m);
   for (int b = 0; b < m; ++b)

@@ -6,6 +6,7 @@
 #include <stdexcept>
 
 #include "layouts/errors.hpp"
+#include "layouts/messages.hpp"
 #include "sim/footprint_coupling.hpp"
 
 namespace cavsim {
@@ -79,7 +80,7 @@ PunchResponse TouchCompliance::flat_punch(const Vec2& center, double radius) con
   const Eigen::VectorXd body_forces = weak_punch_forces(coupling, contact_compliance);
   r.contact_force_N_per_mm = body_forces / solve_scale_;
   r.force_N_per_mm = -r.contact_force_N_per_mm.sum();
-  if (!(r.force_N_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + std::to_string(r.force_N_per_mm) + " N/mm)");
+  if (!(r.force_N_per_mm > 0)) throw NumericalError("indent: the punch stiffness is not positive (" + format_number(r.force_N_per_mm) + " N/mm)");
   r.volume_change_uL_per_mm.assign(volume_per_force_.rows(), 0.0);
   for (int i = 0; i < c; ++i)
     for (int k = 0; k < volume_per_force_.rows(); ++k) r.volume_change_uL_per_mm[k] += volume_per_force_(k, local[i]) * body_forces[i];

@@ -323,6 +323,8 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"bench " + good + " --at 10,10 --levels 1 --step 0 --out " + scratch_dir() + "/never.csv", "--step"},
       {"evaluate " + good + " --truth-scale 0.1 --out " + scratch_dir() + "/no-sweep", "--truth-scale"},
       {"evaluate " + good + " --truth-scale 1 --out " + scratch_dir() + "/no-sweep", "--truth-scale: must lie in [0.3, 1)"},
+      {"evaluate " + good + " --measured-model neohookean --inverting-model neohookean --truth-scale 1 --out " + scratch_dir() + "/no-sweep",
+       "--truth-scale 1: with --measured-model and --inverting-model both neohookean at --levels-size-scale 1"},
       {"evaluate " + good + " --measured-model spring --out " + scratch_dir() + "/no-sweep", "--measured-model: expected linear, corotational or neohookean"},
       {"evaluate " + good + " --inverting-model spring --out " + scratch_dir() + "/no-sweep", "--inverting-model: expected linear, corotational or neohookean"},
       {"evaluate " + good + " --measured-model neohookean --jobs -1 --out " + scratch_dir() + "/no-sweep", "--jobs"},

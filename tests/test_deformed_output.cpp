@@ -1,4 +1,4 @@
-// Stress recovery against a uniform-strain closed form, and the deformed-mesh files with their fields.
+// Stress recovery against a uniform-strain closed form, the deformed-mesh files with their fields, and CSV fields.
 #include <catch2/catch.hpp>
 #include <unistd.h>
 #include <filesystem>
@@ -7,6 +7,7 @@
 
 #include "mesher/tet_shape.hpp"
 #include "reports/deformed_output.hpp"
+#include "reports/output_files.hpp"
 #include "sim/nonlinear_elasticity.hpp"
 #include "test_support.hpp"
 
@@ -150,4 +151,12 @@ TEST_CASE("deformed mesh files: smallest_node_J is the element's smallest J over
   CHECK(first == Approx(-0.2).epsilon(1e-12));
   std::error_code ec;
   std::filesystem::remove_all(dir, ec);
+}
+
+TEST_CASE("csv_field quotes a field with a comma, a quote or a line break (RFC 4180)", "[reports]") {
+  CHECK(csv_field("press-1.csv") == "press-1.csv");
+  CHECK(csv_field("a,b.csv") == "\"a,b.csv\"");
+  CHECK(csv_field("say \"hi\"") == "\"say \"\"hi\"\"\"");
+  CHECK(csv_field("two\nlines") == "\"two\nlines\"");
+  CHECK(csv_field("") == "");
 }
