@@ -114,6 +114,7 @@ struct LaggedFriction {
   Eigen::Vector3d reference_u_mm = Eigen::Vector3d::Zero();  // the node's displacement where its slip counts from
   double reference_depth_mm = 0;                             // the depth then
   double normal_N = 0;                                       // compressive normal reaction
+  double normal_change_N = 0;                                // its last update in this load step
   Eigen::Matrix<double, 3, 2> tangent_basis = Eigen::Matrix<double, 3, 2>::Identity();  // orthonormal: the indenter's tangent plane at the node
 };
 
@@ -518,7 +519,11 @@ class PunchSolver {
     // Friction belongs to contact nodes only (a seeded contact set may have left some).
     for (auto it = state.friction.begin(); it != state.friction.end();)
       it = std::binary_search(state.contact.begin(), state.contact.end(), it->first) ? std::next(it) : state.friction.erase(it);
-    for (auto& [v, lagged] : state.friction) count_slip_from(lagged, committed, v);
+    for (auto& [v, lagged] : state.friction) {
+      count_slip_from(lagged, committed, v);
+      lagged.normal_change_N = 0;
+    }
+    normals_relaxation_ = 1;
     // Friction sticks below a slip ε of 2 % of the step's depth increment (the predicted
     // one under force control). Newton cannot jump from the frictionless answer, slipped by
     // many ε, into that stick: ε starts at the increment and shrinks fourfold, to 2 % at
@@ -797,28 +802,52 @@ class PunchSolver {
 
   // Sets each contact node's lagged normal force to its compressive reaction and its tangent
   // plane to the indenter's at its nearest surface point; true when either moved the
-  // friction force by more than 1e-6 of the punch force (1e-4 in a loose solve).
+  // friction force by more than 1e-6 of the punch force (1e-4 in a loose solve). At a large
+  // μ the normal forces may settle into a cycle of period two, where each update undoes the
+  // last (the pad's rounded rim at μ = 10: 15 nodes alternating between two values at every
+  // update until the cap): whenever the update turns back on the one before it (their dot
+  // product negative) without being half as large, the normal forces move by half as large
+  // a share of it from then on, and by twice the share (up to all of it) after an update
+  // that goes on in the same direction: a cycle becomes a converging sequence, and a
+  // monotone one keeps its pace.
   bool update_friction_normals(PunchState& state) {
     if (indenter_.friction == 0) return false;
     const double tolerance = (loose_solve_ ? 1e-4 : 1e-6) * std::max(std::abs(punch_reaction(state.contact)), 1e-12 * body_scale_force()) / indenter_.friction;
+    std::vector<std::pair<int, double>> reactions;  // node, compressive reaction
+    double turned = 0, now_squared = 0, before_squared = 0;
+    for (int v : state.contact) {
+      if (is_bottom_[3 * v + 2]) continue;
+      reactions.emplace_back(v, std::max(0.0, normal_reaction_N(v, state)));
+      if (const auto known = state.friction.find(v); known != state.friction.end()) {
+        const double change = normals_relaxation_ * (reactions.back().second - known->second.normal_N);
+        turned += change * known->second.normal_change_N;
+        now_squared += change * change;
+        before_squared += known->second.normal_change_N * known->second.normal_change_N;
+      }
+    }
+    // An oscillation that halves at each update converges alone: left as it is. An update
+    // in the direction of the last one takes back twice the share, up to all of it.
+    if (turned < 0 && now_squared > 0.25 * before_squared) normals_relaxation_ *= 0.5;
+    if (turned > 0) normals_relaxation_ = std::min(1.0, 2 * normals_relaxation_);
     bool changed = false;
     normals_tolerance_N_ = tolerance;
     normals_moved_N_ = 0;
-    for (int v : state.contact) {
-      if (is_bottom_[3 * v + 2]) continue;
-      const double normal_N = std::max(0.0, normal_reaction_N(v, state));
+    for (const auto& [v, normal_N] : reactions) {
       const Eigen::Matrix<double, 3, 2> basis =
           indenter_.sharp() ? Eigen::Matrix<double, 3, 2>(Eigen::Matrix<double, 3, 2>::Identity()) : Eigen::Matrix<double, 3, 2>(nearest_surface_point(v, state).frame.leftCols<2>());
       const bool joined = state.friction.count(v) == 0;
       LaggedFriction& lagged = state.friction[v];
       if (joined) count_slip_from(lagged, on_indenter_at_step_start(v) ? *committed_ : state, v);
+      // A node that joins takes its reaction whole: it has no update to turn back on.
+      const double change = (joined ? 1.0 : normals_relaxation_) * (normal_N - lagged.normal_N);
       // The potential depends on the plane, not on its basis (which turns with the radial
       // direction, undefined on the axis): compared as projectors.
       const Eigen::Matrix3d plane_moved = basis * basis.transpose() - lagged.tangent_basis * lagged.tangent_basis.transpose();
-      const double moved = std::max(std::abs(normal_N - lagged.normal_N), normal_N * plane_moved.cwiseAbs().maxCoeff());
+      const double moved = std::max(std::abs(change), normal_N * plane_moved.cwiseAbs().maxCoeff());
       normals_moved_N_ = std::max(normals_moved_N_, moved);
       if (moved > tolerance) changed = true;
-      lagged.normal_N = normal_N;
+      lagged.normal_N += change;
+      lagged.normal_change_N = change;
       lagged.tangent_basis = basis;
     }
     return changed;
@@ -1186,6 +1215,7 @@ class PunchSolver {
   bool last_attempt_failed_ = false;             // the last load step attempted did not converge
   std::optional<HeldContact> step_held_;         // the last load step attempted ended on a held set, so judged
   double normals_moved_N_ = 0, normals_tolerance_N_ = 0;  // the last update of the friction normals, for the log
+  double normals_relaxation_ = 1;                          // the share of a normal-force update taken (update_friction_normals)
   const char* last_solve_ = "";                  // how the last tangent system was solved, for the log
   SparseMatrix tangent_;
   bool tangent_at_rest_ = false;                 // force_ and tangent_ are the body's at u = 0, as the constructor left them
