@@ -56,6 +56,7 @@ void write_file_atomically(const std::string& path, const std::string& text) {
 void write_files_atomically(const std::string& dir, const std::vector<std::pair<std::string, std::string>>& files) {
   std::error_code ec;
   fs::create_directories(dir, ec);
+  if (ec) throw InputError(dir + ": cannot create directory (" + ec.message() + ")");
   // Named by host and process: shards on several machines may write into one shared folder.
   char host[256] = "host";
   ::gethostname(host, sizeof host - 1);

@@ -19,7 +19,7 @@ struct NewtonSettings {
   double residual_tolerance = 1e-8;
   double increment_tolerance = 1e-9;
   int max_iterations = 25;    // per depth step
-  int max_depth_steps = 200;  // load steps per move of the load (a press, or one press_to of a path), cut-backs included
+  int max_depth_steps = 200;  // load steps per advance of the load, cut-backs included (a press_to by force on a curved indenter has two: its depth pre-press and the force)
   int max_contact_updates = 30;
   // Newton iterations a press may spend in all, over every load step and cut-back (0: no
   // limit). A press near a collapse can iterate on projected tangents for an hour; a sweep
@@ -94,8 +94,10 @@ IndentResult indent_rigid_nonlinear(const NonlinearBody& body, const Vec2& cente
 // Pressure (MPa) inside one cavity with the finite-strain model of `body`, bottom fixed.
 // The pressure follows the deformed wall: load p·a(u), load stiffness p·H(u) (see
 // cavity_volume_hessian), so Newton works on the potential W(u) − p·V(u), with line search
-// and adaptive pressure steps; negative pressures (suction) too. Fills newton_iterations,
-// load_steps, residual_N. Throws NumericalError when a step cannot be converged however
+// and adaptive pressure steps; negative pressures (suction) too. Converged means the
+// free-DOF residual below residual_tolerance × ‖p·a(u)‖ (the pressure load on the free
+// DOFs at the state the load step starts from) and the increment test of NewtonSettings. Fills
+// newton_iterations, load_steps, residual_N. Throws NumericalError when a step cannot be converged however
 // short (a limit point: the message names the pressure reached) or a cavity collapses.
 PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, double pressure_MPa, const NewtonSettings& settings = {});
 
