@@ -38,11 +38,24 @@ std::string time_series_svg(const std::string& title, const std::string& unit, c
     svg << "<line x1=\"" << px(marker_s) << "\" x2=\"" << px(marker_s) << "\" y1=\"" << top << "\" y2=\"" << top + plot_h << "\" stroke=\"#000\" stroke-dasharray=\"3 3\"/>\n";
   for (size_t c = 0; c < curves.size(); ++c) {
     svg << "<polyline fill=\"none\" stroke=\"" << palette[c % 8] << "\" stroke-width=\"1.2\" points=\"";
-    const size_t stride = std::max<size_t>(1, t.size() / 800);  // enough points for the eye
-    for (size_t i = 0; i < t.size(); i += stride) {
-      std::snprintf(num, sizeof num, "%.1f,%.1f ", px(t[i]), py(curves[c].values[i]));
+    // About 800 buckets are enough for the eye; each gives its lowest and highest sample,
+    // in time order, so that a peak of one sample is drawn, and the last sample ends the line.
+    const std::vector<double>& v = curves[c].values;
+    const size_t stride = std::max<size_t>(1, t.size() / 800);
+    size_t last = t.size();  // the last sample drawn
+    const auto point = [&](size_t i) {
+      std::snprintf(num, sizeof num, "%.1f,%.1f ", px(t[i]), py(v[i]));
       svg << num;
+      last = i;
+    };
+    for (size_t begin = 0; begin < t.size(); begin += stride) {
+      const size_t end = std::min(t.size(), begin + stride);
+      const auto [low, high] = std::minmax_element(v.begin() + begin, v.begin() + end);
+      const size_t first = std::min(low - v.begin(), high - v.begin()), second = std::max(low - v.begin(), high - v.begin());
+      point(first);
+      if (second != first) point(second);
     }
+    if (last != t.size() - 1) point(t.size() - 1);
     svg << "\"/>\n<text x=\"" << left + plot_w + 10 << "\" y=\"" << top + 12 + 14 * c << "\" fill=\"" << palette[c % 8] << "\">" << xml_escape(curves[c].name) << "</text>\n";
   }
   svg << "</svg>\n";

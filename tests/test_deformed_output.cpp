@@ -1,4 +1,4 @@
-// Stress recovery against a uniform-strain closed form, the deformed-mesh files with their fields, and CSV fields.
+// Reports: stress recovery against a uniform-strain closed form, the deformed-mesh files with their fields, CSV fields, the time-series plot.
 #include <catch2/catch.hpp>
 #include <unistd.h>
 #include <filesystem>
@@ -8,6 +8,7 @@
 #include "mesher/tet_shape.hpp"
 #include "reports/deformed_output.hpp"
 #include "reports/output_files.hpp"
+#include "reports/trace_plot.hpp"
 #include "sim/nonlinear_elasticity.hpp"
 #include "test_support.hpp"
 
@@ -159,4 +160,26 @@ TEST_CASE("csv_field quotes a field with a comma, a quote or a line break (RFC 4
   CHECK(csv_field("say \"hi\"") == "\"say \"\"hi\"\"\"");
   CHECK(csv_field("two\nlines") == "\"two\nlines\"");
   CHECK(csv_field("") == "");
+}
+
+TEST_CASE("a time-series plot of many samples draws a one-sample peak and ends at the last sample", "[reports]") {
+  // 10 000 samples, thinned to about 800 buckets: the peak (5 at sample 4321) is the curve's
+  // top (y = 30, the plot's top edge) and the last sample is at the plot's right edge (x = 460).
+  std::vector<double> t(10000), v(10000, 0.0);
+  for (size_t i = 0; i < t.size(); ++i) t[i] = 0.01 * static_cast<double>(i);
+  v[4321] = 5;
+  v.back() = 1;
+  const std::string svg = time_series_svg("peak", "uL", t, {Curve{"a", v}}, -1);
+  const size_t begin = svg.find("points=\"") + 8, end = svg.find('"', begin);
+  std::istringstream points(svg.substr(begin, end - begin));
+  double x = 0, y = 0, top = 1e9, last_x = 0, last_y = 0;
+  char comma = 0;
+  int count = 0;
+  while (points >> x >> comma >> y) top = std::min(top, y), last_x = x, last_y = y, ++count;
+  const int buckets = (10000 + 12 - 1) / 12;  // of 10000 / 800 = 12 samples: two points each at most, and the last sample
+  CHECK(count <= 2 * buckets + 1);
+  CHECK(count >= buckets);
+  CHECK(top == Approx(30.0));
+  CHECK(last_x == Approx(460.0));
+  CHECK(last_y == Approx(30 + (5 - 1) / 5.0 * 190).margin(0.05));
 }
