@@ -75,9 +75,16 @@ nlohmann::json run_trace(const TraceCommand& command) {
   out["cavities"] = cavities;
   out["offset_uL_per_s"] = ingested.offset_uL_per_s;
   out["drift_uL_per_s2"] = ingested.drift_uL_per_s2;
+  out["rest_samples"] = ingested.rest_samples;
+  // What the reader should know before trusting the volumes.
+  out["warnings"] = nlohmann::json::array();
+  if (ingested.rest_samples == 0) out["warnings"].push_back("no rest period: the flows are not corrected for offset and drift");
   out["presses"] = nlohmann::json::array();
-  for (const Press& p : ingested.presses) {
-    nlohmann::json press = {{"start_s", p.start_s}, {"end_s", p.end_s}, {"hold_s", p.hold_s}};
+  for (size_t k = 0; k < ingested.presses.size(); ++k) {
+    const Press& p = ingested.presses[k];
+    if (!p.released) out["warnings"].push_back("press " + std::to_string(k + 1) + ": not released before the trace ends");
+    if (!p.held) out["warnings"].push_back("press " + std::to_string(k + 1) + ": no quiet hold: volumes read where the release starts");
+    nlohmann::json press = {{"start_s", p.start_s}, {"end_s", p.end_s}, {"hold_s", p.hold_s}, {"released", p.released}, {"held", p.held}};
     press["volume_change_uL"] = nlohmann::json::object();
     for (size_t c = 0; c < cavities.size(); ++c) press["volume_change_uL"][cavities[c]] = p.volume_change_uL[c];
     if (p.has_force) press["force_N"] = p.force_N, press["peak_force_N"] = p.peak_force_N;

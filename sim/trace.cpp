@@ -193,6 +193,7 @@ IngestResult ingest(const Trace& trace, const IngestSettings& s) {
     i = j == i ? i + 1 : j;
   }
   IngestResult result;
+  result.rest_samples = static_cast<int>(std::count(rest.begin(), rest.end(), 1));
   const double t0 = trace.time_s.front();
   for (int c = 0; c < cavities; ++c) {
     double sw = 0, st = 0, sf = 0, stt = 0, stf = 0;
@@ -247,7 +248,8 @@ IngestResult ingest(const Trace& trace, const IngestSettings& s) {
     }
     // No quiet sample before the release (a press released without a hold): read the
     // volumes where the release starts.
-    if (quiet_k == std::max(i - 1, 0)) at_quiet = volume, quiet_k = k;
+    if (quiet_k == std::max(i - 1, 0)) at_quiet = volume, quiet_k = k, press.held = false;
+    press.released = release >= 0;
     press.hold_s = trace.time_s[quiet_k];
     press.volume_change_uL = at_quiet;
     int end = release < 0 ? n - 1 : release + 1;

@@ -57,11 +57,14 @@ struct Press {
   double force_N = 0;                       // median recorded force over the quiet hold up to hold_s (when recorded)
   double peak_force_N = 0;                  // largest recorded force of the press
   bool has_force = false;
+  bool released = true;                     // a release was seen before the trace ended
+  bool held = true;                         // the volumes were read at a quiet hold (else where the release starts)
 };
 struct IngestResult {
   std::vector<Press> presses;
   std::vector<double> offset_uL_per_s;      // per cavity at the first sample
   std::vector<double> drift_uL_per_s2;      // per cavity: slope of the offset
+  int rest_samples = 0;                     // samples of the rest periods the offset and drift come from (0: none, no correction)
 };
 
 // Offset and drift from the rest periods (least-squares line per cavity), optional mean

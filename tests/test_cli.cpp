@@ -892,6 +892,9 @@ TEST_CASE("cavsim bench writes a trace that cavsim trace turns back into the pre
   REQUIRE(trace.status == 0);
   const auto presses = nlohmann::json::parse(trace.out)["presses"];
   REQUIRE(presses.size() == 2);
+  // The bench rests, presses, holds and releases: nothing to warn about.
+  CHECK(nlohmann::json::parse(trace.out)["warnings"].empty());
+  CHECK(nlohmann::json::parse(trace.out)["rest_samples"].get<int>() > 0);
   for (int i = 0; i < 2; ++i) {
     const double expected = truth[i]["volume_change_uL"]["a"], got = presses[i]["volume_change_uL"]["a"];
     CHECK(std::abs(got - expected) <= 0.05 * std::abs(expected) + 0.2);  // the sensor's stated accuracy

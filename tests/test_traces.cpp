@@ -2,7 +2,9 @@
 // sensor-model round trip.
 #include <catch2/catch.hpp>
 
+#include <cmath>
 #include <fstream>
+#include <functional>
 
 #include "layouts/errors.hpp"
 #include "sim/trace.hpp"
@@ -69,7 +71,35 @@ TEST_CASE("ingestion removes offset and drift and integrates each press exactly"
     // Sampled plateau of 115 samples at 40 µL/s, trapezoid edges: 115·dt·40 exactly.
     CHECK(p.volume_change_uL[0] == Approx(-115 * dt * 40).epsilon(1e-9));
     CHECK(p.hold_s < p.end_s);
+    CHECK(p.released);
+    CHECK(p.held);
   }
+  CHECK(r.rest_samples > 230 * 4);  // 8 s less the two presses of about 1.6 s each
+}
+
+TEST_CASE("ingestion flags a press that is never released, one without a hold, and a trace without rest") {
+  const double dt = 1.0 / 230;
+  const auto trace_of = [&](const std::function<double(double)>& flow, double duration_s) {
+    Trace t;
+    t.cavities = {"a"};
+    t.flow_uL_per_s.assign(1, {});
+    for (int k = 0; k * dt < duration_s; ++k) t.time_s.push_back(k * dt), t.flow_uL_per_s[0].push_back(flow(k * dt));
+    return t;
+  };
+  // Rest, then a press that holds until the trace ends.
+  const IngestResult open = ingest(trace_of([](double t) { return t >= 1 && t < 1.5 ? 40.0 : 0.0; }, 3), IngestSettings{});
+  REQUIRE(open.presses.size() == 1);
+  CHECK(!open.presses[0].released);
+  CHECK(open.presses[0].held);
+  // Rest, a press, and its release at once: no quiet hold between them.
+  const IngestResult unheld = ingest(trace_of([](double t) { return t >= 1 && t < 1.5 ? 40.0 : t >= 1.5 && t < 1.6 ? -200.0 : 0.0; }, 3), IngestSettings{});
+  REQUIRE(unheld.presses.size() == 1);
+  CHECK(unheld.presses[0].released);
+  CHECK(!unheld.presses[0].held);
+  CHECK(unheld.rest_samples > 0);
+  // Never quiet for the 0.2 s an offset estimate needs.
+  const IngestResult restless = ingest(trace_of([](double t) { return std::fmod(t, 0.3) < 0.15 ? 40.0 : -200.0; }, 1.2), IngestSettings{});
+  CHECK(restless.rest_samples == 0);
 }
 
 TEST_CASE("sensor round trip: ingestion recovers the true volumes within the sensor's accuracy") {
