@@ -47,6 +47,9 @@ std::vector<Vec2> validate_body(const Layout& layout) {
   if (body.points_mm.size() < 3)
     throw input_error(source, "body.points_mm",
                       "needs at least 3 points, got " + std::to_string(body.points_mm.size()));
+  // The crossing test compares every pair of edges.
+  if (body.points_mm.size() > 10000)
+    throw input_error(source, "body.points_mm", "at most 10000 points, got " + std::to_string(body.points_mm.size()));
   for (const Vec2& p : body.points_mm)
     if (!std::isfinite(p[0]) || !std::isfinite(p[1]))
       throw input_error(source, "body.points_mm", "coordinates must be finite");

@@ -1,4 +1,5 @@
 #include <catch2/catch.hpp>
+#include <cmath>
 #include <unistd.h>
 
 #include <filesystem>
@@ -278,6 +279,10 @@ TEST_CASE("bad layout files name the file, the key and the reason", "[layouts]")
     };
     CHECK_THAT(outline("[[0, 0], [40, 0], [40, 30], [0, 30], [0, 0]]"), Contains("body.points_mm: the last point repeats the first"));
     CHECK_THAT(outline("[[0, 0], [40, 0], [40, 0], [40, 30], [0, 30]]"), Contains("body.points_mm: point 2 repeats point 1"));
+    std::string many = "[";  // 10 001 points on a circle
+    for (int k = 0; k <= 10000; ++k)
+      many += (k ? ", [" : "[") + std::to_string(20 + 15 * std::cos(k * 2 * M_PI / 10001)) + ", " + std::to_string(15 + 15 * std::sin(k * 2 * M_PI / 10001)) + "]";
+    CHECK_THAT(outline(many + "]"), Contains("body.points_mm: at most 10000 points, got 10001"));
   }
   SECTION("TOML syntax errors give the line") {
     CHECK_THAT(error_of(replaced(box_toml, "poisson_ratio = 0.48", "poisson_ratio = = 0.48")),
