@@ -194,6 +194,19 @@ int main(int argc, char** argv) {
     sub->add_option("--result", result_path, "also write the JSON result to this file (atomically)");
   }
 
+  // A first word that is neither an option nor a command: name the commands there are.
+  if (argc > 1 && argv[1][0] != '-') {
+    std::string names;
+    bool known = false;
+    for (const CLI::App* sub : app.get_subcommands({})) {
+      known = known || sub->get_name() == argv[1];
+      names += (names.empty() ? "" : ", ") + sub->get_name();
+    }
+    if (!known) {
+      std::cerr << "cavsim: error: unknown command \"" << argv[1] << "\" (expected one of: " << names << ")\n";
+      return 2;
+    }
+  }
   try {
     app.parse(argc, argv);
   } catch (const CLI::ParseError& e) {

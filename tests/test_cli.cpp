@@ -343,7 +343,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"explore " + write_layout("bad-space.toml", "name = \"s\"\nbase = \"small.toml\"\ncolour = 1\n") + " --out " + scratch_dir() + "/no-sweep", "bad-space.toml: colour: unknown key"},
       {"explore " + write_layout("bad-key.toml", "name = \"s\"\nbase = \"small.toml\"\n[[parameter]]\nkey = \"mesh.size_mm\"\nvalues = [1]\n[[objective]]\nmetric = \"x\"\ndirection = \"minimize\"\n") + " --out " + scratch_dir() + "/no-sweep", "parameter[0].key: must name a generator, material or sensor key"},
       {"explore " + write_layout("bad-metric.toml", "name = \"s\"\nbase = \"small.toml\"\n[[parameter]]\nkey = \"material.poisson_ratio\"\nvalues = [0.45]\n[[objective]]\nmetric = \"beauty.mean\"\ndirection = \"maximize\"\n") + " --out " + scratch_dir() + "/no-sweep", "objective metric \"beauty.mean\""},
-      {"frobnicate", ""},
+      {"frobnicate", "unknown command \"frobnicate\" (expected one of: mesh, pressurize, indent"},
   };
   std::filesystem::remove_all(scratch_dir() + "/no-sweep");
   for (const Case& c : cases) {
