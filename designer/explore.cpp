@@ -391,6 +391,21 @@ nlohmann::json run_explore(const ExploreCommand& command) {
       std::filesystem::remove_all(base, ec);
     }
   }
+  // A fresh run into the folder of a larger one: this shard's designs numbered past the
+  // sample (an earlier --budget's, or refinement steps, which this run makes again) are
+  // not of this exploration, and merge would refuse them.
+  if (!command.resume) {
+    std::error_code ec;
+    for (const auto& entry : std::filesystem::directory_iterator(dir + "/designs", ec)) {
+      const std::string name = entry.path().filename().string();
+      int index = -1;
+      char tail = 0;
+      if (std::sscanf(name.c_str(), "design-%d%c", &index, &tail) < 1 || index < static_cast<int>(values.size())) continue;
+      if (index % command.shards != command.shard) continue;
+      std::error_code ignored;
+      std::filesystem::remove_all(entry.path(), ignored);
+    }
+  }
 
   // Jobs × threads per job stays within the cores; BLAS follows the same budget. Jobs are
   // processes, not threads: OpenBLAS called from two threads at once sums in a different

@@ -1145,6 +1145,14 @@ direction = "maximize"
   CHECK(other.status == 2);
   CHECK(other.err.find("different spaces") != std::string::npos);
   CHECK(!std::filesystem::exists(root + "/bad"));
+  // A fresh run of a smaller sample into the folder of the whole space leaves none of the
+  // larger run's designs beyond its own: the folder merges as an exploration of its own.
+  REQUIRE(run_cavsim("explore " + space + " --out " + root + "/again --budget 2 --json").status == 0);
+  CHECK(!std::filesystem::exists(root + "/again/designs/design-2.json"));
+  CHECK(!std::filesystem::exists(root + "/again/designs/design-3.json"));
+  const Run smaller = run_cavsim("merge " + root + "/again --json");
+  INFO(smaller.err);
+  CHECK(smaller.status == 0);
 }
 
 TEST_CASE("explore: an objective no design has a value for is not scored as zero", "[cli]") {
