@@ -3,6 +3,7 @@
 #include <Eigen/Cholesky>
 #include <Eigen/QR>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <numeric>
 
@@ -18,11 +19,16 @@ Eigen::VectorXd inverse_variance(const Eigen::VectorXd& volumes, const VolumeNoi
   return sigma.square().inverse().matrix();
 }
 
-// 99.9 % quantile of χ² with k >= 1 degrees of freedom (Wilson–Hilferty).
+// 99.9 % quantile of χ² with k >= 1 degrees of freedom, tabulated once for the usual k.
 double chi2_limit(int k) {
-  const double dof = std::max(k, 1), z = 3.090232;
-  const double t = 1 - 2 / (9 * dof) + z * std::sqrt(2 / (9 * dof));
-  return dof * t * t * t;
+  constexpr int kTabulated = 64;
+  static const std::array<double, kTabulated + 1> table = [] {
+    std::array<double, kTabulated + 1> limits{};
+    for (int dof = 1; dof <= kTabulated; ++dof) limits[dof] = chi_square_quantile(0.999, dof);
+    return limits;
+  }();
+  const int dof = std::max(k, 1);
+  return dof <= kTabulated ? table[dof] : chi_square_quantile(0.999, dof);
 }
 
 double weighted_best_force(const Eigen::VectorXd& s, const Eigen::VectorXd& v, const Eigen::VectorXd& w) {
@@ -326,6 +332,33 @@ ModulusFit fit_modulus(const ResponseTable& table, const std::vector<PressReadin
   const double quantile = scatter > 1 ? student_t_quantile(0.975, fit.readings - 1) : 1.959964;
   fit.interval_95_MPa = {fit.youngs_modulus_MPa - quantile * fit.standard_error_MPa, fit.youngs_modulus_MPa + quantile * fit.standard_error_MPa};
   return fit;
+}
+
+double chi_square_quantile(double p, int degrees_of_freedom) {
+  if (!(p > 0 && p < 1) || degrees_of_freedom < 1) throw InputError("chi_square_quantile: needs 0 < p < 1 and at least one degree of freedom");
+  // The upper tail Q(k/2, x/2) in closed form for whole and half-whole shapes: with y = x/2,
+  // e^(−y) Σ_{j<k/2} y^j / j! for even k, erfc(√y) + e^(−y) Σ_{j<(k−1)/2} y^(j+1/2) / Γ(j + 3/2)
+  // for odd k. It falls monotonically from 1 to 0: the quantile by bisection.
+  const int k = degrees_of_freedom;
+  const auto upper_tail = [k](double x) {
+    const double y = x / 2;
+    double sum = 0;
+    if (k % 2 == 0) {
+      double term = 1;
+      for (int j = 0; j < k / 2; ++j) sum += term, term *= y / (j + 1);
+      return std::exp(-y) * sum;
+    }
+    double term = std::sqrt(y) / std::tgamma(1.5);
+    for (int j = 0; j < (k - 1) / 2; ++j) sum += term, term *= y / (j + 1.5);
+    return std::erfc(std::sqrt(y)) + std::exp(-y) * sum;
+  };
+  double lo = 0, hi = k + 10 * std::sqrt(2.0 * k) + 60;  // far in the tail for any p used here
+  while (upper_tail(hi) > 1 - p) hi *= 2;
+  for (int it = 0; it < 200 && hi - lo > 1e-13 * hi; ++it) {
+    const double mid = 0.5 * (lo + hi);
+    (upper_tail(mid) > 1 - p ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
 }
 
 double student_t_quantile(double p, int degrees_of_freedom) {

@@ -123,6 +123,9 @@ struct PressReading {
 };
 // The p-quantile (0.5 <= p < 1) of Student's t distribution with `degrees_of_freedom` >= 1.
 double student_t_quantile(double p, int degrees_of_freedom);
+// The p-quantile (0 < p < 1) of the χ² distribution with `degrees_of_freedom` >= 1 (an
+// inversion is judged inconsistent when its χ² exceeds the 0.999 quantile).
+double chi_square_quantile(double p, int degrees_of_freedom);
 
 ModulusFit fit_modulus(const ResponseTable& table, const std::vector<PressReading>& presses, const VolumeNoise& noise);
 

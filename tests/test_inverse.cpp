@@ -371,3 +371,18 @@ TEST_CASE("Student's t quantiles match the closed forms and the tables") {
   CHECK(student_t_quantile(0.975, 100000) == Approx(1.959964).epsilon(1e-4));
   CHECK(student_t_quantile(0.5, 7) == Approx(0.0).margin(1e-12));
 }
+
+TEST_CASE("chi-square quantiles match the closed forms and the tables") {
+  // Closed forms: k = 2 is exponential, x = −2 ln(1 − p); k = 1 is a squared normal, so its
+  // quantile at p is the normal's at (1 + p)/2, squared: the 0.95 point 1.959964².
+  for (const double p : {0.5, 0.9, 0.999}) CHECK(chi_square_quantile(p, 2) == Approx(-2 * std::log(1 - p)).epsilon(1e-10));
+  CHECK(chi_square_quantile(0.95, 1) == Approx(1.959964 * 1.959964).epsilon(1e-6));
+  // Published 99.9 % points, the limit an inversion is judged by (1, 3, 5 and 10 degrees
+  // of freedom), and the 95 % point for 4.
+  CHECK(chi_square_quantile(0.999, 1) == Approx(10.828).epsilon(1e-4));
+  CHECK(chi_square_quantile(0.999, 3) == Approx(16.266).epsilon(1e-4));
+  CHECK(chi_square_quantile(0.999, 5) == Approx(20.515).epsilon(1e-4));
+  CHECK(chi_square_quantile(0.999, 10) == Approx(29.588).epsilon(1e-4));
+  CHECK(chi_square_quantile(0.95, 4) == Approx(9.4877).epsilon(1e-4));
+  CHECK_THROWS_AS(chi_square_quantile(1.0, 3), InputError);
+}
