@@ -192,6 +192,12 @@ TEST_CASE("cavsim indent and pressurize give signed volume changes", "[cli]") {
   const Run inflate = run_cavsim("pressurize " + layout + " --cavity a --pressure 1 --json");
   REQUIRE(inflate.status == 0);
   CHECK(nlohmann::json::parse(inflate.out)["volume_change_uL"]["a"].get<double>() > 0);
+  // 1 kPa in a 0.5 MPa body: a small strain, near the linear answer, nothing folded.
+  const Run inflate_nh = run_cavsim("pressurize " + layout + " --cavity a --pressure 1 --model neohookean --json");
+  REQUIRE(inflate_nh.status == 0);
+  const auto nh = nlohmann::json::parse(inflate_nh.out);
+  CHECK(nh["folded_elements"] == 0);
+  CHECK(nh["volume_change_uL"]["a"].get<double>() == Approx(nlohmann::json::parse(inflate.out)["volume_change_uL"]["a"].get<double>()).epsilon(0.02));
 }
 
 TEST_CASE("cavsim indent presses several values along one path, each as its own press", "[cli]") {
