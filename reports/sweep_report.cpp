@@ -92,7 +92,7 @@ std::vector<MapLayer> sensing_layers(const Layout& layout, const SensingMap& map
   // drawn and count as invalid in the statistics.
   for (MapLayer& layer : layers)
     for (size_t i = 0; i < layer.values.size(); ++i)
-      if (!std::isfinite(layer.values[i])) layer.valid[i] = 0;
+      if (!std::isfinite(layer.values[i]) && layer.valid[i]) layer.valid[i] = 0, ++layer.infinite_points;
   return layers;
 }
 
@@ -106,7 +106,7 @@ nlohmann::json layer_statistics(const MapLayer& layer) {
     hi = std::max(hi, layer.values[i]);
     ++count;
   }
-  nlohmann::json stats = {{"valid_points", count}, {"points", layer.values.size()}, {"unit", layer.unit}};
+  nlohmann::json stats = {{"valid_points", count}, {"points", layer.values.size()}, {"infinite_points", layer.infinite_points}, {"unit", layer.unit}};
   if (count == 0) {
     stats["mean"] = stats["worst"] = stats["best"] = nullptr;
     return stats;

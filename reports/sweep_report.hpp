@@ -23,12 +23,14 @@ struct MapLayer {
   std::vector<char> valid;        // nx·ny
   bool higher_is_better = true;   // decides what "worst" means
   bool log_scale = false;
+  int infinite_points = 0;        // on the body, but infinite there (a force no cavity detects, a bound the readings cannot give): not valid
 };
 // The layers of a sweep: compression sensitivity per cavity and in total, minimum
 // detectable force, Cramér–Rao position and force bounds.
 std::vector<MapLayer> sensing_layers(const Layout& layout, const SensingMap& map);
 
-// {mean, worst, best, valid_points} of a layer over its valid points (worst/best null when none).
+// {mean, worst, best, valid_points, points, infinite_points, unit} of a layer over its valid
+// points (mean/worst/best null when none; infinite points are left out of them and counted).
 nlohmann::json layer_statistics(const MapLayer& layer);
 
 // SVG heatmap of a layer in the layout frame (x right, y up), with a colour bar.

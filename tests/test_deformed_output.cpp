@@ -1,13 +1,16 @@
-// Reports: stress recovery against a uniform-strain closed form, the deformed-mesh files with their fields, CSV fields, the time-series plot.
+// Reports: stress recovery against a uniform-strain closed form, the deformed-mesh files with their fields, CSV fields, the time-series plot, map statistics.
 #include <catch2/catch.hpp>
 #include <unistd.h>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <limits>
 #include <sstream>
 
 #include "mesher/tet_shape.hpp"
 #include "reports/deformed_output.hpp"
 #include "reports/output_files.hpp"
+#include "reports/sweep_report.hpp"
 #include "reports/trace_plot.hpp"
 #include "sim/nonlinear_elasticity.hpp"
 #include "test_support.hpp"
@@ -182,4 +185,27 @@ TEST_CASE("a time-series plot of many samples draws a one-sample peak and ends a
   CHECK(top == Approx(30.0));
   CHECK(last_x == Approx(460.0));
   CHECK(last_y == Approx(30 + (5 - 1) / 5.0 * 190).margin(0.05));
+}
+
+TEST_CASE("map statistics leave out and count the points where a map is infinite", "[reports]") {
+  // Two points on the body; at the second no cavity responds: the force it takes to be
+  // detected, and the bounds, are infinite there.
+  const Layout layout = test::block_with_sphere(6, 1, 1.0, 0.45);
+  SensingMap map;
+  map.nx = 2, map.ny = 1;
+  map.on_body = {1, 1}, map.identifiable = {1, 1};
+  map.compression_uL_per_N = {{2.0, 0.0}};
+  map.total_uL_per_N = {2.0, 0.0};
+  const double inf = std::numeric_limits<double>::infinity();
+  map.min_detectable_force_N = {0.5, inf};
+  map.position_bound_mm = {1.0, inf};
+  map.force_bound_percent = {3.0, inf};
+  for (const MapLayer& layer : sensing_layers(layout, map)) {
+    const nlohmann::json stats = layer_statistics(layer);
+    INFO(layer.key);
+    const bool infinite_at_second = layer.key == "min_detectable_force_N" || layer.key == "position_bound_mm" || layer.key == "force_bound_percent";
+    CHECK(stats["infinite_points"] == (infinite_at_second ? 1 : 0));
+    CHECK(stats["valid_points"] == (infinite_at_second ? 1 : 2));
+    CHECK(std::isfinite(stats["worst"].get<double>()));
+  }
 }
