@@ -123,11 +123,13 @@ std::vector<int> grouped_ordering(const SparseMatrix& a, const std::vector<int>&
 }  // namespace
 
 OrderingKey grouped_ordering_key(const SparseMatrix& a, const std::vector<int>& group_of_row) {
-  // The library's version too: another METIS may order the same pattern otherwise.
-  const int version[] = {CHOLMOD_MAIN_VERSION, CHOLMOD_SUB_VERSION, CHOLMOD_SUBSUB_VERSION};
+  // The library's version too: another METIS may order the same pattern otherwise; and the
+  // version of grouped_ordering below, to be raised whenever it orders differently.
+  constexpr int kGroupedOrderingVersion = 1;
+  const int version[] = {CHOLMOD_MAIN_VERSION, CHOLMOD_SUB_VERSION, CHOLMOD_SUBSUB_VERSION, kGroupedOrderingVersion};
   const int n = static_cast<int>(a.rows());
   OrderingKey key;
-  key.add(version, 3).add(&n, 1).add(a.outerIndexPtr(), a.outerSize() + 1).add(a.innerIndexPtr(), a.nonZeros()).add(group_of_row.data(), group_of_row.size());
+  key.add(version, 4).add(&n, 1).add(a.outerIndexPtr(), a.outerSize() + 1).add(a.innerIndexPtr(), a.nonZeros()).add(group_of_row.data(), group_of_row.size());
   return key;
 }
 
