@@ -124,7 +124,7 @@ std::vector<int> grouped_ordering(const SparseMatrix& a, const std::vector<int>&
 
 OrderingKey grouped_ordering_key(const SparseMatrix& a, const std::vector<int>& group_of_row) {
   // The library's version too: another METIS may order the same pattern otherwise; and the
-  // version of grouped_ordering below, to be raised whenever it orders differently.
+  // version of grouped_ordering above, to be raised whenever it orders differently.
   constexpr int kGroupedOrderingVersion = 1;
   const int version[] = {CHOLMOD_MAIN_VERSION, CHOLMOD_SUB_VERSION, CHOLMOD_SUBSUB_VERSION, kGroupedOrderingVersion};
   const int n = static_cast<int>(a.rows());
