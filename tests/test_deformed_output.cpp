@@ -18,6 +18,13 @@
 using namespace cavsim;
 
 namespace {
+std::string read(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream text;
+  text << in.rdbuf();
+  return text.str();
+}
+
 // u = ε x for a symmetric ε: a uniform strain.
 Eigen::VectorXd uniform_strain_field(const TetMesh& mesh, const Eigen::Matrix3d& strain) {
   Eigen::VectorXd u(3 * mesh.node_count());
@@ -61,12 +68,6 @@ TEST_CASE("deformed mesh files: VTU and gmsh views with displacement and stress"
   const StressField stress = linear_element_stress(mesh, {1.0, 0.45}, Volumetric::mean, u);
   const std::string dir = std::filesystem::temp_directory_path().string() + "/cavsim-deformed-test-" + std::to_string(::getpid());
   std::filesystem::create_directories(dir);
-  auto read = [](const std::string& path) {
-    std::ifstream in(path);
-    std::stringstream text;
-    text << in.rdbuf();
-    return text.str();
-  };
   write_deformed_mesh(dir + "/d.vtu", mesh, u, stress);
   const std::string vtu = read(dir + "/d.vtu");
   CHECK(vtu.find("NumberOfPoints=\"" + std::to_string(mesh.node_count()) + "\"") != std::string::npos);
@@ -130,12 +131,6 @@ TEST_CASE("deformed mesh files: smallest_node_J is the element's smallest J over
   const StressField stress = StressField::Zero(6, 2);
   const std::string dir = std::filesystem::temp_directory_path().string() + "/cavsim-node-j-test-" + std::to_string(::getpid());
   std::filesystem::create_directories(dir);
-  const auto read = [](const std::string& path) {
-    std::ifstream in(path);
-    std::stringstream text;
-    text << in.rdbuf();
-    return text.str();
-  };
   write_deformed_mesh(dir + "/j.vtu", mesh, u, stress);
   const std::string vtu = read(dir + "/j.vtu");
   std::istringstream vtu_j(vtu.substr(vtu.find('>', vtu.find("Name=\"smallest_node_J\"")) + 1));
