@@ -76,14 +76,9 @@ nlohmann::json run_trace(const TraceCommand& command) {
   out["offset_uL_per_s"] = ingested.offset_uL_per_s;
   out["drift_uL_per_s2"] = ingested.drift_uL_per_s2;
   out["rest_samples"] = ingested.rest_samples;
-  // What the reader should know before trusting the volumes.
-  out["warnings"] = nlohmann::json::array();
-  if (ingested.rest_samples == 0) out["warnings"].push_back("no rest period: the flows are not corrected for offset and drift");
+  out["warnings"] = ingest_warnings(ingested);
   out["presses"] = nlohmann::json::array();
-  for (size_t k = 0; k < ingested.presses.size(); ++k) {
-    const Press& p = ingested.presses[k];
-    if (!p.released) out["warnings"].push_back("press " + std::to_string(k + 1) + ": not released before the trace ends");
-    if (!p.held) out["warnings"].push_back("press " + std::to_string(k + 1) + ": no quiet hold: volumes read where the release starts");
+  for (const Press& p : ingested.presses) {
     nlohmann::json press = {{"start_s", p.start_s}, {"end_s", p.end_s}, {"hold_s", p.hold_s}, {"released", p.released}, {"held", p.held}};
     press["volume_change_uL"] = nlohmann::json::object();
     for (size_t c = 0; c < cavities.size(); ++c) press["volume_change_uL"][cavities[c]] = p.volume_change_uL[c];
@@ -281,6 +276,7 @@ nlohmann::json run_validate(const ValidateCommand& command) {
   std::vector<Trace> traces;
   std::vector<Item> items;
   std::vector<ScoredPress> scored;
+  nlohmann::json warnings = nlohmann::json::array();  // as trace's, each naming its file
   for (const std::string& file : files) {
     Trace trace = parse_trace(read_file_text(file), file, names);
     const auto coordinate = [&](const char* key) {
@@ -299,6 +295,7 @@ nlohmann::json run_validate(const ValidateCommand& command) {
     settings.contact_threshold_uL_per_s = layout.sensor.detection.threshold_uL_per_s;
     const IngestResult ingested = ingest(trace, settings);
     traces.push_back(std::move(trace));
+    for (const std::string& warning : ingest_warnings(ingested)) warnings.push_back(file + ": " + warning);
     for (size_t p = 0; p < ingested.presses.size(); ++p) {
       const Press& press = ingested.presses[p];
       if (!(press.force_N > 0))
@@ -315,6 +312,7 @@ nlohmann::json run_validate(const ValidateCommand& command) {
   out["model"] = "linear";
   out["traces"] = files.size();
   out["presses"] = items.size();
+  out["warnings"] = warnings;
   out["statistics"] = error_rows("Model", scored);
   // The worst presses by position error, with their flows plotted around the press.
   std::vector<size_t> order(items.size());

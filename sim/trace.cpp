@@ -275,6 +275,17 @@ IngestResult ingest(const Trace& trace, const IngestSettings& s) {
   return result;
 }
 
+std::vector<std::string> ingest_warnings(const IngestResult& result) {
+  std::vector<std::string> warnings;
+  if (result.rest_samples == 0) warnings.push_back("no rest period: the flows are not corrected for offset and drift");
+  for (size_t k = 0; k < result.presses.size(); ++k) {
+    const std::string press = "press " + std::to_string(k + 1) + ": ";
+    if (!result.presses[k].released) warnings.push_back(press + "not released before the trace ends");
+    if (!result.presses[k].held) warnings.push_back(press + "no quiet hold: volumes read where the release starts");
+  }
+  return warnings;
+}
+
 Trace record_flows(const std::vector<std::vector<double>>& volume, double dt, const std::vector<std::string>& cavities, const FlowSensorModel& m,
                    unsigned seed) {
   std::mt19937 random(seed);

@@ -71,6 +71,10 @@ struct IngestResult {
 // filter, contact by the flow threshold, flow integrated to volume, a release detected from
 // the strong negative flow and the volume re-zeroed there; one Press per contact.
 IngestResult ingest(const Trace& trace, const IngestSettings& settings);
+// What a reader should know before trusting an ingestion's volumes, one text each: no rest
+// period (no offset or drift correction), a press not released before the trace ends, a
+// press without a quiet hold (its volumes read where its release starts).
+std::vector<std::string> ingest_warnings(const IngestResult& result);
 
 // The flow sensor between the true flow and the recorded samples.
 struct FlowSensorModel {

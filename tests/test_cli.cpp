@@ -920,6 +920,7 @@ TEST_CASE("cavsim bench writes a trace that cavsim trace turns back into the pre
   REQUIRE(validate.status == 0);
   const auto v = nlohmann::json::parse(validate.out);
   CHECK(v["presses"] == 2);
+  CHECK(v["warnings"].empty());
   CHECK(v["statistics"][0]["points"] == 2);
   // No press above 11 N: that subset has no statistics (null), not a perfect score.
   CHECK(v["statistics"][2]["points"] == 0);

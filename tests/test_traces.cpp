@@ -100,6 +100,10 @@ TEST_CASE("ingestion flags a press that is never released, one without a hold, a
   // Never quiet for the 0.2 s an offset estimate needs.
   const IngestResult restless = ingest(trace_of([](double t) { return std::fmod(t, 0.3) < 0.15 ? 40.0 : -200.0; }, 1.2), IngestSettings{});
   CHECK(restless.rest_samples == 0);
+  CHECK(ingest_warnings(open) == std::vector<std::string>{"press 1: not released before the trace ends"});
+  CHECK(ingest_warnings(unheld) == std::vector<std::string>{"press 1: no quiet hold: volumes read where the release starts"});
+  REQUIRE(!ingest_warnings(restless).empty());
+  CHECK(ingest_warnings(restless).front() == "no rest period: the flows are not corrected for offset and drift");
 }
 
 TEST_CASE("sensor round trip: ingestion recovers the true volumes within the sensor's accuracy") {
