@@ -10,6 +10,7 @@
 #include <string>
 
 #include "layouts/errors.hpp"
+#include "layouts/messages.hpp"
 #include "sim/cavity_volume.hpp"
 #include "sim/friction.hpp"
 #include "sim/punch_wall.hpp"
@@ -445,7 +446,7 @@ class PunchSolver {
     // matrix's (an equilibrium whose tangent is not positive definite is not stable).
     if (!solve_tangent(from_here, c.frames, friction_depth_load(hessians), prescribed, c.constrained, solution, regularisation, 0.0) ||
         regularisation != 0)
-      throw NumericalError("nonlinear indent: the tangent at the converged press at " + std::to_string(state.depth_mm) +
+      throw NumericalError("nonlinear indent: the tangent at the converged press at " + format_number(state.depth_mm) +
                            " mm is not positive definite: no volume rate per force");
     const Eigen::MatrixXd k_du = body_stiffness_times(hessians, solution);
     double stiffness = 0;
@@ -1344,7 +1345,7 @@ Eigen::VectorXd PressPath::volume_rate_uL_per_N() {
   if (!p.touched) throw NumericalError("nonlinear indent: no press yet, so no volume rate");
   const auto [du_per_mm, stiffness_N_per_mm] = p.solver.depth_rate(p.state);
   if (!(stiffness_N_per_mm > 0))
-    throw NumericalError("nonlinear indent: the punch force does not grow with depth at " + std::to_string(p.state.depth_mm) + " mm: no volume rate per force");
+    throw NumericalError("nonlinear indent: the punch force does not grow with depth at " + format_number(p.state.depth_mm) + " mm: no volume rate per force");
   Eigen::VectorXd rate(p.mesh.cavities.size());
   for (size_t c = 0; c < p.mesh.cavities.size(); ++c)
     rate[c] = cavity_volume_gradient(p.mesh, p.mesh.cavities[c], p.state.u).dot(du_per_mm) / stiffness_N_per_mm;
