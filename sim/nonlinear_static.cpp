@@ -231,6 +231,8 @@ class PunchSolver {
   HeldContact held;
   int factorizations() const { return solver_->factorizations; }
   bool curved_indenter() const { return !indenter_.sharp(); }
+  // The path starts again from rest: what a failure message says was reached is the rest state.
+  void back_at_rest() { committed_depth_mm_ = committed_force_N_ = 0; }
 
   // Moves the load from its current value to `goal` in adaptive increments: the depth
   // (mm) or, when force_controlled, the punch force (N), the depth then being an unknown.
@@ -1284,6 +1286,7 @@ IndentResult PressPath::press_to(const IndentControl& control) {
     state = PunchState{};
     state.u = Eigen::VectorXd::Zero(3 * p.mesh.node_count());
     p.touched = false;
+    p.solver.back_at_rest();
   } else if (control.kind == IndentControl::Kind::depth) {
     p.solver.advance(state, false, control.value);
   } else {
