@@ -173,7 +173,7 @@ nlohmann::json run_calibrate(const CalibrateCommand& command) {
   const std::vector<RecordedPress> recorded = parse_recorded_presses(read_file_text(command.presses_path), command.presses_path, names);
   std::vector<PressReading> readings;
   for (const RecordedPress& p : recorded) {
-    check_sampled_point(layout, {p.x_mm, p.y_mm}, command.presses_path + ": press point");
+    check_sampled_point(layout, {p.x_mm, p.y_mm}, command.presses_path + ":" + std::to_string(p.line) + ": press point");
     readings.push_back({{p.x_mm, p.y_mm}, p.force_N, p.volume_uL, p.volume_std_uL});
   }
   // E in closed form for a given ν; ν (optional) by golden-section search on the fit's χ²,

@@ -371,6 +371,7 @@ std::vector<RecordedPress> parse_recorded_presses(const std::string& text, const
     const std::string where = path + ":" + std::to_string(line_number) + ": ";
     if (cells.size() != header.size()) throw InputError(where + "expected " + std::to_string(header.size()) + " cells, found " + std::to_string(cells.size()));
     RecordedPress p;
+    p.line = line_number;
     p.volume_uL.assign(n_cav, std::nan(""));
     p.volume_std_uL.assign(n_cav, 0.0);
     for (size_t k = 0; k < cells.size(); ++k) {

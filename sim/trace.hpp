@@ -107,6 +107,7 @@ struct RecordedPress {
   double x_mm = 0, y_mm = 0, force_N = 0;
   double force_std_N = 0;  // read for the record; the fits weight the volumes only
   std::vector<double> volume_uL, volume_std_uL;  // per layout cavity; NaN where not measured
+  int line = 0;  // of the file, for messages
 };
 // Throws InputError "<path>:<line>: <reason>" for unknown cavities or columns, missing
 // required columns, non-numeric or non-finite cells, or no rows.

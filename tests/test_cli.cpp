@@ -321,7 +321,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"bench " + good + " --at 30,10 --levels 1 --out " + scratch_dir() + "/never.csv", "off the touch surface"},
       {"bench " + narrow + " --at 2,10 --levels 1 --out " + scratch_dir() + "/never.csv", "--at: point (2, 10) mm is outside the sampling region [4, 16] x [4, 16] mm"},
       {"invert " + narrow + " --volumes a=-1 --at 2,10", "--at: point (2, 10) mm is outside the sampling region"},
-      {"calibrate " + narrow + " --presses " + write_layout("outside.csv", "x_mm,y_mm,force_N,dV_a_uL\n2,10,1,-1\n"), "press point: point (2, 10) mm is outside the sampling region"},
+      {"calibrate " + narrow + " --presses " + write_layout("outside.csv", "x_mm,y_mm,force_N,dV_a_uL\n2,10,1,-1\n"), "outside.csv:2: press point: point (2, 10) mm is outside the sampling region"},
       {"bench " + good + " --at 10,10 --levels 1,-1 --out " + scratch_dir() + "/never.csv", "--levels"},
       {"invert " + good + " --volumes a=1e200", "|value| <= 1e6"},
       {"invert " + good + " --volumes a=0", "noise floor"},
