@@ -173,6 +173,11 @@ Layout load_layout_with(const std::string& path, const MeshOverrides& overrides)
     if (!(size > 0) || !std::isfinite(size)) throw InputError("--size: must be a positive number of mm");
     layout.mesh = scaled_element_sizes(layout.mesh, size / layout.mesh.size_mm);
     layout.mesh.size_mm = size;  // exactly as given
+    try {
+      validate_layout(layout);  // the scaled sizes meet the layout's rules too
+    } catch (const InputError& e) {
+      throw InputError("--size " + format_number(size) + ": " + e.what());
+    }
   }
   if (overrides.order) {
     if (*overrides.order != 1 && *overrides.order != 2) throw InputError("--order: must be 1 or 2");

@@ -308,6 +308,7 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"invert " + good + " --volumes a=-1 --fit total", "--fit total: fits the force at a known point"},
       {"invert " + good + " --volumes \"a=-1,\"", "--volumes: an empty item"},
       {"indent " + good + " --at 10,10 --depth 8", "--depth: 8 mm is not less than the body's thickness (8 mm)"},
+      {"mesh " + good + " --size 1e-300", "--size 1e-300: " + good + ": mesh.size_mm: must be at least a thousandth of the body's largest dimension (0.02 mm)"},
       {"sweep " + good + " --grid 2x2 --levels 1e9 --out " + scratch_dir() + "/deep", "sweep: a force level of 1e+09 N needs a mean depth of"},
       {"pressurize " + good + " --cavity a --pressure 1e300", "--pressure: must be a finite number of kPa, |p| <= 1e6"},
       {"invert " + good + " --volumes a=-1 --at 10,10 --fit sum", "--fit: expected cavities or total"},

@@ -266,6 +266,8 @@ TEST_CASE("bad layout files name the file, the key and the reason", "[layouts]")
                Contains("case.toml: cavity[1].name: duplicate name \"left\""));
     CHECK_THAT(error_of(box_toml + "[mesh]\norder = 3\n"),
                Contains("case.toml: mesh.order: must be 1 or 2, got 3"));
+    CHECK_THAT(error_of(box_toml + "[mesh]\nsurface_size_mm = 0.01\n"),
+               Contains("case.toml: mesh.surface_size_mm: must be at least a thousandth of the body's largest dimension (0.04 mm), got 0.01"));
     CHECK_THAT(error_of(pad_generator_toml + "[body]\nshape = \"box\"\nsize_mm = [1, 1, 1]\n"),
                Contains("case.toml: body: not allowed together with [generator]"));
     CHECK_THAT(error_of(box_toml + "[sampling]\norigin_mm = [5, 5]\nsize_mm = [40, 10]\n"),
