@@ -159,16 +159,14 @@ void validate_settings(const Layout& layout, const std::vector<Vec2>& outline) {
   require_positive(source, "mesh.surface_size_mm", mesh.surface_size_mm);
   if (!(mesh.rim_size_mm >= 0 && std::isfinite(mesh.rim_size_mm)))
     throw input_error(source, "mesh.rim_size_mm", "must be > 0, or 0 for a third of surface_size_mm");
-  {
-    // A size far below the body would ask gmsh for more elements than memory holds.
-    const auto box = bounding_box(outline);
-    const double extent_mm = std::max({box[1][0] - box[0][0], box[1][1] - box[0][1], layout.body.top_z_mm()});
-    const std::pair<const char*, double> sizes[] = {
-        {"mesh.size_mm", mesh.size_mm}, {"mesh.cavity_size_mm", mesh.cavity_size_mm}, {"mesh.surface_size_mm", mesh.surface_size_mm}, {"mesh.rim_size_mm", mesh.rim_size_mm}};
-    for (const auto& [key, size] : sizes)
-      if (size > 0 && size < 1e-3 * extent_mm)
-        throw input_error(source, key, "must be at least a thousandth of the body's largest dimension (" + format_number(1e-3 * extent_mm) + " mm), got " + format_number(size));
-  }
+  // A size far below the body would ask gmsh for more elements than memory holds.
+  const auto body_box = bounding_box(outline);
+  const double extent_mm = std::max({body_box[1][0] - body_box[0][0], body_box[1][1] - body_box[0][1], layout.body.top_z_mm()});
+  const std::pair<const char*, double> sizes[] = {
+      {"mesh.size_mm", mesh.size_mm}, {"mesh.cavity_size_mm", mesh.cavity_size_mm}, {"mesh.surface_size_mm", mesh.surface_size_mm}, {"mesh.rim_size_mm", mesh.rim_size_mm}};
+  for (const auto& [key, size] : sizes)
+    if (size > 0 && size < 1e-3 * extent_mm)
+      throw input_error(source, key, "must be at least a thousandth of the body's largest dimension (" + format_number(1e-3 * extent_mm) + " mm), got " + format_number(size));
   if (mesh.order != 1 && mesh.order != 2)
     throw input_error(source, "mesh.order", "must be 1 or 2, got " + std::to_string(mesh.order));
   if (mesh.volumetric != "mean" && mesh.volumetric != "full")
@@ -179,7 +177,6 @@ void validate_settings(const Layout& layout, const std::vector<Vec2>& outline) {
 
   const Sampling& sampling = layout.sampling;
   for (double size : sampling.size_mm) require_positive(source, "sampling.size_mm", size);
-  const auto body_box = bounding_box(outline);
   for (int c = 0; c < 2; ++c)
     if (!(sampling.origin_mm[c] >= body_box[0][c] - wall_tolerance_mm &&
           sampling.origin_mm[c] + sampling.size_mm[c] <= body_box[1][c] + wall_tolerance_mm))
