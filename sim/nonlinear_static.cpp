@@ -207,9 +207,10 @@ class PunchSolver {
     for (int t = 0; t < tris.cols(); ++t)
       for (int k = 0; k < 3; ++k) {
         const int a = tris(k, t), b = tris((k + 1) % 3, t);
-        const double edge = (mesh_.nodes_mm.col(a) - mesh_.nodes_mm.col(b)).norm();
-        for (int v : {a, b}) spacing_[v] = std::min(spacing_[v], edge);
-        if (tris.rows() == 6) spacing_[tris(3 + k, t)] = std::min(spacing_[tris(3 + k, t)], edge / 2);
+        // On 6-node triangles a corner's nearest neighbour is the mid-edge node, half an edge away.
+        const double edge = (mesh_.nodes_mm.col(a) - mesh_.nodes_mm.col(b)).norm(), nearest = tris.rows() == 6 ? edge / 2 : edge;
+        for (int v : {a, b}) spacing_[v] = std::min(spacing_[v], nearest);
+        if (tris.rows() == 6) spacing_[tris(3 + k, t)] = std::min(spacing_[tris(3 + k, t)], nearest);
       }
     in_footprint_.assign(mesh_.node_count(), false);
     for (int v : nodes_under_punch(mesh_, center_, radius_)) in_footprint_[v] = true;
@@ -678,8 +679,11 @@ class PunchSolver {
   // flow into the punch and fold there (the test block of tests/test_nonlinear_indent.cpp
   // at 1.25 mm depth: nodes 0.146 mm inside the punch above its face). Every touch-surface
   // node off the face's contact set pays the penalty of sim/punch_wall.hpp: the wall's
-  // force is radial and leaves the punch force unchanged; a node nearer to a sharp
-  // punch's face is pushed down, and the contact update then makes it a contact node.
+  // force is radial and leaves the punch force unchanged; a node nearer to the rim's plane
+  // (a sharp punch's face, the top of a rounded rim) is pushed down, and the contact update
+  // then makes it a contact node. That vertical force is left out of the punch force and
+  // of its depth derivative: no node of a converged contact set pays it (the update takes
+  // every such node into the set), only a trial state on the way there.
   // k is 100 × the node's own stiffness, so a node enters by 1 % of what the same force
   // would move it when free (1e3 × changed the answer by 1e-7 mm on the pad, and slowed
   // Newton).
@@ -692,7 +696,7 @@ class PunchSolver {
     for (int v : touch_) {
       if (on_face[v] || is_bottom_[3 * v + 2]) continue;
       const Eigen::Vector3d x = mesh_.nodes_mm.col(v) + u.segment<3>(3 * v);
-      const PunchWallPenalty p = punch_wall_penalty(x, axis, radius_, rim_z, wall_stiffness_[v], indenter_.sharp());
+      const PunchWallPenalty p = punch_wall_penalty(x, axis, radius_, rim_z, wall_stiffness_[v]);
       if (p.value == 0) continue;
       if (energy) *energy += p.value;
       force.segment<3>(3 * v) += p.gradient;
@@ -1114,10 +1118,11 @@ class PunchSolver {
       const double scale = reaction_scale(c.frames, constrained);
       // A step that moved the constraints but was cut (a trial inverted an element) left
       // the contact nodes (1 − α) of the way off the indenter: not converged, whatever the
-      // free residual says.
+      // free residual says. The increment test takes the whole Newton correction: after a
+      // cut to α = 2⁻⁹ the step taken can be tiny while Newton still points far away.
       const bool converged = residual <= residual_tolerance() * scale && std::abs(force_mismatch()) <= residual_tolerance() * scale &&
                              (on_constraints || alpha == 1) &&
-                             (loose_solve_ || alpha * du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_);
+                             (loose_solve_ || du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_);
       if (converged) return true;
       if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()), alpha == 1)) return false;
       // With friction, line searches that keep cutting are a node flipping between stick,
@@ -1147,10 +1152,15 @@ class PunchSolver {
   // nodes in `frames` are in those frames; the solution is returned in global axes.
   bool solve_tangent(const PunchState& state, const NodeFrames& frames, const Eigen::MatrixXd& rhs, const Eigen::MatrixXd& prescribed,
                      const std::vector<bool>& constrained, Eigen::MatrixXd& solution, int& regularisation, double newton_target) {
+    // A projected tangent replaces tangent_ itself, with or without frames: the force
+    // control's linearised punch reaction (body_stiffness_times) then uses the matrix
+    // the step was solved with.
     const auto project = [&](SparseMatrix& k) {
       Eigen::VectorXd unused;
-      body_.evaluate(state.u, unused, &k, nullptr, true);
-      add_contact_potentials(state, state.u, nullptr, unused, &k);
+      body_.evaluate(state.u, unused, &tangent_, nullptr, true);
+      add_contact_potentials(state, state.u, nullptr, unused, &tangent_);
+      if (&k == &tangent_) return;
+      k = tangent_;
       rotate_node_blocks(k, frames);
     };
     if (frames.empty())
@@ -1424,7 +1434,7 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       if (!accepted) return false;
       u = trial;
       result.residual_N = free_norm(force - load);
-      if (result.residual_N <= settings.residual_tolerance * scale && alpha * du.cwiseAbs().maxCoeff() <= settings.increment_tolerance * size_mm) return true;
+      if (result.residual_N <= settings.residual_tolerance * scale && du.cwiseAbs().maxCoeff() <= settings.increment_tolerance * size_mm) return true;
       if (progress.stalled(it, before, result.residual_N, alpha == 1)) return false;
     }
     return false;

@@ -14,7 +14,8 @@ namespace cavsim {
 
 // Convergence: the free-DOF residual below residual_tolerance × the norm of the constrained
 // DOFs' reactions (N; punch and support, at least 1e-6 of the body's force scale) and the
-// last increment below increment_tolerance × the body's size (mm).
+// last Newton correction (whole, before the line search's cut) below increment_tolerance ×
+// the body's size (mm).
 struct NewtonSettings {
   double residual_tolerance = 1e-8;
   double increment_tolerance = 1e-9;

@@ -1,8 +1,10 @@
 #pragma once
 // The body of a rigid flat punch as a stiff frictionless penalty on one node (used by the
 // punch solver of sim/nonlinear_static.cpp for the nodes off the face's contact set): a
-// node inside the punch, r < a above the rim, pays k/2 d², d its distance to the nearest
-// boundary: the side wall (the cylinder r = a) or, when the face counts, the face.
+// node inside the punch, r < a above the rim, pays k/2 d², d its distance to the nearer of
+// the side wall (the cylinder r = a) and the rim's plane, so that the penalty is continuous
+// (C¹) wherever a node enters. Under a sharp punch the rim's plane is the face; under a
+// rounded rim, the top of the rounding, below which the curved contact takes over.
 #include <Eigen/Core>
 
 namespace cavsim {
@@ -18,15 +20,14 @@ struct PunchWallPenalty {
 };
 
 // x_mm: the node's position; axis_mm: the punch axis (x, y); radius_mm: a; rim_z_mm: the
-// height of the rim, the face's for a sharp punch; k_N_per_mm: the penalty stiffness;
-// face_counts: the face is a boundary a node may be nearest to (a sharp punch).
+// height of the rim, the face's for a sharp punch; k_N_per_mm: the penalty stiffness.
 inline PunchWallPenalty punch_wall_penalty(const Eigen::Vector3d& x_mm, const Eigen::Vector2d& axis_mm, double radius_mm, double rim_z_mm,
-                                           double k_N_per_mm, bool face_counts) {
+                                           double k_N_per_mm) {
   PunchWallPenalty out;
   const Eigen::Vector2d radial = x_mm.head<2>() - axis_mm;
   const double r = radial.norm(), inside_wall = radius_mm - r, above_rim = x_mm[2] - rim_z_mm;
   if (above_rim <= 0 || inside_wall <= 0 || r <= 0) return out;
-  if (face_counts && above_rim < inside_wall) {
+  if (above_rim < inside_wall) {
     out.value = k_N_per_mm / 2 * above_rim * above_rim;
     out.gradient[2] = k_N_per_mm * above_rim;
     out.hessian(2, 2) = k_N_per_mm;

@@ -57,8 +57,6 @@ bool FixedPatternSolver::solve_preconditioned(const SparseMatrix& k, const std::
     return out;
   };
   const Eigen::Index columns = b.cols();
-  Eigen::ArrayXd goal = 1e-4 * b.colwise().norm().array();
-  goal[0] = std::max(goal[0], 0.1 * newton_target);
   // The constrained rows exact from the start (their residual stays zero: the
   // preconditioner's identity rows leave them out of every search direction).
   Eigen::MatrixXd x = Eigen::MatrixXd::Zero(b.rows(), columns), r = b;
@@ -67,6 +65,10 @@ bool FixedPatternSolver::solve_preconditioned(const SparseMatrix& k, const std::
       x.row(dof) = b.row(dof);
       r.row(dof).setZero();
     }
+  // The goal is relative to the free rows' load (N) alone: the constrained rows of b are
+  // displacements (mm), and a force-control column prescribes one on every contact DOF.
+  Eigen::ArrayXd goal = 1e-4 * r.colwise().norm().array();
+  goal[0] = std::max(goal[0], 0.1 * newton_target);
   std::vector<bool> done(columns);
   for (Eigen::Index j = 0; j < columns; ++j) done[j] = r.col(j).squaredNorm() == 0;
   cg_steps = 0;

@@ -40,7 +40,8 @@ class FixedPatternSolver {
 
   // Solves the system of tangent k (same constraint set as the factorisation) by conjugate
   // gradients preconditioned with the last exact factorisation, from zero, to a residual of
-  // 1e-4 of the right-hand side per column: an inexact Newton step, which still cuts the
+  // 1e-4 of the free rows' right-hand side per column (N, after the prescribed values have
+  // been moved there; the constrained rows hold mm): an inexact Newton step, which still cuts the
   // residual by about that factor per iteration (measured: the same iteration counts as
   // exact steps), while the convergence test stays on the nonlinear residual. The first
   // column (the residual's) may stop at a tenth of newton_target (N, the residual Newton

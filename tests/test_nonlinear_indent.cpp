@@ -520,22 +520,30 @@ TEST_CASE("the punch wall penalty: gradient matches central differences, its Hes
   const double a = 3, rim_z = 6.75, k = 40, h = 1e-7;
   // Outside the punch, below its rim, and outside the cylinder: no penalty at all.
   for (const Eigen::Vector3d& x : {Eigen::Vector3d(13.2, 10, 7.2), Eigen::Vector3d(11, 10, 6.7), Eigen::Vector3d(10, 13.01, 8)})
-    CHECK(punch_wall_penalty(x, axis, a, rim_z, k, true).value == 0);
-  // Inside: nearer the wall (face counted or not), nearer the face of a sharp punch.
-  for (const auto& [x, face_counts] : {std::pair{Eigen::Vector3d(12.5, 11.4, 7.3), true}, std::pair{Eigen::Vector3d(11.0, 12.3, 6.8), false},
-                                       std::pair{Eigen::Vector3d(11.0, 10.5, 6.8), true}}) {
-    const PunchWallPenalty p = punch_wall_penalty(x, axis, a, rim_z, k, face_counts);
+    CHECK(punch_wall_penalty(x, axis, a, rim_z, k).value == 0);
+  // Continuous where a node enters through the rim's plane (1 mm inside the wall: the
+  // value k/2 · 1 mm² if the plane did not count) and where the nearer boundary changes.
+  const double tiny = 1e-9;
+  CHECK(punch_wall_penalty(Eigen::Vector3d(12, 10, rim_z + tiny), axis, a, rim_z, k).value <= k * tiny * tiny);
+  CHECK(punch_wall_penalty(Eigen::Vector3d(12, 10, rim_z + tiny), axis, a, rim_z, k).gradient.norm() <= 2 * k * tiny);
+  const double below_switch = punch_wall_penalty(Eigen::Vector3d(12, 10, rim_z + 1 - tiny), axis, a, rim_z, k).value;
+  const double above_switch = punch_wall_penalty(Eigen::Vector3d(12, 10, rim_z + 1 + tiny), axis, a, rim_z, k).value;
+  CHECK(below_switch == Approx(k / 2).epsilon(1e-8));
+  CHECK(above_switch == Approx(k / 2).epsilon(1e-8));
+  // Inside: nearer the wall, nearer the rim's plane.
+  for (const Eigen::Vector3d& x : {Eigen::Vector3d(12.5, 11.4, 7.3), Eigen::Vector3d(11.0, 10.5, 6.8)}) {
+    const PunchWallPenalty p = punch_wall_penalty(x, axis, a, rim_z, k);
     REQUIRE(p.value > 0);
     Eigen::Matrix3d exact;  // central differences of the gradient
     for (int i = 0; i < 3; ++i) {
       const Eigen::Vector3d step = h * Eigen::Vector3d::Unit(i);
-      const PunchWallPenalty plus = punch_wall_penalty(x + step, axis, a, rim_z, k, face_counts), minus = punch_wall_penalty(x - step, axis, a, rim_z, k, face_counts);
+      const PunchWallPenalty plus = punch_wall_penalty(x + step, axis, a, rim_z, k), minus = punch_wall_penalty(x - step, axis, a, rim_z, k);
       CHECK((plus.value - minus.value) / (2 * h) == Approx(p.gradient[i]).margin(1e-6 * k));
       exact.col(i) = (plus.gradient - minus.gradient) / (2 * h);
     }
     const Eigen::Vector2d radial = x.head<2>() - axis;
     const double r = radial.norm();
-    const bool on_wall = !face_counts || x[2] - rim_z >= a - r;
+    const bool on_wall = x[2] - rim_z >= a - r;
     Eigen::Matrix3d dropped = Eigen::Matrix3d::Zero();
     if (on_wall) {
       const Eigen::Vector2d n = radial / r;
