@@ -263,6 +263,8 @@ nlohmann::json run_indent(const IndentCommand& command) {
       if (value >= thickness_mm)
         throw InputError("--depth: " + format_number(value) + " mm is not less than the body's thickness (" + format_number(thickness_mm) + " mm)");
   const Model model = parse_model(command.model);
+  check_finite_strain_options(false, command.newton_budget_given, model != Model::linear, "--model");
+  const int newton_budget = checked_newton_budget(command.newton_budget);
   check_deformed_path(command.deformed_path);
   const RigidIndenter indenter = indenter_of(layout);
   std::vector<IndentControl> controls;
@@ -273,6 +275,7 @@ nlohmann::json run_indent(const IndentCommand& command) {
   const auto solve_start = Clock::now();
   NewtonSettings newton;
   if (command.newton_log) newton.log = print_line_to_stderr;
+  newton.max_total_iterations = newton_budget;
   const std::vector<IndentResult> results = press_and_write(meshed.mesh, layout, command.at_mm, indenter, controls, model, command.deformed_path, newton);
   // Newton's counters are totals along the path, up to each level.
   const auto level = [&](const IndentResult& result) {

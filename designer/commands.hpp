@@ -64,6 +64,10 @@ struct IndentCommand {
   std::string model = "linear";             // linear | corotational | neohookean
   std::string deformed_path;                // .vtu or .msh: write the deformed mesh and fields
   bool newton_log = false;                  // finite-strain models: each load step and Newton iteration on stderr
+  // Finite-strain models: Newton iterations the press may spend on all its values (0: no
+  // limit); over it the press fails (exit 1). Given with the linear model: InputError.
+  int newton_budget = 0;
+  bool newton_budget_given = false;
 };
 // JSON: model, x_mm, y_mm, depth_mm, force_N, volume_change_uL {name: value},
 // contact_area_mm2, newton_iterations, depth_steps, residual (N), ... of the last value;

@@ -83,6 +83,8 @@ int main(int argc, char** argv) {
   depth->excludes(force);
   indent_cmd->add_option("--model", indent.model, "linear (default), corotational or neohookean");
   indent_cmd->add_flag("--newton-log", indent.newton_log, "finite-strain models: print each load step and Newton iteration on stderr");
+  indent_cmd->add_option("--newton-budget", indent.newton_budget,
+                         "finite-strain models: Newton iterations the press may spend on all its values; over it the press fails (exit 1; default 0: no limit)");
   indent_cmd->add_option("--deformed", indent.deformed_path, "write the deformed mesh with displacement and stress (.vtu or .msh)");
   add_mesh_options(indent_cmd, indent.mesh);
 
@@ -239,6 +241,7 @@ int main(int argc, char** argv) {
     if (*pressurize_cmd) result = cavsim::run_pressurize(pressurize);
     if (*indent_cmd) {
       indent.at_mm = parse_point(at_text, "--at");
+      indent.newton_budget_given = indent_cmd->count("--newton-budget") > 0;
       if (!*depth && !*force) throw InputError("indent: give one of --depth MM or --force N");
       result = cavsim::run_indent(indent);
     }

@@ -183,6 +183,17 @@ TEST_CASE("cavsim indent and pressurize give signed volume changes", "[cli]") {
   CHECK(n["contact_area_mm2"].get<double>() > 0);
   CHECK(n["folded_elements"] == 0);                 // 2.5 % strain folds nothing
   CHECK(!j.contains("folded_elements"));           // the linear fast path does not look
+  // A Newton budget of the press's own iteration count changes nothing; one less stops it
+  // with exit 1 naming the budget, and nothing on stdout.
+  const int needed = n["newton_iterations"].get<int>();
+  const Run enough = run_cavsim("indent " + layout + " --at 10,10 --depth 0.2 --model neohookean --newton-budget " + std::to_string(needed) + " --json");
+  REQUIRE(enough.status == 0);
+  CHECK(nlohmann::json::parse(enough.out)["force_N"].get<double>() == n["force_N"].get<double>());
+  const Run starved = run_cavsim("indent " + layout + " --at 10,10 --depth 0.2 --model neohookean --newton-budget " + std::to_string(needed - 1) + " --json");
+  INFO(starved.err);
+  CHECK(starved.status == 1);
+  CHECK(starved.out.empty());
+  CHECK(starved.err.find("within the budget of " + std::to_string(needed - 1) + " Newton iterations") != std::string::npos);
 
   const std::string vtu = scratch_dir() + "/deformed.vtu";
   std::filesystem::remove(vtu);
@@ -344,6 +355,8 @@ TEST_CASE("bad input exits 2 with a message naming file, key and reason, and wri
       {"evaluate " + good + " --measured-model neohookean --newton-budget -5 --out " + scratch_dir() + "/no-sweep", "--newton-budget: must be >= 0"},
       {"sweep " + good + " --grid 2x2 --jobs 2 --out " + scratch_dir() + "/no-sweep", "--jobs: only with --model corotational or neohookean"},
       {"sweep " + good + " --grid 2x2 --newton-budget 50 --out " + scratch_dir() + "/no-sweep", "--newton-budget: only with --model corotational or neohookean"},
+      {"indent " + good + " --at 10,10 --depth 0.1 --newton-budget 5", "--newton-budget: only with --model corotational or neohookean"},
+      {"indent " + good + " --at 10,10 --depth 0.1 --model neohookean --newton-budget -1", "--newton-budget: must be >= 0"},
       {"evaluate " + good + " --jobs 1 --out " + scratch_dir() + "/no-sweep", "--jobs: only with --measured-model or --inverting-model corotational or neohookean"},
       {"trace " + write_layout("short-trace.csv", "time_s,flow_a_uL_per_s\n0,1\n0.01,2\n") + " --size 2", "--size requires --layout"},
       {"calibrate " + good + " --presses " + write_layout("no-dv.csv", "x_mm,y_mm,force_N\n10,10,1\n"), "no dV_<cavity>_uL column"},
