@@ -2,9 +2,11 @@
 // The body of a rigid flat punch as a stiff frictionless penalty on one node (used by the
 // punch solver of sim/nonlinear_static.cpp for the nodes off the face's contact set): a
 // node inside the punch, r < a above the rim, pays k/2 d², d its distance to the nearer of
-// the side wall (the cylinder r = a) and the rim's plane, so that the penalty is continuous
-// (C¹) wherever a node enters. Under a sharp punch the rim's plane is the face; under a
-// rounded rim, the top of the rounding, below which the curved contact takes over.
+// the side wall (the cylinder r = a) and the rim's plane, so that the penalty and its force
+// vanish wherever a node enters (through the plane or the wall; where the nearer boundary
+// changes, the value is continuous and the force turns). Under a sharp punch the rim's
+// plane is the face; under a rounded rim, the top of the rounding, below which the curved
+// contact takes over.
 #include <Eigen/Core>
 
 namespace cavsim {
