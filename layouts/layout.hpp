@@ -60,6 +60,11 @@ struct MeshSettings {
   double cavity_size_mm = 0;   // on cavity walls
   double surface_size_mm = 0;  // on the touch surface
   double rim_size_mm = 0;      // on the rim of an indenter's footprint (0: surface_size_mm / 3)
+  // Meshes of one press (a footprint): cavity walls keep cavity_size_mm out to the body's
+  // thickness beyond the footprint's rim (horizontally) and coarsen linearly to this
+  // multiple of it one thickness further out. 1 (default): every wall at cavity_size_mm.
+  // In [1, 4]; README, Benchmarks, for what 2 saves and costs on the pad.
+  double far_cavity_size_factor = 1;
   int order = 2;               // 1: 4-node tets, 2: 10-node tets
   // Volumetric treatment: "mean" (element mean dilatation, locking-free enough for
   // ν → 0.5, the default for order 2) or "full" (standard displacement element).

@@ -224,7 +224,7 @@ std::vector<Cavity> read_cavities(const Field& field) {
 MeshSettings read_mesh(const Field& field, const Layout& layout) {
   if (!field.present()) return default_mesh_settings(layout);
   const Section section = field.table();
-  section.allow_only({"size_mm", "cavity_size_mm", "surface_size_mm", "rim_size_mm", "order", "volumetric"});
+  section.allow_only({"size_mm", "cavity_size_mm", "surface_size_mm", "rim_size_mm", "far_cavity_size_factor", "order", "volumetric"});
   const MeshSettings defaults = default_mesh_settings(layout, section["size_mm"].number_or(0.0));
   MeshSettings mesh;
   mesh.size_mm = section["size_mm"].number_or(defaults.size_mm);
@@ -234,6 +234,7 @@ MeshSettings read_mesh(const Field& field, const Layout& layout) {
     mesh.rim_size_mm = section["rim_size_mm"].number();
     if (!(mesh.rim_size_mm > 0)) section["rim_size_mm"].fail("must be > 0 (leave it out for a third of surface_size_mm)");
   }
+  mesh.far_cavity_size_factor = section["far_cavity_size_factor"].number_or(defaults.far_cavity_size_factor);
   mesh.order = section["order"].integer_or(defaults.order);
   mesh.volumetric = section["volumetric"].string_or(defaults.volumetric);
   return mesh;

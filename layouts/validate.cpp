@@ -159,6 +159,8 @@ void validate_settings(const Layout& layout, const std::vector<Vec2>& outline) {
   require_positive(source, "mesh.surface_size_mm", mesh.surface_size_mm);
   if (!(mesh.rim_size_mm >= 0 && std::isfinite(mesh.rim_size_mm)))
     throw input_error(source, "mesh.rim_size_mm", "must be > 0, or 0 for a third of surface_size_mm");
+  if (!(mesh.far_cavity_size_factor >= 1 && mesh.far_cavity_size_factor <= 4))
+    throw input_error(source, "mesh.far_cavity_size_factor", "must lie in [1, 4] (1: every cavity wall at cavity_size_mm)");
   // A size far below the body would ask gmsh for more elements than memory holds.
   const auto body_box = bounding_box(outline);
   const double extent_mm = std::max({body_box[1][0] - body_box[0][0], body_box[1][1] - body_box[0][1], layout.body.top_z_mm()});

@@ -51,14 +51,29 @@ double distance_to_cavity_wall_mm(const Cavity& cavity, const Vec3& p) {
   return std::min(-dr, std::min(s, len - s));  // inside: nearest of mantle and end faces
 }
 
+// A press's field decays over a few thicknesses of the body beyond its footprint; cavity
+// walls farther out may take coarser elements (the pad, factor 2: 31 % fewer nodes for the
+// press over its left cavity at the same errors, 12 % fewer for the press at its centre,
+// whose four cavities then lie 0.4 to 1.2 % low instead of 0.1 to 0.7 %; README).
+double far_cavity_size_scale(const MeshRequest& request, const Vec3& p) {
+  const double factor = request.layout.mesh.far_cavity_size_factor;
+  if (request.footprints.empty() || factor == 1) return 1;
+  const double thickness = request.layout.body.top_z_mm();
+  double beyond_rim = 1e300;
+  for (const Footprint& f : request.footprints)
+    beyond_rim = std::min(beyond_rim, std::hypot(p[0] - f.center_mm[0], p[1] - f.center_mm[1]) - f.radius_mm);
+  return 1 + (factor - 1) * std::clamp((beyond_rim - thickness) / thickness, 0.0, 1.0);
+}
+
 double mesh_size_at(const MeshRequest& request, const Vec3& p) {
   const Layout& layout = request.layout;
   const MeshSettings& settings = layout.mesh;
   const double g = request.growth;
   const double top = layout.body.top_z_mm();
   double size = settings.size_mm;
+  const double wall_size = settings.cavity_size_mm * far_cavity_size_scale(request, p);
   for (const Cavity& cavity : layout.cavities)
-    size = std::min(size, settings.cavity_size_mm + g * distance_to_cavity_wall_mm(cavity, p));
+    size = std::min(size, wall_size + g * distance_to_cavity_wall_mm(cavity, p));
   size = std::min(size, settings.surface_size_mm + g * std::max(0.0, top - p[2]));
   for (const Footprint& footprint : request.footprints) {
     const double rho = std::hypot(p[0] - footprint.center_mm[0], p[1] - footprint.center_mm[1]);
@@ -92,6 +107,9 @@ std::string mesh_request_text(const MeshRequest& request) {
   const MeshSettings& m = l.mesh;
   out << "\nmesh " << m.size_mm << ' ' << m.cavity_size_mm << ' ' << m.surface_size_mm << ' ' << m.order
       << " growth " << request.growth;
+  // Always written, though only press meshes use it: keys derived from a layout's mesh
+  // without footprints (the finite-strain sweep's cache) then tell the factors apart.
+  out << "\ngrading " << m.far_cavity_size_factor;
   for (const Footprint& f : request.footprints) {
     out << "\nfootprint " << f.radius_mm << ' ' << footprint_edge_size_mm(request, f);
     vec(f.center_mm);
@@ -124,6 +142,8 @@ MeshRequest parse_mesh_request_text(const std::string& text) {
       l.cavities.push_back(c);
     } else if (word == "mesh") {
       if (!(in >> l.mesh.size_mm >> l.mesh.cavity_size_mm >> l.mesh.surface_size_mm >> l.mesh.order >> word >> request.growth)) fail();
+    } else if (word == "grading") {
+      if (!(in >> l.mesh.far_cavity_size_factor)) fail();
     } else if (word == "footprint") {
       Footprint f;
       if (!(in >> f.radius_mm >> f.edge_size_mm >> f.center_mm[0] >> f.center_mm[1])) fail();

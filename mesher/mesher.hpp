@@ -60,5 +60,9 @@ std::string mesh_cache_key(const MeshRequest& request);
 
 // Target element size (mm) at point p: the graded size field used by mesh_layout.
 double mesh_size_at(const MeshRequest& request, const Vec3& p_mm);
+// What multiplies cavity_size_mm on a cavity wall at p: 1 without footprints (a mesh shared
+// by every press) and within the body's thickness beyond the nearest footprint's rim
+// (horizontally), rising linearly to far_cavity_size_factor one thickness further out.
+double far_cavity_size_scale(const MeshRequest& request, const Vec3& p_mm);
 
 }  // namespace cavsim

@@ -154,6 +154,12 @@ TEST_CASE("layout files accept integers for numbers, fill defaults and store out
   const Layout rim = parse_layout(box_toml + "[mesh]\nrim_size_mm = 0.3\n", "case.toml");
   CHECK(rim.mesh.rim_size_mm == 0.3);
   CHECK(scaled_element_sizes(rim.mesh, 0.5).rim_size_mm == Approx(0.15));
+  // Press meshes keep every cavity wall at cavity_size_mm unless told otherwise; --size
+  // leaves the factor.
+  CHECK(box.mesh.far_cavity_size_factor == 1);
+  const Layout graded = parse_layout(box_toml + "[mesh]\nfar_cavity_size_factor = 2\n", "case.toml");
+  CHECK(graded.mesh.far_cavity_size_factor == 2);
+  CHECK(scaled_element_sizes(graded.mesh, 0.5).far_cavity_size_factor == 2);
 
   // No [sensor]: the paper's read-out (0.5 % of the reading, 5 µL/s) and the assumed floor.
   CHECK(box.sensor.noise.relative == 0.005);
@@ -213,6 +219,11 @@ TEST_CASE("bad layout files name the file, the key and the reason", "[layouts]")
     CHECK_THAT(error_of(box_toml + "[mesh]\nrim_size_mm = 0\n"), Contains("case.toml: mesh.rim_size_mm: must be > 0"));
     CHECK_THAT(error_of(box_toml + "[mesh]\nrim_size_mm = -0.2\n"), Contains("case.toml: mesh.rim_size_mm: must be > 0"));
     CHECK_THAT(error_of(box_toml + "[mesh]\nrim_size_mm = \"fine\"\n"), Contains("case.toml: mesh.rim_size_mm: expected a number"));
+  }
+  SECTION("far cavity size factor out of range") {
+    CHECK_THAT(error_of(box_toml + "[mesh]\nfar_cavity_size_factor = 0.5\n"), Contains("case.toml: mesh.far_cavity_size_factor: must lie in [1, 4]"));
+    CHECK_THAT(error_of(box_toml + "[mesh]\nfar_cavity_size_factor = 5\n"), Contains("case.toml: mesh.far_cavity_size_factor: must lie in [1, 4]"));
+    CHECK_THAT(error_of(box_toml + "[mesh]\nfar_cavity_size_factor = nan\n"), Contains("case.toml: mesh.far_cavity_size_factor"));
   }
   SECTION("sensor out of range") {
     CHECK_THAT(error_of(box_toml + "[sensor]\nrepeatability = -0.01\n"), Contains("case.toml: sensor.repeatability: must lie in [0, 1)"));

@@ -10,6 +10,7 @@
 
 #include "layouts/geometry2d.hpp"
 #include "layouts/layouts.hpp"
+#include "mesher/mesher_internal.hpp"
 #include "sim/cavity_volume.hpp"
 #include "test_support.hpp"
 
@@ -167,6 +168,38 @@ TEST_CASE("size field: fine at cavity walls, touch surface and punch rim, graded
   CHECK(mesh_size_at(by_layout, {10, 14, 30}) == Approx(0.15 + 0.35 * 1));  // 1 mm off the rim
   CHECK(mesh_size_at(MeshRequest{by_layout.layout, request.footprints}, {13, 10, 30}) == Approx(0.2));
   CHECK(mesh_cache_key(by_layout) != mesh_cache_key(MeshRequest{layout, {Footprint{{10, 10}, 3, 0}}}));
+}
+
+TEST_CASE("cavity walls far from a press's footprint coarsen to far_cavity_size_factor times cavity_size_mm", "[mesher]") {
+  // A 60 x 20 x 4 mm slab with one long capsule along x; the press at x = 5 (radius 2):
+  // its walls keep cavity_size_mm out to 2 + 4 mm (one thickness beyond the rim) and
+  // reach twice that size 4 mm (one thickness) further out.
+  Layout layout = test::block_with_sphere(30, 1, 1.0, 0.45);
+  layout.body.size_mm = {60, 20, 4};
+  layout.cavities[0].shape = Cavity::Shape::cylinder;
+  layout.cavities[0].from_mm = {5, 10, 2};
+  layout.cavities[0].to_mm = {55, 10, 2};
+  layout.cavities[0].radius_mm = 0.5;
+  layout.mesh.cavity_size_mm = 0.2;
+  layout.mesh.far_cavity_size_factor = 2;
+  const MeshRequest press{layout, {Footprint{{5, 10}, 2, 0}}};
+  const auto wall_size = [&](const MeshRequest& request, double x) { return mesh_size_at(request, {x, 10, 2.5}); };  // on the capsule's top
+  CHECK(far_cavity_size_scale(press, {5, 10, 2.5}) == 1);
+  CHECK(wall_size(press, 10.9) == Approx(0.2));
+  CHECK(far_cavity_size_scale(press, {13, 10, 2.5}) == Approx(1.5));  // halfway up the ramp
+  CHECK(wall_size(press, 13) == Approx(0.3));
+  CHECK(wall_size(press, 40) == Approx(0.4));
+  CHECK(wall_size(press, 50) == Approx(0.4));
+  // Factor 1, or no footprint (a mesh every press of a sweep shares): uniform walls.
+  MeshRequest uniform = press;
+  uniform.layout.mesh.far_cavity_size_factor = 1;
+  CHECK(wall_size(uniform, 40) == Approx(0.2));
+  CHECK(wall_size(MeshRequest{layout, {}}, 40) == Approx(0.2));
+  // The factor is part of a press mesh's key, and survives the request's text (the worker's copy).
+  CHECK(mesh_cache_key(uniform) != mesh_cache_key(press));
+  CHECK(mesh_cache_key(MeshRequest{uniform.layout, {}}) != mesh_cache_key(MeshRequest{layout, {}}));  // keys built on the layout alone
+  CHECK(parse_mesh_request_text(mesh_request_text(press)).layout.mesh.far_cavity_size_factor == 2);
+  CHECK(parse_mesh_request_text(mesh_request_text(uniform)).layout.mesh.far_cavity_size_factor == 1);
 }
 
 TEST_CASE("a footprint's rim is meshed at the layout's rim size", "[mesher]") {
