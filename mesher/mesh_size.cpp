@@ -107,9 +107,11 @@ std::string mesh_request_text(const MeshRequest& request) {
   const MeshSettings& m = l.mesh;
   out << "\nmesh " << m.size_mm << ' ' << m.cavity_size_mm << ' ' << m.surface_size_mm << ' ' << m.order
       << " growth " << request.growth;
-  // Always written, though only press meshes use it: keys derived from a layout's mesh
-  // without footprints (the finite-strain sweep's cache) then tell the factors apart.
-  out << "\ngrading " << m.far_cavity_size_factor;
+  // Written whenever it is not 1, though only press meshes use it: keys derived from a
+  // layout's mesh without footprints (the finite-strain sweep's cache) then tell the factors
+  // apart. Left out at 1, so that such requests keep their text and gmsh, whose meshes
+  // follow its heap and so the request's text, the meshes it made before the key existed.
+  if (m.far_cavity_size_factor != 1) out << "\ngrading " << m.far_cavity_size_factor;
   for (const Footprint& f : request.footprints) {
     out << "\nfootprint " << f.radius_mm << ' ' << footprint_edge_size_mm(request, f);
     vec(f.center_mm);
