@@ -351,7 +351,7 @@ void finish_mesh(TetMesh& mesh) {
   mesh.quality = measure_quality(mesh);
   if (mesh.quality.inverted_elements > 0)
     throw NumericalError("mesher: " + std::to_string(mesh.quality.inverted_elements) + " inverted element(s) after high-order optimisation (min Jacobian ratio " +
-                         std::to_string(mesh.quality.min_jacobian_ratio) + "); try a smaller cavity_size_mm or order = 1");
+                         std::to_string(mesh.quality.min_jacobian_ratio) + "); try a smaller cavity_size_mm (or far_cavity_size_factor, for a press), or order = 1");
 }
 
 }  // namespace

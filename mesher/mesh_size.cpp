@@ -53,8 +53,9 @@ double distance_to_cavity_wall_mm(const Cavity& cavity, const Vec3& p) {
 
 // A press's field decays over a few thicknesses of the body beyond its footprint; cavity
 // walls farther out may take coarser elements (the pad, factor 2: 31 % fewer nodes for the
-// press over its left cavity at the same errors, 12 % fewer for the press at its centre,
-// whose four cavities then lie 0.4 to 1.2 % low instead of 0.1 to 0.7 %; README).
+// press over its left cavity at the same error there, its neighbours' 0.2-0.3 % becoming
+// 0.4-0.5 %; 12 % fewer for the press at its centre, whose four cavities then lie 0.4 to
+// 1.2 % low instead of 0.1 to 0.7 %; README).
 double far_cavity_size_scale(const MeshRequest& request, const Vec3& p) {
   const double factor = request.layout.mesh.far_cavity_size_factor;
   if (request.footprints.empty() || factor == 1) return 1;

@@ -1154,7 +1154,8 @@ class PunchSolver {
                      const std::vector<bool>& constrained, Eigen::MatrixXd& solution, int& regularisation, double newton_target) {
     // A projected tangent replaces tangent_ itself, with or without frames: the force
     // control's linearised punch reaction (body_stiffness_times) then uses the matrix
-    // the step was solved with.
+    // the step was solved with, less any diagonal shift (which leaves the constrained rows,
+    // and so the reaction, as they are).
     const auto project = [&](SparseMatrix& k) {
       Eigen::VectorXd unused;
       body_.evaluate(state.u, unused, &tangent_, nullptr, true);

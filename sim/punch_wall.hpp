@@ -28,13 +28,14 @@ inline PunchWallPenalty punch_wall_penalty(const Eigen::Vector3d& x_mm, const Ei
   PunchWallPenalty out;
   const Eigen::Vector2d radial = x_mm.head<2>() - axis_mm;
   const double r = radial.norm(), inside_wall = radius_mm - r, above_rim = x_mm[2] - rim_z_mm;
-  if (above_rim <= 0 || inside_wall <= 0 || r <= 0) return out;
+  if (above_rim <= 0 || inside_wall <= 0) return out;
   if (above_rim < inside_wall) {
     out.value = k_N_per_mm / 2 * above_rim * above_rim;
     out.gradient[2] = k_N_per_mm * above_rim;
     out.hessian(2, 2) = k_N_per_mm;
     return out;
   }
+  if (r <= 0) return out;  // on the axis, a punch radius or more above the rim: no wall direction
   const Eigen::Vector3d n(radial[0] / r, radial[1] / r, 0);
   out.value = k_N_per_mm / 2 * inside_wall * inside_wall;
   out.gradient = -k_N_per_mm * inside_wall * n;

@@ -186,6 +186,7 @@ TEST_CASE("cavsim indent and pressurize give signed volume changes", "[cli]") {
   // A Newton budget of the press's own iteration count changes nothing; one less stops it
   // with exit 1 naming the budget, and nothing on stdout.
   const int needed = n["newton_iterations"].get<int>();
+  REQUIRE(needed > 1);  // a budget of 0 would mean no limit
   const Run enough = run_cavsim("indent " + layout + " --at 10,10 --depth 0.2 --model neohookean --newton-budget " + std::to_string(needed) + " --json");
   REQUIRE(enough.status == 0);
   CHECK(nlohmann::json::parse(enough.out)["force_N"].get<double>() == n["force_N"].get<double>());
