@@ -530,6 +530,8 @@ TEST_CASE("the punch wall penalty: gradient matches central differences, its Hes
   const double above_switch = punch_wall_penalty(Eigen::Vector3d(12, 10, rim_z + 1 + tiny), axis, a, rim_z, k).value;
   CHECK(below_switch == Approx(k / 2).epsilon(1e-8));
   CHECK(above_switch == Approx(k / 2).epsilon(1e-8));
+  // On the axis the plane still counts (the wall has no direction there).
+  CHECK(punch_wall_penalty(Eigen::Vector3d(10, 10, rim_z + 0.5), axis, a, rim_z, k).value == Approx(k / 2 * 0.25));
   // Inside: nearer the wall, nearer the rim's plane.
   for (const Eigen::Vector3d& x : {Eigen::Vector3d(12.5, 11.4, 7.3), Eigen::Vector3d(11.0, 10.5, 6.8)}) {
     const PunchWallPenalty p = punch_wall_penalty(x, axis, a, rim_z, k);
