@@ -45,13 +45,16 @@ struct NewtonProgress {
   double first_residual = 0;
   // After accepted iteration `it` (from 0) that did not converge, its residual going from
   // before to after (N) by a whole Newton step or a shorter one: true when the solve
-  // should stop.
-  bool stalled(int it, double before, double after, bool whole_step) {
+  // should stop. An iteration that reached the residual tolerance (at_tolerance) but did
+  // not converge (its step was cut, or its correction was not yet small) never stops it:
+  // the next iteration decides.
+  bool stalled(int it, double before, double after, bool whole_step, bool at_tolerance) {
     const bool exact_tangent = regularisation == 0;
     if (after < before) regularisation = 0;
     rising = regularisation > 0 ? rising + 1 : 0;
     if (rising >= 4) return true;
     if (it == 1) first_residual = before;
+    if (at_tolerance) return false;
     const bool converging = whole_step && exact_tangent && after <= 0.5 * before;
     return !converging && it >= iterations_to_gain_two_digits && before > 1e-2 * first_residual;
   }
@@ -1120,11 +1123,11 @@ class PunchSolver {
       // the contact nodes (1 − α) of the way off the indenter: not converged, whatever the
       // free residual says. The increment test takes the whole Newton correction: after a
       // cut to α = 2⁻⁹ the step taken can be tiny while Newton still points far away.
-      const bool converged = residual <= residual_tolerance() * scale && std::abs(force_mismatch()) <= residual_tolerance() * scale &&
-                             (on_constraints || alpha == 1) &&
+      const bool at_tolerance = residual <= residual_tolerance() * scale && std::abs(force_mismatch()) <= residual_tolerance() * scale;
+      const bool converged = at_tolerance && (on_constraints || alpha == 1) &&
                              (loose_solve_ || du.cwiseAbs().maxCoeff() <= settings_.increment_tolerance * size_mm_);
       if (converged) return true;
-      if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()), alpha == 1)) return false;
+      if (progress.stalled(it, before, std::hypot(trial_residual, force_mismatch()), alpha == 1, at_tolerance)) return false;
       // With friction, line searches that keep cutting are a node flipping between stick,
       // whose Hessian is 2μN/ε along the slip, and slip, where it is zero: each Newton
       // step throws it across. The majoriser's Hessian (sim/friction.hpp) lowers the
@@ -1435,8 +1438,9 @@ PressurizeResult pressurize_nonlinear(const NonlinearBody& body, int cavity, dou
       if (!accepted) return false;
       u = trial;
       result.residual_N = free_norm(force - load);
-      if (result.residual_N <= settings.residual_tolerance * scale && du.cwiseAbs().maxCoeff() <= settings.increment_tolerance * size_mm) return true;
-      if (progress.stalled(it, before, result.residual_N, alpha == 1)) return false;
+      const bool at_tolerance = result.residual_N <= settings.residual_tolerance * scale;
+      if (at_tolerance && du.cwiseAbs().maxCoeff() <= settings.increment_tolerance * size_mm) return true;
+      if (progress.stalled(it, before, result.residual_N, alpha == 1, at_tolerance)) return false;
     }
     return false;
   };
